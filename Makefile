@@ -1,0 +1,28 @@
+# Set-up is two commands: `make run` (the main job) and `make test`.
+PY ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+
+.PHONY: venv run test demo clean
+
+$(BIN)/activate-done:
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	# The CPU build of torch from local disk, before anything can pull a CUDA build.
+	$(BIN)/pip install -q torch==2.13.0
+	$(BIN)/pip install -q -e ".[forecast,agents,dev]"
+	touch $@
+
+venv: $(BIN)/activate-done
+
+run: venv
+	$(BIN)/python benchmarks/robustness.py
+
+demo: venv
+	$(BIN)/python -m crowdnav_env.demo --out docs/demo.gif
+
+test: venv
+	$(BIN)/python -m pytest -q
+
+clean:
+	rm -rf $(VENV) .pytest_cache

@@ -1,0 +1,124 @@
+"""Forecasters: past density maps in, future density maps out (DESIGN §5).
+
+The env knows forecasters only through the :class:`Forecaster` protocol, so it imports without
+torch; ``"crowdmac"`` is resolved by a lazy import of the ``crowdmac`` package. ``"oracle"`` is
+special: it needs the simulator's true future, so the env (or the batched vector wrapper) fills it
+from ``true_future`` instead of calling it on maps.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Protocol, runtime_checkable
+
+import numpy as np
+
+T_OBS = 8
+T_PRED = 12
+
+
+@runtime_checkable
+class Forecaster(Protocol):
+    t_obs: int
+    t_pred: int
+
+    def __call__(self, past: np.ndarray) -> np.ndarray:
+        """``(B, t_obs, H, W)`` -> ``(B, t_pred, H, W)``, float32, density units."""
+        ...
+
+
+def check_past(past: np.ndarray, t_obs: int = T_OBS) -> np.ndarray:
+    """Validate a batch of past maps; return it as float32 ``(B, t_obs, H, W)``."""
+    arr = np.asarray(past)
+    if arr.ndim != 4 or arr.shape[1] != t_obs:
+        raise ValueError(f"past maps must have shape (B, {t_obs}, H, W); got {arr.shape}")
+    if not np.issubdtype(arr.dtype, np.floating):
+        raise ValueError(f"past maps must be floating point; got dtype {arr.dtype}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("past maps contain NaN or infinite values")
+    return arr.astype(np.float32, copy=False)
+
+
+class PersistenceForecaster:
+    """Copy the last observed frame into every future frame."""
+
+    name = "persistence"
+    t_obs = T_OBS
+    t_pred = T_PRED
+
+    def __call__(self, past: np.ndarray) -> np.ndarray:
+        past = check_past(past, self.t_obs)
+        return np.repeat(past[:, -1:], self.t_pred, axis=1)
+
+
+class MeanForecaster:
+    """The mean of the observed frames, for every future frame."""
+
+    name = "mean"
+    t_obs = T_OBS
+    t_pred = T_PRED
+
+    def __call__(self, past: np.ndarray) -> np.ndarray:
+        past = check_past(past, self.t_obs)
+        return np.repeat(past.mean(axis=1, keepdims=True), self.t_pred, axis=1)
+
+
+class OracleForecaster:
+    """The true future of everyone, by simulating ahead. Filled by the env, never called on maps."""
+
+    name = "oracle"
+    t_obs = T_OBS
+    t_pred = T_PRED
+    needs_true_future = True
+
+    def __call__(self, past: np.ndarray) -> np.ndarray:
+        raise RuntimeError("the oracle forecaster needs the simulator: use env.true_future(t_pred)")
+
+
+def _crowdmac() -> Forecaster:
+    try:
+        import crowdmac
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        raise ValueError("forecaster='crowdmac' needs torch and the crowdmac package "
+                         "(pip install -e '.[forecast]')") from exc
+    return crowdmac.load_pretrained("sim")
+
+
+def _lazy(module: str, attr: str) -> Callable[[], Forecaster]:
+    def build() -> Forecaster:
+        import importlib
+
+        return getattr(importlib.import_module(module), attr)()
+
+    return build
+
+
+FORECASTERS: dict[str, Callable[[], Forecaster]] = {
+    "persistence": PersistenceForecaster,
+    "mean": MeanForecaster,
+    "oracle": OracleForecaster,
+    "crowdmac": _crowdmac,
+    "flow": _lazy("crowdnav_env.baselines", "FlowForecaster"),
+    "constant_velocity": _lazy("crowdnav_env.baselines", "ConstantVelocityForecaster"),
+}
+
+
+def resolve_forecaster(spec: str | Forecaster | None) -> Forecaster | None:
+    """A name from :data:`FORECASTERS`, any object with the protocol, or None."""
+    if spec is None:
+        return None
+    if isinstance(spec, str):
+        if spec not in FORECASTERS:
+            raise ValueError(f"unknown forecaster {spec!r}; valid choices: {sorted(FORECASTERS)} "
+                             "or an object with t_obs, t_pred and __call__(past)")
+        return FORECASTERS[spec]()
+    if not isinstance(spec, Forecaster):
+        raise ValueError(f"forecaster {spec!r} does not follow the Forecaster protocol "
+                         "(needs t_obs, t_pred and __call__(past))")
+    if spec.t_obs != T_OBS or spec.t_pred != T_PRED:
+        raise ValueError(f"forecaster must map {T_OBS} past maps to {T_PRED} future maps; "
+                         f"got t_obs={spec.t_obs}, t_pred={spec.t_pred}")
+    return spec
+
+
+def is_oracle(f: Forecaster | None) -> bool:
+    return bool(getattr(f, "needs_true_future", False))
