@@ -1,0 +1,31 @@
+"""CrowdMAC: masked crowd density completion for robust crowd density forecasting (WACV 2025).
+
+``load_pretrained(name)`` returns a forecaster satisfying ``crowdnav_env``'s ``Forecaster``
+protocol: ``(B, 8, 80, 80)`` past maps -> ``(B, 12, 80, 80)`` future maps, float32, density units,
+plus ``.complete(past)`` (the reconstruction of the observed maps). Names: ``"sim"`` (trained on
+CrowdNav-v0 scenarios) and ``"eth_ucy/<scene>"`` for the five leave-one-out ETH-UCY splits.
+"""
+
+from __future__ import annotations
+
+from crowdmac.forecaster import WEIGHTS_DIR, CrowdMACForecaster, load_weights, save_weights
+from crowdmac.model import CONFIGS, CrowdMAC, CrowdMACConfig
+
+PRETRAINED = ("sim", "eth_ucy/eth", "eth_ucy/hotel", "eth_ucy/univ", "eth_ucy/zara1",
+              "eth_ucy/zara2")
+
+
+def weights_path(name: str):
+    """File of the shipped weights ``name`` ("eth_ucy/zara1" -> weights/eth_ucy_zara1.safetensors)."""
+    if name not in PRETRAINED:
+        raise ValueError(f"unknown pretrained CrowdMAC {name!r}; choose from {PRETRAINED}")
+    return WEIGHTS_DIR / (name.replace("/", "_") + ".safetensors")
+
+
+def load_pretrained(name: str = "sim", **kwargs) -> CrowdMACForecaster:
+    """A ready forecaster from shipped weights; kwargs go to :class:`CrowdMACForecaster`."""
+    return CrowdMACForecaster(load_weights(weights_path(name)), name=f"crowdmac/{name}", **kwargs)
+
+
+__all__ = ["CONFIGS", "PRETRAINED", "CrowdMAC", "CrowdMACConfig", "CrowdMACForecaster",
+           "load_pretrained", "load_weights", "save_weights", "weights_path"]

@@ -1,0 +1,89 @@
+"""Evaluate CrowdMAC against copy-last on the ETH-UCY leave-one-out test scenes (DESIGN §8).
+
+    crowdmac-evaluate                       # shipped weights, all five scenes, paper metric
+    crowdmac-evaluate --scenes zara1 --weights runs/x/best.pt --textbook --miss-rate 0.3
+
+Prints AD_JS / FD_JS per scene and the average, for the model and for copy-last. Misses (iid) are
+applied to the observed inputs only; targets are the true future maps.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Callable, Sequence
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader
+
+from crowdmac.data import SCENES, ClipDataset, eth_ucy_dataset
+from crowdmac.metrics import JSAccumulator
+
+ForecastFn = Callable[[torch.Tensor], torch.Tensor]  # (B, 8, H, W) -> (B, 12, H, W)
+
+
+def copy_last(past: torch.Tensor) -> torch.Tensor:
+    """The persistence baseline on tensors."""
+    return past[:, -1:].expand(-1, 12, -1, -1)
+
+
+def evaluate_fns(fns: dict[str, ForecastFn], dataset: ClipDataset, batch_size: int = 64,
+                 textbook: bool = False, limit: int | None = None) -> dict[str, tuple[float, float]]:
+    """AD/FD_JS of each forecast function over a dataset's windows (observed in, clean future).
+
+    ``limit`` keeps an evenly spaced subset of windows (for quick validation during training).
+    """
+    idx = np.arange(len(dataset))
+    if limit is not None and limit < len(idx):
+        idx = np.linspace(0, len(idx) - 1, limit).round().astype(np.int64)
+    sub = torch.utils.data.Subset(dataset, idx.tolist())
+    accs = {k: JSAccumulator(textbook) for k in fns}
+    for observed, clean in DataLoader(sub, batch_size=batch_size, shuffle=False):
+        past, future = observed[:, :8], clean[:, 8:]
+        for k, fn in fns.items():
+            accs[k].update(fn(past), future)
+    return {k: a.result() for k, a in accs.items()}
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """CLI entry point (``crowdmac-evaluate``)."""
+    ap = argparse.ArgumentParser(description="CrowdMAC vs copy-last on ETH-UCY test scenes.")
+    ap.add_argument("--scenes", nargs="+", default=list(SCENES), choices=SCENES)
+    ap.add_argument("--weights", default=None,
+                    help="a .safetensors or .pt file (one scene) or a directory/pattern with "
+                         "{scene}; default: the shipped eth_ucy/<scene> weights")
+    ap.add_argument("--split", default="test", choices=("train", "val", "test"))
+    ap.add_argument("--textbook", action="store_true", help="textbook JS (mixture of normalised maps)")
+    ap.add_argument("--miss-rate", type=float, default=0.0, help="iid miss-detection on the inputs")
+    ap.add_argument("--mass", default="none", choices=("none", "last"))
+    ap.add_argument("--fp32", action="store_true", help="run the model in fp32 instead of bf16")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    torch.set_flush_denormal(True)
+    import crowdmac  # noqa: PLC0415
+    from crowdmac.forecaster import CrowdMACForecaster, load_checkpoint_model  # noqa: PLC0415
+
+    dtype = torch.float32 if args.fp32 else torch.bfloat16
+    rows = []
+    for scene in args.scenes:
+        if args.weights is None:
+            model = crowdmac.load_weights(crowdmac.weights_path(f"eth_ucy/{scene}"))
+        else:
+            model = load_checkpoint_model(args.weights.format(scene=scene))
+        fc = CrowdMACForecaster(model, dtype=dtype, mass=args.mass)
+        ds = eth_ucy_dataset(scene, args.split, miss_rate=args.miss_rate, seed=args.seed)
+        res = evaluate_fns({"crowdmac": fc.forecast_tensor, "copy_last": copy_last}, ds,
+                           textbook=args.textbook)
+        rows.append((scene, len(ds), res["crowdmac"], res["copy_last"]))
+    metric = "textbook JS" if args.textbook else "paper JS (public-code mixture)"
+    print(f"ETH-UCY {args.split}, {metric}, miss rate {args.miss_rate}")
+    print(f"{'scene':8s} {'windows':>7s}  {'CrowdMAC AD/FD':>16s}  {'copy-last AD/FD':>16s}")
+    for scene, n, m, c in rows:
+        print(f"{scene:8s} {n:7d}  {m[0]:7.3f} / {m[1]:6.3f}  {c[0]:7.3f} / {c[1]:6.3f}")
+    mean = lambda j, i: float(np.mean([r[j][i] for r in rows]))  # noqa: E731
+    print(f"{'average':8s} {'':7s}  {mean(2, 0):7.3f} / {mean(2, 1):6.3f}  "
+          f"{mean(3, 0):7.3f} / {mean(3, 1):6.3f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,162 @@
+"""Shipped-weights I/O and the ``Forecaster`` wrapper around a trained CrowdMAC.
+
+Weights are safetensors (fp16 by default: half the size, and the model runs in bf16/fp32 anyway)
+with the ``CrowdMACConfig`` as JSON metadata, so a file is self-describing and loading it never
+unpickles anything. A corrupt, truncated or mismatched file raises ``ValueError`` with the path.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from crowdmac.model import CrowdMAC, CrowdMACConfig, future_mask
+
+WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
+
+
+def save_weights(model: CrowdMAC, path: str | Path, dtype: torch.dtype = torch.float16,
+                 extra: dict | None = None) -> None:
+    """Write ``model`` as safetensors with its config (and ``extra`` info) in the metadata."""
+    from safetensors.torch import save_file  # noqa: PLC0415
+
+    tensors = {k: v.detach().to(dtype).contiguous() for k, v in model.state_dict().items()}
+    meta = {"config": json.dumps(model.cfg.to_dict()), "format": "crowdmac-v1"}
+    if extra:
+        meta["info"] = json.dumps(extra)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    save_file(tensors, str(tmp), metadata=meta)
+    tmp.replace(path)
+
+
+def load_weights(path: str | Path) -> CrowdMAC:
+    """Load a CrowdMAC from a safetensors file written by :func:`save_weights` (fp32, eval mode)."""
+    from safetensors import safe_open  # noqa: PLC0415
+
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no CrowdMAC weights at {path}")
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            meta = f.metadata() or {}
+            tensors = {k: f.get_tensor(k) for k in f.keys()}
+    except Exception as exc:  # safetensors raises its own error types for corrupt headers
+        raise ValueError(f"{path}: not a readable safetensors file ({exc})") from None
+    if "config" not in meta:
+        raise ValueError(f"{path}: no CrowdMAC config in the metadata")
+    try:
+        cfg = CrowdMACConfig.from_dict(json.loads(meta["config"]))
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"{path}: bad CrowdMAC config ({exc})") from None
+    model = CrowdMAC(cfg)
+    try:
+        model.load_state_dict({k: v.float() for k, v in tensors.items()}, strict=True)
+    except RuntimeError as exc:
+        raise ValueError(f"{path}: weights do not match their config ({exc})") from None
+    return model.eval()
+
+
+def load_checkpoint_model(path: str | Path) -> CrowdMAC:
+    """A model from a training checkpoint (``.pt``, loaded with ``weights_only=True``) or weights."""
+    path = Path(path)
+    if path.suffix == ".safetensors":
+        return load_weights(path)
+    try:
+        ck = torch.load(path, map_location="cpu", weights_only=True)
+        model = CrowdMAC(CrowdMACConfig.from_dict(ck["config"]))
+        model.load_state_dict(ck["model"])
+    except Exception as exc:
+        raise ValueError(f"{path}: not a usable CrowdMAC checkpoint ({exc})") from None
+    return model.eval()
+
+
+def _check_past(past: np.ndarray, t_obs: int, img: int) -> np.ndarray:
+    arr = np.asarray(past)
+    if arr.ndim != 4 or arr.shape[1:] != (t_obs, img, img):
+        raise ValueError(f"past maps must have shape (B, {t_obs}, {img}, {img}); got {arr.shape}")
+    if not np.issubdtype(arr.dtype, np.floating):
+        raise ValueError(f"past maps must be floating point; got dtype {arr.dtype}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("past maps contain NaN or infinite values")
+    return arr.astype(np.float32, copy=False)
+
+
+class CrowdMACForecaster:
+    """(B, 8, 80, 80) past maps -> (B, 12, 80, 80) forecast, float32 density units.
+
+    Args:
+        model: a trained CrowdMAC.
+        dtype: compute dtype; bf16 is ~2-3x faster on this AMX CPU (see the README's speed table).
+        mass: "none" (paper) or "last": rescale each forecast frame to the last observed frame's
+            mass (a switchable post-processing; the metric punishes wrong total mass).
+        max_batch: chunk size for very large batches.
+    """
+
+    def __init__(self, model: CrowdMAC, dtype: torch.dtype = torch.bfloat16, mass: str = "none",
+                 max_batch: int = 64, name: str = "crowdmac") -> None:
+        if mass not in ("none", "last"):
+            raise ValueError(f"mass must be 'none' or 'last', got {mass!r}")
+        self.model = model.eval().to(dtype)
+        self.cfg = model.cfg
+        self.dtype, self.mass, self.max_batch, self.name = dtype, mass, max_batch, name
+        self.t_obs = self.cfg.t_obs
+        self.t_pred = self.cfg.frames - self.cfg.t_obs
+
+    @torch.inference_mode()
+    def _run(self, past: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """past (B, 8, H, W) float32 -> full reconstruction (B, 20, H, W) float32."""
+        b = past.shape[0]
+        x = torch.zeros(b, self.cfg.frames, self.cfg.img, self.cfg.img, dtype=self.dtype)
+        x[:, :self.t_obs] = past.to(self.dtype)
+        return self.model.reconstruct(x, mask)
+
+    def _chunks(self, past: np.ndarray):
+        for i in range(0, past.shape[0], self.max_batch):
+            yield torch.from_numpy(np.ascontiguousarray(past[i:i + self.max_batch]))
+
+    def forecast_tensor(self, past: torch.Tensor) -> torch.Tensor:
+        """Torch in, torch out (no validation): (B, 8, H, W) -> (B, 12, H, W) float32."""
+        out = self._run(past, future_mask(self.cfg, past.shape[0]))[:, self.t_obs:]
+        if self.mass == "last":
+            want = past[:, -1:].float().sum((-2, -1), keepdim=True)  # (B, 1, 1, 1)
+            have = out.sum((-2, -1), keepdim=True).clamp_min(1e-8)
+            out = out * (want / have)
+        return out
+
+    def __call__(self, past: np.ndarray) -> np.ndarray:
+        past = _check_past(past, self.t_obs, self.cfg.img)
+        if past.shape[0] == 0:
+            return np.zeros((0, self.t_pred, self.cfg.img, self.cfg.img), np.float32)
+        return np.concatenate([self.forecast_tensor(c).numpy() for c in self._chunks(past)])
+
+    def complete(self, past: np.ndarray, groups: int = 4) -> np.ndarray:
+        """The model's reconstruction of the 8 observed maps (imputation of missed detections).
+
+        Each observed token is predicted from the others: the past tokens are split into
+        ``groups`` interleaved spatial groups, and pass g masks group g (plus the whole future).
+        Returns (B, 8, H, W) float32.
+        """
+        past = _check_past(past, self.t_obs, self.cfg.img)
+        n_o, n_s = self.cfg.obs_time_tokens, self.cfg.tokens_per_time
+        side = self.cfg.grid[1]
+        rc = torch.arange(n_s)
+        gid = ((rc // side) % 2) * 2 + (rc % side) % 2 if groups == 4 else rc % groups  # (N_s,)
+        outs = []
+        for chunk in self._chunks(past):
+            b = chunk.shape[0]
+            rec = torch.zeros(b, self.t_obs, self.cfg.img, self.cfg.img)
+            for g in range(groups):
+                m = future_mask(self.cfg, b).reshape(b, self.cfg.grid[0], n_s)
+                m[:, :n_o] = (gid == g)[None, None, :]
+                full = self._run(chunk, m.reshape(b, -1))[:, :self.t_obs]  # (B, 8, H, W)
+                pix = (m[:, :n_o].reshape(b, n_o, side, side)
+                       .repeat_interleave(self.cfg.tubelet, 1)
+                       .repeat_interleave(self.cfg.patch, 2).repeat_interleave(self.cfg.patch, 3))
+                rec = torch.where(pix, full, rec)
+            outs.append(rec.numpy())
+        return np.concatenate(outs)

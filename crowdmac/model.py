@@ -1,0 +1,298 @@
+"""CrowdMAC: a space-time masked autoencoder over crowd density maps (Fujii et al., WACV 2025).
+
+The paper's method (DESIGN §6): 20 maps of 80x80 (8 observed + 12 future) are cut into 4x8x8
+space-time cubes -> 5x10x10 = 500 tokens in (time, row, col) order, each of 256 values; a fixed
+sine-cosine position table (VideoMAE's 1-D table over the flattened token index); an asymmetric MAE
+whose encoder sees visible tokens only and whose decoder fills in mask tokens; a linear head to 256
+values per token; MSE on masked tokens only, target = raw map x 100, input = raw map, predictions
+divided by 100 at test time. Inference masks all 300 future tokens, one deterministic pass.
+
+As in VideoMAE's public code the decoder gets [visible tokens, mask tokens] (each with its position
+embedding) and the head runs on the mask tokens only; attention is permutation invariant, so this
+equals scattering them back into place, at less cost.
+
+Switchable deviations (all off in the ``paper`` config; documented because the metric needs them):
+* ``out_act``: "none" (paper) | "softplus" | "relu" applied to the head's output during training.
+* ``residual``: predict on top of the last observed frame (copy-last). Each masked token (t, r, c)
+  gets as baseline the (r, c) patch of frame ``t_obs - 1`` (repeated over its 4 frames) x 100, but
+  only when the token holding that frame, (t_obs/4 - 1, r, c), is visible, so masks that hide the
+  last observed frame (past prediction, TDM) never leak it. Why: a from-scratch MAE must first learn
+  to move density from input to output positions, which a 2-core CPU budget does not afford
+  (DESIGN §10: 0.552 AD_JS on zara1 after 13 minutes vs copy-last 0.426); with the baseline it
+  starts at copy-last and learns the motion.
+* Inference always clamps predictions at 0: the JS metric normalises without clamping, so negative
+  density is never useful (DESIGN §10). ``Forecaster(mass="last")`` additionally rescales each
+  forecast frame to the last observed frame's total mass (off by default).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+
+@dataclass
+class CrowdMACConfig:
+    """Architecture + loss settings; saved (as JSON) inside every checkpoint and weights file."""
+
+    frames: int = 20
+    t_obs: int = 8
+    img: int = 80
+    tubelet: int = 4
+    patch: int = 8
+    enc_dim: int = 384
+    enc_depth: int = 12
+    enc_heads: int = 6
+    dec_dim: int = 192
+    dec_depth: int = 4
+    dec_heads: int = 3
+    mlp_ratio: float = 4.0
+    target_scale: float = 100.0
+    out_act: str = "none"
+    residual: bool = False
+
+    @property
+    def grid(self) -> tuple[int, int, int]:
+        """Token grid (T', H', W')."""
+        return self.frames // self.tubelet, self.img // self.patch, self.img // self.patch
+
+    @property
+    def num_tokens(self) -> int:
+        t, h, w = self.grid
+        return t * h * w
+
+    @property
+    def tokens_per_time(self) -> int:
+        return self.grid[1] * self.grid[2]
+
+    @property
+    def obs_time_tokens(self) -> int:
+        """Number of token time indices covering the observed frames (8 / 4 = 2)."""
+        return self.t_obs // self.tubelet
+
+    @property
+    def patch_dim(self) -> int:
+        return self.tubelet * self.patch * self.patch
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "CrowdMACConfig":
+        known = {f.name for f in fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"CrowdMACConfig: unknown keys {sorted(unknown)}")
+        return cls(**d)
+
+
+CONFIGS: dict[str, CrowdMACConfig] = {
+    # As published: ViT-S encoder, public-code decoder. ~23 M parameters.
+    "paper": CrowdMACConfig(),
+    # Chosen by measurement on the 2-core CPU (see crowdmac/bench_model.py and the report).
+    "small": CrowdMACConfig(enc_dim=192, enc_depth=4, enc_heads=3, dec_dim=128, dec_depth=2,
+                            dec_heads=4),
+    # The shipped CPU config: "small" + the copy-last residual and a ReLU output (see above).
+    "small_res": CrowdMACConfig(enc_dim=192, enc_depth=4, enc_heads=3, dec_dim=128, dec_depth=2,
+                                dec_heads=4, residual=True, out_act="relu"),
+    # For tests only.
+    "tiny": CrowdMACConfig(enc_dim=32, enc_depth=1, enc_heads=2, dec_dim=32, dec_depth=1,
+                           dec_heads=2),
+}
+
+
+def patchify(x: torch.Tensor, cfg: CrowdMACConfig) -> torch.Tensor:
+    """(B, T, H, W) maps -> (B, L, tubelet*patch*patch) tokens in (time, row, col) order."""
+    b = x.shape[0]
+    t, h, w = cfg.grid
+    x = x.reshape(b, t, cfg.tubelet, h, cfg.patch, w, cfg.patch)
+    return x.permute(0, 1, 3, 5, 2, 4, 6).reshape(b, t * h * w, cfg.patch_dim)
+
+
+def unpatchify(tokens: torch.Tensor, cfg: CrowdMACConfig) -> torch.Tensor:
+    """Inverse of :func:`patchify`: (B, L, P) -> (B, T, H, W)."""
+    b = tokens.shape[0]
+    t, h, w = cfg.grid
+    x = tokens.reshape(b, t, h, w, cfg.tubelet, cfg.patch, cfg.patch)
+    return x.permute(0, 1, 4, 2, 5, 3, 6).reshape(b, cfg.frames, cfg.img, cfg.img)
+
+
+def sincos_table(n: int, d: int) -> torch.Tensor:
+    """VideoMAE's fixed 1-D sinusoid table, (n, d)."""
+    pos = torch.arange(n, dtype=torch.float64)[:, None]
+    j = torch.arange(d, dtype=torch.float64)[None, :]
+    angle = pos / torch.pow(10000.0, 2 * torch.div(j, 2, rounding_mode="floor") / d)
+    table = torch.where(j.long() % 2 == 0, torch.sin(angle), torch.cos(angle))
+    return table.float()
+
+
+class Block(nn.Module):
+    """Pre-norm transformer block using fused scaled-dot-product attention."""
+
+    def __init__(self, dim: int, heads: int, mlp_ratio: float) -> None:
+        super().__init__()
+        self.heads = heads
+        self.norm1 = nn.LayerNorm(dim)
+        self.qkv = nn.Linear(dim, 3 * dim)
+        self.proj = nn.Linear(dim, dim)
+        self.norm2 = nn.LayerNorm(dim)
+        hidden = int(dim * mlp_ratio)
+        self.fc1 = nn.Linear(dim, hidden)
+        self.fc2 = nn.Linear(hidden, dim)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        b, n, d = x.shape  # (B, N, D)
+        qkv = self.qkv(self.norm1(x)).reshape(b, n, 3, self.heads, d // self.heads)
+        q, k, v = qkv.permute(2, 0, 3, 1, 4).unbind(0)  # each (B, h, N, d_h)
+        a = F.scaled_dot_product_attention(q, k, v)  # (B, h, N, d_h)
+        x = x + self.proj(a.transpose(1, 2).reshape(b, n, d))
+        return x + self.fc2(F.gelu(self.fc1(self.norm2(x))))
+
+
+def split_ids(mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(B, L) bool mask (True = masked, same count per row) -> (visible ids, masked ids), sorted."""
+    ids = torch.argsort(mask.to(torch.int8), dim=1, stable=True)  # visible first, then masked
+    n_vis = int((~mask[0]).sum())
+    if not bool(((~mask).sum(1) == n_vis).all()):
+        raise ValueError("every sample of a batch must have the same number of masked tokens")
+    return ids[:, :n_vis], ids[:, n_vis:]
+
+
+def _gather(x: torch.Tensor, ids: torch.Tensor) -> torch.Tensor:
+    """x (B, L, D), ids (B, K) -> (B, K, D)."""
+    return torch.gather(x, 1, ids[..., None].expand(-1, -1, x.shape[-1]))
+
+
+class CrowdMAC(nn.Module):
+    """The masked autoencoder. Inputs are raw density maps (B, 20, 80, 80)."""
+
+    def __init__(self, cfg: CrowdMACConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.embed = nn.Linear(cfg.patch_dim, cfg.enc_dim)  # == Conv3d with stride = kernel
+        self.register_buffer("pos_enc", sincos_table(cfg.num_tokens, cfg.enc_dim), persistent=False)
+        self.register_buffer("pos_dec", sincos_table(cfg.num_tokens, cfg.dec_dim), persistent=False)
+        self.enc_blocks = nn.ModuleList(Block(cfg.enc_dim, cfg.enc_heads, cfg.mlp_ratio)
+                                        for _ in range(cfg.enc_depth))
+        self.enc_norm = nn.LayerNorm(cfg.enc_dim)
+        self.enc_to_dec = nn.Linear(cfg.enc_dim, cfg.dec_dim, bias=False)
+        self.mask_token = nn.Parameter(torch.zeros(1, 1, cfg.dec_dim))
+        self.dec_blocks = nn.ModuleList(Block(cfg.dec_dim, cfg.dec_heads, cfg.mlp_ratio)
+                                        for _ in range(cfg.dec_depth))
+        self.dec_norm = nn.LayerNorm(cfg.dec_dim)
+        self.head = nn.Linear(cfg.dec_dim, cfg.patch_dim)
+        self.apply(self._init)
+        nn.init.trunc_normal_(self.mask_token, std=0.02)
+
+    @staticmethod
+    def _init(m: nn.Module) -> None:
+        if isinstance(m, nn.Linear):
+            nn.init.xavier_uniform_(m.weight)
+            if m.bias is not None:
+                nn.init.zeros_(m.bias)
+        elif isinstance(m, nn.LayerNorm):
+            nn.init.ones_(m.weight)
+            nn.init.zeros_(m.bias)
+
+    def forward_encoder(self, x: torch.Tensor, vis_ids: torch.Tensor) -> torch.Tensor:
+        """x (B, 20, 80, 80) raw maps, vis_ids (B, Nv) -> latent (B, Nv, enc_dim)."""
+        tok = self.embed(patchify(x, self.cfg).to(self.embed.weight.dtype))  # (B, L, D)
+        tok = tok + self.pos_enc.to(tok.dtype)
+        h = _gather(tok, vis_ids)  # (B, Nv, D)
+        for blk in self.enc_blocks:
+            h = blk(h)
+        return self.enc_norm(h)
+
+    def forward_decoder(self, latent: torch.Tensor, vis_ids: torch.Tensor, mask_ids: torch.Tensor,
+                        baseline: torch.Tensor | None = None) -> torch.Tensor:
+        """latent (B, Nv, enc_dim) -> predictions for the masked tokens (B, Nm, 256), scaled x100.
+
+        ``baseline`` (B, Nm, 256) is added before the output activation (``residual`` configs)."""
+        b = latent.shape[0]
+        vis = self.enc_to_dec(latent)  # (B, Nv, Dd)
+        pos = self.pos_dec.to(vis.dtype).expand(b, -1, -1)  # (B, L, Dd)
+        vis = vis + _gather(pos, vis_ids)
+        msk = self.mask_token.to(vis.dtype) + _gather(pos, mask_ids)  # (B, Nm, Dd)
+        h = torch.cat([vis, msk], dim=1)  # (B, L, Dd)
+        for blk in self.dec_blocks:
+            h = blk(h)
+        out = self.head(self.dec_norm(h[:, vis.shape[1]:]))  # (B, Nm, 256)
+        if baseline is not None:
+            out = out + baseline.to(out.dtype)
+        if self.cfg.out_act == "softplus":
+            out = F.softplus(out)
+        elif self.cfg.out_act == "relu":
+            out = F.relu(out)
+        elif self.cfg.out_act != "none":
+            raise ValueError(f"unknown out_act {self.cfg.out_act!r}")
+        return out
+
+    def baseline(self, x: torch.Tensor, mask: torch.Tensor, mask_ids: torch.Tensor) -> torch.Tensor:
+        """Copy-last baseline for the masked tokens (B, Nm, 256), x target_scale (``residual``)."""
+        cfg = self.cfg
+        last = x[:, cfg.t_obs - 1:cfg.t_obs]  # (B, 1, H, W)
+        b, n_hw = x.shape[0], cfg.tokens_per_time
+        base = patchify(last.expand(-1, cfg.frames, -1, -1), cfg)[:, :n_hw]  # (B, H'W', 256)
+        slab = cfg.obs_time_tokens - 1
+        seen = ~mask[:, slab * n_hw:(slab + 1) * n_hw]  # (B, H'W')
+        base = base * seen[..., None].to(base.dtype) * cfg.target_scale
+        return _gather(base, mask_ids % n_hw)  # (B, Nm, 256)
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """x (B, 20, 80, 80), mask (B, 500) bool -> (pred (B, Nm, 256), masked ids (B, Nm))."""
+        vis_ids, mask_ids = split_ids(mask)
+        base = self.baseline(x, mask, mask_ids) if self.cfg.residual else None
+        latent = self.forward_encoder(x, vis_ids)  # (B, Nv, D)
+        return self.forward_decoder(latent, vis_ids, mask_ids, base), mask_ids
+
+    def forward_loss(self, x_in: torch.Tensor, x_target: torch.Tensor,
+                     mask: torch.Tensor) -> torch.Tensor:
+        """MSE on masked tokens only; target = raw target maps x target_scale.
+
+        ``x_in`` is what the model sees (possibly with missed detections), ``x_target`` the clean
+        maps; both (B, 20, 80, 80).
+        """
+        pred, mask_ids = self(x_in, mask)  # (B, Nm, 256)
+        target = _gather(patchify(x_target, self.cfg), mask_ids) * self.cfg.target_scale
+        return F.mse_loss(pred.float(), target.float())
+
+    @torch.no_grad()
+    def reconstruct(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """Fill masked tokens with predictions (density units, clamped >= 0): (B, 20, 80, 80)."""
+        pred, mask_ids = self(x, mask)
+        pred = torch.clamp(pred.float() / self.cfg.target_scale, min=0.0)
+        tok = patchify(x.float(), self.cfg).clone()
+        tok.scatter_(1, mask_ids[..., None].expand(-1, -1, tok.shape[-1]), pred)
+        return unpatchify(tok, self.cfg)
+
+
+def future_mask(cfg: CrowdMACConfig, batch: int, device: torch.device | None = None) -> torch.Tensor:
+    """(B, 500) inference mask: every future token masked, every observed token visible."""
+    m = torch.zeros(batch, cfg.num_tokens, dtype=torch.bool, device=device)
+    m[:, cfg.obs_time_tokens * cfg.tokens_per_time:] = True
+    return m
+
+
+def count_params(model: nn.Module) -> int:
+    return sum(p.numel() for p in model.parameters())
+
+
+def forecast_flops(cfg: CrowdMACConfig) -> float:
+    """Approximate matmul FLOPs of one forecast (why: to report achieved FLOP/s vs a matmul)."""
+    n_vis = cfg.obs_time_tokens * cfg.tokens_per_time
+    n_all = cfg.num_tokens
+    n_m = n_all - n_vis
+
+    def block(n: int, d: int) -> float:
+        return 2 * n * d * d * (4 + 2 * cfg.mlp_ratio) + 4 * n * n * d
+
+    return (2 * n_all * cfg.patch_dim * cfg.enc_dim + cfg.enc_depth * block(n_vis, cfg.enc_dim)
+            + 2 * n_vis * cfg.enc_dim * cfg.dec_dim + cfg.dec_depth * block(n_all, cfg.dec_dim)
+            + 2 * n_m * cfg.dec_dim * cfg.patch_dim)
+
+
+__all__ = ["CONFIGS", "CrowdMAC", "CrowdMACConfig", "count_params", "forecast_flops",
+           "future_mask", "patchify", "unpatchify", "split_ids"]

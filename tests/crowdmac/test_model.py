@@ -1,0 +1,130 @@
+"""Model shapes, loss on masked tokens only, residual baseline, weights I/O, input validation."""
+
+import numpy as np
+import pytest
+import torch
+
+import crowdmac
+from crowdmac.forecaster import CrowdMACForecaster, load_weights, save_weights
+from crowdmac.model import CONFIGS, CrowdMAC, CrowdMACConfig, future_mask, patchify, unpatchify
+
+
+def _model(name: str = "tiny", **kw) -> CrowdMAC:
+    torch.manual_seed(0)
+    cfg = CrowdMACConfig(**{**CONFIGS[name].to_dict(), **kw})
+    return CrowdMAC(cfg)
+
+
+def test_patchify_roundtrip_and_order():
+    cfg = CONFIGS["tiny"]
+    x = torch.rand(2, 20, 80, 80)
+    tok = patchify(x, cfg)  # (B, 500, 256)
+    assert tok.shape == (2, 500, 256)
+    assert torch.equal(unpatchify(tok, cfg), x)
+    # token 0 = frames 0-3, rows 0-7, cols 0-7; token 1 = next column; token 100 = next time slab
+    assert torch.equal(tok[0, 1].reshape(4, 8, 8), x[0, :4, :8, 8:16])
+    assert torch.equal(tok[0, 10].reshape(4, 8, 8), x[0, :4, 8:16, :8])
+    assert torch.equal(tok[0, 100].reshape(4, 8, 8), x[0, 4:8, :8, :8])
+
+
+def test_shapes():
+    m = _model()
+    x = torch.rand(3, 20, 80, 80)
+    mask = future_mask(m.cfg, 3)
+    pred, ids = m(x, mask)
+    assert pred.shape == (3, 300, 256) and ids.shape == (3, 300)
+    assert m.reconstruct(x, mask).shape == (3, 20, 80, 80)
+    fc = CrowdMACForecaster(m, dtype=torch.float32)
+    past = np.random.rand(2, 8, 80, 80).astype(np.float32) * 0.01
+    out = fc(past)
+    assert out.shape == (2, 12, 80, 80) and out.dtype == np.float32 and (out >= 0).all()
+    assert fc.complete(past).shape == (2, 8, 80, 80)
+    assert fc.t_obs == 8 and fc.t_pred == 12
+
+
+def test_loss_only_on_masked_tokens():
+    m = _model()
+    x = torch.rand(2, 20, 80, 80) * 0.01
+    mask = future_mask(m.cfg, 2)
+    target = x.clone()
+    l1 = m.forward_loss(x, target, mask)
+    target2 = target.clone()
+    target2[:, :8] += 1.0  # visible tokens: must not matter
+    assert torch.allclose(l1, m.forward_loss(x, target2, mask))
+    target3 = target.clone()
+    target3[:, 8:] += 1.0  # masked tokens: must matter
+    assert not torch.allclose(l1, m.forward_loss(x, target3, mask))
+    # the encoder never sees masked input values
+    x2 = x.clone()
+    x2[:, 8:] = 5.0
+    assert torch.allclose(l1, m.forward_loss(x2, target, mask))
+
+
+def test_residual_starts_at_copy_last_and_does_not_leak():
+    m = _model(residual=True, out_act="relu")
+    torch.nn.init.zeros_(m.head.weight)
+    torch.nn.init.zeros_(m.head.bias)
+    x = torch.rand(2, 20, 80, 80) * 0.01
+    rec = m.reconstruct(x, future_mask(m.cfg, 2))
+    assert torch.allclose(rec[:, 8:], x[:, 7:8].expand(-1, 12, -1, -1), atol=1e-6)
+    mask = torch.ones(2, 500, dtype=torch.bool)
+    mask[:, 300:] = False  # past prediction: last observed frame hidden -> baseline 0
+    pred, _ = m(x, mask)
+    assert float(pred.detach().abs().max()) == 0.0
+
+
+def test_weights_round_trip_and_errors(tmp_path):
+    m = _model()
+    p = tmp_path / "w.safetensors"
+    save_weights(m, p, dtype=torch.float32)
+    m2 = load_weights(p)
+    assert m2.cfg == m.cfg
+    for (k, a), (_, b) in zip(m.state_dict().items(), m2.state_dict().items()):
+        assert torch.equal(a, b), k
+    bad = tmp_path / "bad.safetensors"
+    bad.write_bytes(p.read_bytes()[:100])
+    with pytest.raises(ValueError, match="bad.safetensors"):
+        load_weights(bad)
+    other = _model(enc_dim=48)
+    mism = tmp_path / "mism.safetensors"
+    save_weights(other, mism)
+    raw = mism.read_bytes().replace(b'"enc_dim\\": 48', b'"enc_dim\\": 32')
+    mism.write_bytes(raw)
+    with pytest.raises(ValueError, match="do not match"):
+        load_weights(mism)
+
+
+def test_bad_input_raises():
+    fc = CrowdMACForecaster(_model(), dtype=torch.float32)
+    ok = np.zeros((1, 8, 80, 80), np.float32)
+    for bad in (np.zeros((1, 7, 80, 80), np.float32), np.zeros((8, 80, 80), np.float32),
+                ok.astype(np.int32), np.full_like(ok, np.nan), np.full_like(ok, np.inf)):
+        with pytest.raises(ValueError):
+            fc(bad)
+    with pytest.raises(ValueError):
+        fc.complete(np.zeros((1, 8, 40, 40), np.float32))
+    with pytest.raises(ValueError):
+        crowdmac.load_pretrained("nope")
+
+
+def test_bf16_close_to_fp32():
+    m = _model()
+    past = np.random.rand(4, 8, 80, 80).astype(np.float32) * 0.01
+    a = CrowdMACForecaster(_model(), dtype=torch.float32)(past)
+    b = CrowdMACForecaster(m, dtype=torch.bfloat16)(past)
+    assert np.abs(a - b).max() < 0.05 * max(1e-6, np.abs(a).max()) + 1e-4
+
+
+@pytest.mark.parametrize("name", crowdmac.PRETRAINED)
+def test_shipped_weights_load(name):
+    path = crowdmac.weights_path(name)
+    if not path.exists():
+        pytest.skip(f"{path.name} not shipped yet")
+    fc = crowdmac.load_pretrained(name)
+    out = fc(np.zeros((2, 8, 80, 80), np.float32))
+    assert out.shape == (2, 12, 80, 80) and np.isfinite(out).all()
+
+
+def test_shipped_weights_size():
+    total = sum(p.stat().st_size for p in crowdmac.WEIGHTS_DIR.glob("*.safetensors"))
+    assert total <= 30e6
