@@ -10,7 +10,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .density import WorldGrid
-from .forecasters import T_OBS, T_PRED, is_oracle, resolve_forecaster
+from .forecasters import MAX_DENSITY, T_OBS, T_PRED, is_oracle, resolve_forecaster
 from .perception import DetectionConfig, DetectionModel
 from .replay import REPLAY_SCENES, ReplayCrowd
 from .scenarios import ARENA_HALF_M, SCENARIOS, make_scenario
@@ -123,10 +123,10 @@ class CrowdNavEnv(gym.Env):
         m = self.grid.size_px
         obs_spaces = {
             "robot": spaces.Box(-25.0, 25.0, (len(ROBOT_OBS_FIELDS),), dtype=np.float32),
-            "density": spaces.Box(0.0, np.inf, (T_OBS, m, m), dtype=np.float32),
+            "density": spaces.Box(0.0, MAX_DENSITY, (T_OBS, m, m), dtype=np.float32),
         }
         if self.forecaster is not None:
-            obs_spaces["forecast"] = spaces.Box(0.0, np.inf, (T_PRED, m, m), dtype=np.float32)
+            obs_spaces["forecast"] = spaces.Box(0.0, MAX_DENSITY, (T_PRED, m, m), dtype=np.float32)
         self.observation_space = spaces.Dict(obs_spaces)
         self._crowd = None
 

@@ -14,6 +14,7 @@ import numpy as np
 
 T_OBS = 8
 T_PRED = 12
+MAX_DENSITY = 100.0  # observation-space bound, people per pixel (one person peaks at 0.018)
 
 
 @runtime_checkable

@@ -85,6 +85,7 @@ class CrowdSimulation:
         space = pymunk.Space()
         space.gravity = (0.0, 0.0)
         space.iterations = 5
+        space.collision_slop = 0.01  # m of tolerated overlap (pymunk default 0.1 is a third of a body)
         for x1, y1, x2, y2 in self.walls:
             seg = pymunk.Segment(space.static_body, (x1, y1), (x2, y2), 0.02)
             seg.elasticity = 0.0

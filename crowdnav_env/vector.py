@@ -14,7 +14,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector.utils import batch_space
 
-from .forecasters import T_PRED, Forecaster, is_oracle, resolve_forecaster
+from .forecasters import MAX_DENSITY, T_PRED, Forecaster, is_oracle, resolve_forecaster
 
 
 class BatchedForecast(gym.vector.VectorWrapper):
@@ -25,7 +25,7 @@ class BatchedForecast(gym.vector.VectorWrapper):
         self.forecaster = resolve_forecaster(forecaster)
         single = dict(env.single_observation_space.spaces)
         h, w = single["density"].shape[1:]
-        single["forecast"] = spaces.Box(0.0, np.inf, (T_PRED, h, w), dtype=np.float32)
+        single["forecast"] = spaces.Box(0.0, MAX_DENSITY, (T_PRED, h, w), dtype=np.float32)
         self.single_observation_space = spaces.Dict(single)
         self.observation_space = batch_space(self.single_observation_space, env.num_envs)
 

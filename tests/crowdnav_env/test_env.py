@@ -1,0 +1,218 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import crowdnav_env
+from crowdnav_env import MISS_MODES, SCENARIOS, CrowdNavEnv
+
+
+@pytest.mark.parametrize("scenario", sorted(SCENARIOS))
+def test_gymnasium_and_sb3_checkers_pass(scenario):
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    check_env(CrowdNavEnv(scenario=scenario, forecaster="persistence"), skip_render_check=True)
+    sb3_check_env(CrowdNavEnv(scenario=scenario), warn=False)
+
+
+def test_make_without_import_and_spaces():
+    env = gym.make("crowdnav_env:CrowdNav-v0")
+    obs, info = env.reset(seed=3)
+    assert obs["robot"].shape == (8,) and obs["density"].shape == (8, 80, 80)
+    assert obs["density"].dtype == np.float32 and "forecast" not in obs
+    assert set(info) == {"is_success", "collision", "timeout", "min_distance", "num_pedestrians", "num_detected"}
+    # warm-up: 8 real past maps, all different (the crowd moves)
+    assert all(np.abs(obs["density"][k] - obs["density"][k + 1]).sum() > 0.1 for k in range(7))
+
+
+def _rollout(seed, steps=200, **kw):
+    env = CrowdNavEnv(**kw)
+    obs, info = env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    out = [(obs, 0.0, info)]
+    for _ in range(steps):
+        obs, r, term, trunc, info = env.step(rng.uniform(-1, 1, 2))
+        out.append((obs, r, info))
+        if term or trunc:
+            obs, info = env.reset()
+            out.append((obs, 0.0, info))
+    return out
+
+
+@pytest.mark.parametrize("scenario", sorted(SCENARIOS))
+@pytest.mark.parametrize("mode", MISS_MODES)
+def test_same_seed_same_episode(scenario, mode):
+    kw = dict(scenario=scenario, miss_mode=mode, miss_rate=0.3, position_noise=0.05, false_positive_rate=0.5)
+    a, b = _rollout(7, **kw), _rollout(7, **kw)
+    for (oa, ra, ia), (ob, rb, ib) in zip(a, b):
+        assert ra == rb and ia == ib
+        for k in oa:
+            np.testing.assert_array_equal(oa[k], ob[k])
+    c = _rollout(8, steps=5, **kw)
+    assert not np.array_equal(a[1][0]["density"], c[1][0]["density"])
+
+
+def test_empirical_miss_rate_and_map_mass():
+    env = CrowdNavEnv(miss_rate=0.3)
+    env.reset(seed=0)
+    present = detected = 0
+    for i in range(2000):
+        obs, _, term, trunc, info = env.step(np.zeros(2))
+        present += info["num_pedestrians"]
+        detected += info["num_detected"]
+        assert obs["density"][-1].sum() == pytest.approx(info["num_detected"], rel=0.01, abs=1e-3)
+        if term or trunc:
+            env.reset()
+    assert 1 - detected / present == pytest.approx(0.3, abs=0.02)
+
+
+def test_reset_options_change_perception_per_episode():
+    env = CrowdNavEnv()
+    _, info = env.reset(seed=0, options={"miss_rate": 1.0})
+    assert info["num_detected"] == 0
+    _, info = env.reset(seed=0, options={"miss_rate": 0.0})
+    assert info["num_detected"] == info["num_pedestrians"] > 0
+    with pytest.raises(ValueError, match="miss_rate"):
+        env.reset(options={"miss_rate": 2.0})
+    with pytest.raises(ValueError, match="unknown reset option"):
+        env.reset(options={"bogus": 1})
+
+
+@pytest.mark.parametrize("action", [[np.nan, 0.0], [0.0, np.inf], [1.0, -np.inf]])
+def test_non_finite_actions_raise(action):
+    env = CrowdNavEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="NaN or infinite"):
+        env.step(np.array(action))
+
+
+@pytest.mark.parametrize("kw, needle", [
+    ({"scenario": "moon"}, "valid choices"), ({"bogus": 1}, "unknown keyword"),
+    ({"miss_rate": -0.1}, "miss_rate"), ({"miss_mode": "random"}, "valid choices"),
+    ({"num_pedestrians": -3}, "num_pedestrians"), ({"forecaster": "crystal_ball"}, "valid choices"),
+    ({"render_mode": "ansi"}, "render_mode"), ({"false_positive_rate": np.nan}, "false_positive_rate"),
+    ({"robot_visible": "yes"}, "robot_visible"), ({"scenario": "eth_ucy", "num_pedestrians": 4}, "num_pedestrians"),
+])
+def test_bad_arguments_fail_at_make_time(kw, needle):
+    with pytest.raises(ValueError, match=needle):
+        gym.make("CrowdNav-v0", **kw)
+
+
+def test_wrong_action_shape_raises():
+    env = CrowdNavEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(3))
+
+
+def test_true_future_is_what_then_happens():
+    env = CrowdNavEnv(miss_rate=0.5)
+    env.reset(seed=1)
+    future = env.true_future(12)
+    assert future.shape == (12, 80, 80)
+    for k in range(12):
+        env.step(np.array([0.2, 0.1]))
+        np.testing.assert_allclose(env.true_density()[-1], future[k], atol=1e-6)
+
+
+def test_oracle_and_persistence_forecasts_in_observation():
+    env = CrowdNavEnv(forecaster="oracle")
+    obs, _ = env.reset(seed=0)
+    assert obs["forecast"].shape == (12, 80, 80)
+    env2 = CrowdNavEnv(forecaster="persistence", miss_rate=0.3)
+    obs, _ = env2.reset(seed=0)
+    np.testing.assert_array_equal(obs["forecast"][5], obs["density"][-1])
+
+
+def test_custom_forecaster_object_is_accepted_and_checked():
+    class Zero:
+        t_obs, t_pred = 8, 12
+
+        def __call__(self, past):
+            return np.zeros((past.shape[0], 12, 80, 80), np.float32)
+
+    obs, _ = CrowdNavEnv(forecaster=Zero()).reset(seed=0)
+    assert obs["forecast"].sum() == 0
+
+    class Wrong:
+        t_obs, t_pred = 4, 12
+
+        def __call__(self, past):
+            return past
+
+    with pytest.raises(ValueError, match="t_obs"):
+        CrowdNavEnv(forecaster=Wrong())
+
+
+def test_visible_robot_pushes_pedestrians_and_oracle_still_works():
+    env = CrowdNavEnv(robot_visible=True, forecaster="oracle", scenario="circle_crossing")
+    obs, _ = env.reset(seed=0)
+    for _ in range(10):
+        obs, _, term, trunc, _ = env.step(np.array([0.0, 1.0]))
+        if term or trunc:
+            break
+    assert obs["forecast"].shape == (12, 80, 80) and np.isfinite(obs["forecast"]).all()
+
+
+def test_reaching_the_goal_is_success_and_terminates():
+    env = CrowdNavEnv(scenario="circle_crossing", num_pedestrians=0)
+    obs, _ = env.reset(seed=0)
+    for _ in range(75):
+        g = obs["robot"][:2]
+        obs, r, term, trunc, info = env.step(g / max(np.hypot(*g), 1e-6))
+        if term or trunc:
+            break
+    assert info["is_success"] and term and not trunc and r == 1.0
+
+
+def test_standing_still_in_a_crowd_ends_in_timeout_or_collision():
+    env = CrowdNavEnv(scenario="crossing")
+    env.reset(seed=0)
+    for i in range(80):
+        _, r, term, trunc, info = env.step(np.zeros(2))
+        if term or trunc:
+            break
+    assert (info["collision"] and term and r == -0.25) or (info["timeout"] and trunc and i == 74)
+
+
+def test_unicycle_turns_and_moves():
+    env = CrowdNavEnv(kinematics="unicycle", num_pedestrians=0)
+    obs, _ = env.reset(seed=0)
+    h0 = np.arctan2(obs["robot"][7], obs["robot"][6])
+    obs, *_ = env.step(np.array([1.0, 1.0]))
+    h1 = np.arctan2(obs["robot"][7], obs["robot"][6])
+    assert (h1 - h0) % (2 * np.pi) == pytest.approx(np.pi / 2 * 0.4, abs=1e-5)
+    assert np.hypot(*obs["robot"][2:4]) > 0.9
+
+
+def test_vector_envs_run():
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    venv = gym.make_vec("CrowdNav-v0", num_envs=4)
+    obs, _ = venv.reset(seed=0)
+    assert obs["density"].shape == (4, 8, 80, 80)
+    for _ in range(3):
+        obs, *_ = venv.step(venv.action_space.sample())
+    venv.close()
+    sb = make_vec_env(CrowdNavEnv, n_envs=2, vec_env_cls=SubprocVecEnv, env_kwargs={"miss_rate": 0.2})
+    sb.reset()
+    obs, reward, done, info = sb.step(np.zeros((2, 2), np.float32))
+    assert obs["density"].shape == (2, 8, 80, 80) and reward.shape == (2,)
+    sb.close()
+
+
+def test_vector_forecast_is_one_batched_call():
+    calls = []
+
+    class Counting:
+        t_obs, t_pred = 8, 12
+
+        def __call__(self, past):
+            calls.append(past.shape[0])
+            return np.repeat(past[:, -1:], 12, axis=1)
+
+    venv = gym.make_vec("CrowdNav-v0", num_envs=3, forecaster=Counting())
+    obs, _ = venv.reset(seed=0)
+    venv.step(venv.action_space.sample())
+    assert calls == [3, 3] and obs["forecast"].shape == (3, 12, 80, 80)
