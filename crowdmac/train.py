@@ -207,7 +207,11 @@ def main(argv: Sequence[str] | None = None) -> None:
     rank, world = (dist.get_rank(), dist.get_world_size()) if ddp else (0, 1)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if ddp and rank != 0:
+        dist.barrier()  # rank 0 builds any simulated-clip cache first
     train_ds, val_ds = build_data(args)
+    if ddp and rank == 0:
+        dist.barrier()
 
     ck = None
     if args.resume and (out / "last.pt").exists():
@@ -248,6 +252,8 @@ def main(argv: Sequence[str] | None = None) -> None:
             csv.writer(fh).writerow(["samples_seen", "train_loss", "val_ad_js", "val_fd_js",
                                      "val_copy_last_ad", "val_copy_last_fd", "lr", "samples_per_s"])
     val_cl = evaluate_fns({"cl": copy_last}, val_ds, limit=args.val_limit or None)["cl"] if rank == 0 else (0, 0)
+    if rank == 0 and (out / "done").exists() and samples >= args.total_samples:
+        print("run already complete")
     if rank == 0:
         print(f"config {cfg.to_dict()}\nparams {count_params(master) / 1e6:.2f} M, train windows "
               f"{n_train}, val windows {len(val_ds)}, val copy-last AD/FD {val_cl[0]:.3f}/{val_cl[1]:.3f}",
@@ -337,7 +343,9 @@ def main(argv: Sequence[str] | None = None) -> None:
             if out_of_time:
                 break
     bar.close()
-    if rank == 0 and args.export and samples >= args.total_samples and (out / "best.pt").exists():
+    if rank == 0 and samples >= args.total_samples:
+        (out / "done").write_text(f"{samples}\n")
+    if rank == 0 and args.export and (out / "best.pt").exists():  # also when stopped by max_minutes
         best_model = load_checkpoint_model(out / "best.pt")
         save_weights(best_model, args.export, extra={"val_ad_js": best[0], "samples_seen": best[1],
                                                       "run": str(out)})

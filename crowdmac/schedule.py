@@ -1,0 +1,75 @@
+"""The training queue that produced the shipped weights: sim pretraining, then per-split ETH-UCY
+fine-tuning, run sequentially and resumably (rerun the same command after a kill).
+
+    nohup nice -n 10 python -m crowdmac.schedule --root runs/queue > runs/queue/log.txt 2>&1 &
+
+Stage 1 ("sim"): multi-task TDM masking on simulated CrowdNav-v0 clips -> weights/sim.safetensors.
+Stage 2 (each ETH-UCY split): initialise from the sim checkpoint, fine-tune with future-only masks
+(as the public code fine-tunes, and exactly the inference mask), select on the split's val set ->
+weights/eth_ucy_<scene>.safetensors. Each stage has a wall-clock cap so the queue fits its budget;
+a capped stage still exports its best validated checkpoint.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+from pathlib import Path
+
+from crowdmac.forecaster import WEIGHTS_DIR
+
+FT_ORDER = ("zara1", "eth", "hotel", "univ", "zara2")
+
+
+def stages(root: Path, sim_samples: int, ft_samples: int, sim_minutes: float,
+           ft_minutes: float, config: str, threads: int) -> list[tuple[str, list[str]]]:
+    """(run dir, train argv) of every stage, in order."""
+    common = ["--config", config, "--threads", str(threads), "--resume", "--val-limit", "400"]
+    out = [(str(root / "sim"), common + [
+        "--data", "sim", "--out", str(root / "sim"), "--total-samples", str(sim_samples),
+        "--warmup-samples", "3000", "--eval-every", "5000", "--max-minutes", str(sim_minutes),
+        "--export", str(WEIGHTS_DIR / "sim.safetensors")])]
+    for scene in FT_ORDER:
+        d = root / f"ft_{scene}"
+        out.append((str(d), common + [
+            "--data", "eth_ucy", "--scene", scene, "--out", str(d), "--init",
+            str(root / "sim" / "best.pt"), "--tasks", "future", "--no-temporal",
+            "--fixed-ratio", "0", "--lr", "2.5e-4", "--weight-decay", "1e-4",
+            "--total-samples", str(ft_samples), "--warmup-samples", "1000",
+            "--eval-every", "2500", "--max-minutes", str(ft_minutes),
+            "--export", str(WEIGHTS_DIR / f"eth_ucy_{scene}.safetensors")]))
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--root", default="runs/queue")
+    ap.add_argument("--sim-samples", type=int, default=50_000)
+    ap.add_argument("--ft-samples", type=int, default=25_000)
+    ap.add_argument("--sim-minutes", type=float, default=33.0)
+    ap.add_argument("--ft-minutes", type=float, default=16.0)
+    ap.add_argument("--config", default="small_res")
+    ap.add_argument("--threads", type=int, default=1)
+    args = ap.parse_args()
+    root = Path(args.root)
+    for run_dir, argv in stages(root, args.sim_samples, args.ft_samples, args.sim_minutes,
+                                args.ft_minutes, args.config, args.threads):
+        if (Path(run_dir) / "done").exists() or (Path(run_dir) / "capped").exists():
+            print(f"skip {run_dir} (finished)", flush=True)
+            continue
+        Path(run_dir).mkdir(parents=True, exist_ok=True)
+        print(f"run {run_dir}: {' '.join(argv)}", flush=True)
+        with open(Path(run_dir) / "log.txt", "a") as log:
+            rc = subprocess.call([sys.executable, "-m", "crowdmac.train", *argv], stdout=log,
+                                 stderr=subprocess.STDOUT)
+        if rc != 0:
+            print(f"{run_dir} failed (rc {rc}); see its log.txt", flush=True)
+            sys.exit(rc)
+        if not (Path(run_dir) / "done").exists():
+            (Path(run_dir) / "capped").write_text("stopped by --max-minutes\n")
+        print(f"finished {run_dir}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
