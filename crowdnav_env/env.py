@@ -272,6 +272,14 @@ class CrowdNavEnv(gym.Env):
             "num_detected": int((det.detected & inside).sum()),
         }
 
+    def detections(self) -> list[np.ndarray]:
+        """What the detector reported in the 8 observed frames: positions ``(M_t, 2)`` in metres.
+
+        The maps in ``obs["density"]`` are rasterised from exactly these; trajectory-based
+        forecasters (``constant_velocity``) and planners can use them instead of the maps.
+        """
+        return [det.positions_m.copy() for _, _, det in self._detected]
+
     # --- ground truth, for oracles and benchmarks ------------------------------------------------
     def true_density(self) -> np.ndarray:
         """Maps of all pedestrians (what a perfect detector would see) for the 8 observed frames."""

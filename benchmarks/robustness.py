@@ -1,0 +1,215 @@
+"""How forecasts and navigation hold up as detections are missed: the project's main job.
+
+``python benchmarks/robustness.py [--part forecast|navigation|all] [--quick] [--full] [--out DIR]``
+
+Forecast part (the CrowdMAC paper's Fig. 4, measured here): every forecaster forecasts 12 future
+density maps from 8 observed maps built from miss-detected inputs; targets are always the true
+future maps. Datasets:
+
+* ``sim``: a fixed held-out set of CrowdNav-v0 episodes (seeds from 1000) in ``crossing`` (the
+  default), ``corridor`` and ``bottleneck``, with ``iid``, ``track`` and ``occlusion`` misses;
+* ``eth_ucy``: the five leave-one-out ETH-UCY test scenes (``iid`` misses), each forecaster with the
+  weights of its own split.
+
+AD_JS / FD_JS use the CrowdMAC paper's metric (DESIGN §7). Robustness as a number: the slope of
+AD_JS against the miss rate (least squares over the rates). Writes ``forecast.json``,
+``forecast.md`` and ``forecast_robustness.png`` to ``--out``.
+
+The default run uses an evenly spaced subset of windows (said in the output) to finish in about
+five minutes on 2 cores; ``--full`` uses every window; ``--quick`` fewer windows and rates, same
+code path. Same arguments, same numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from benchmarks.robustness_report import forecast_table, plot_forecast, slope  # noqa: E402
+
+MISS_RATES = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5)
+QUICK_RATES = (0.0, 0.3, 0.5)
+SIM_SCENES = ("crossing", "corridor", "bottleneck")
+ETH_SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
+SIM_MODES = ("iid", "track", "occlusion")
+LEARNED = ("crowdmac", "crowdmac_nomask", "convlstm")
+MAP_BASELINES = ("persistence", "mean", "flow")
+
+
+# --- window sets ---------------------------------------------------------------------------------
+def sim_windows(scene: str, mode: str, rate: float, n_windows: int, seed0: int = 1000, every: int = 5):
+    """Observed past maps, true future maps and detection points (px) from held-out env episodes.
+
+    The crowd of an episode depends only on its seed, not on the perception knobs, so every miss
+    rate sees the same pedestrians; the robot heads straight for its goal (it does not affect the
+    invisible-robot crowd, only the occlusion camera).
+    """
+    from crowdnav_env import CrowdNavEnv
+
+    env = CrowdNavEnv(scenario=scene)
+    past, future, points = [], [], []
+    episode = 0
+    while len(past) < n_windows:
+        obs, _ = env.reset(seed=seed0 + episode, options={"miss_rate": rate, "miss_mode": mode})
+        for step in range(60):
+            if step % every == 0:
+                past.append(obs["density"])
+                future.append(env.true_future(12))
+                points.append([env.grid.world_to_px(p) for p in env.detections()])
+                if len(past) == n_windows:
+                    break
+            g = obs["robot"][:2]
+            obs, *_ = env.step(g / max(1e-6, float(np.hypot(*g))))
+        episode += 1
+    return np.stack(past), np.stack(future), points
+
+
+def eth_windows(scene: str, rate: float, n_windows: int | None, seed: int = 0):
+    """All (or an evenly spaced subset of) test windows of one ETH-UCY scene, iid misses on inputs."""
+    from crowdmac.data import drop_iid, eth_ucy_sequences, valid_starts
+    from crowdnav_env.density import rasterize_px
+
+    seqs = [s for s, _ in eth_ucy_sequences(scene, "test")]
+    index = [(i, int(s)) for i, seq in enumerate(seqs) for s in valid_starts(seq)]
+    total = len(index)
+    if n_windows is not None and n_windows < total:
+        index = [index[k] for k in np.linspace(0, total - 1, n_windows).round().astype(int)]
+    past, future, points = [], [], []
+    for k, (i, s) in enumerate(index):
+        frames = seqs[i][s:s + 20]
+        rng = np.random.default_rng([seed, k, int(round(rate * 1000))])
+        seen = drop_iid(frames[:8], rate, rng) if rate > 0 else list(frames[:8])
+        past.append(np.stack([rasterize_px(p) for p in seen]))
+        future.append(np.stack([rasterize_px(p) for p in frames[8:]]))
+        points.append(seen)
+    return np.stack(past), np.stack(future), points, total
+
+
+# --- forecasters ---------------------------------------------------------------------------------
+def load_learned(kind: str, weights: str):
+    """A learned forecaster, or None (with the reason) when its weights are not shipped."""
+    try:
+        if kind == "crowdmac":
+            import crowdmac
+
+            return crowdmac.load_pretrained(weights), None
+        if kind == "crowdmac_nomask":
+            import crowdmac
+
+            return crowdmac.load_pretrained(f"{weights}_nomask"), None
+        if kind == "convlstm":
+            from crowdmac.convlstm import load_pretrained as load_convlstm
+
+            return load_convlstm(weights), None
+    except (ImportError, ValueError, FileNotFoundError, OSError) as exc:
+        return None, f"{kind} ({weights}): {exc}"
+    raise ValueError(f"unknown learned forecaster {kind!r}")
+
+
+def run_forecasters(past, future, points, forecasters: dict, batch: int = 32) -> dict[str, tuple[float, float]]:
+    from crowdmac.metrics import ad_fd_js
+
+    from crowdnav_env.baselines import ConstantVelocityForecaster
+
+    out = {}
+    cv = ConstantVelocityForecaster()
+    for name, f in forecasters.items():
+        if name == "constant_velocity":  # the trajectory route: it sees the same detections as points
+            pred = np.stack([cv.from_points(p, 80, 80) for p in points])
+        else:
+            pred = np.concatenate([f(past[i:i + batch]) for i in range(0, len(past), batch)])
+        out[name] = ad_fd_js(pred, future)
+    return out
+
+
+def forecast_part(args) -> list[dict]:
+    from tqdm import tqdm
+
+    from crowdnav_env.forecasters import resolve_forecaster
+
+    rates = QUICK_RATES if args.quick else MISS_RATES
+    n_sim = 6 if args.quick else (args.windows or 48)
+    n_eth = 8 if args.quick else (None if args.full else (args.windows or 48))
+    if args.full:
+        n_sim = max(n_sim, 240)
+    baselines = {name: resolve_forecaster(name) for name in MAP_BASELINES}
+    baselines["constant_velocity"] = None
+    jobs = [("sim", s, m, r) for s in args.sim_scenes for m in SIM_MODES for r in rates]
+    jobs += [("eth_ucy", s, "iid", r) for s in args.eth_scenes for r in rates]
+    learned_cache: dict[tuple[str, str], object] = {}
+    skipped: set[str] = set()
+    records = []
+    for dataset, scene, mode, rate in tqdm(jobs, desc="forecast robustness", unit="setting"):
+        weights = "sim" if dataset == "sim" else f"eth_ucy/{scene}"
+        fcs = dict(baselines)
+        for kind in LEARNED:
+            if (kind, weights) not in learned_cache:
+                f, why = load_learned(kind, weights)
+                learned_cache[(kind, weights)] = f
+                if why:
+                    skipped.add(why)
+            if learned_cache[(kind, weights)] is not None:
+                fcs[kind] = learned_cache[(kind, weights)]
+        if dataset == "sim":
+            past, future, points = sim_windows(scene, mode, rate, n_sim)
+        else:
+            past, future, points, _total = eth_windows(scene, rate, n_eth)
+        for name, (ad, fd) in run_forecasters(past, future, points, fcs).items():
+            records.append({"dataset": dataset, "scene": scene, "miss_mode": mode, "miss_rate": rate,
+                            "forecaster": name, "ad_js": ad, "fd_js": fd, "n_windows": int(len(past))})
+    for why in sorted(skipped):
+        print(f"skipped (weights not shipped): {why}")
+    return records
+
+
+def navigation_part(args) -> list[dict] | None:
+    try:
+        from agents.evaluate import evaluate  # noqa: F401
+    except ImportError:
+        print("navigation part: not available yet (the agents package has no evaluator in this version)")
+        return None
+    from benchmarks.robustness_navigation import navigation_records
+
+    return navigation_records(args)
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--part", choices=["forecast", "navigation", "all"], default="all")
+    p.add_argument("--quick", action="store_true", help="fewer windows and rates (about a minute)")
+    p.add_argument("--full", action="store_true", help="every ETH-UCY test window, 240 sim windows per setting")
+    p.add_argument("--windows", type=int, default=None, help="windows per setting (default 48)")
+    p.add_argument("--episodes", type=int, default=None, help="navigation episodes per setting")
+    p.add_argument("--out", default="results/robustness", help="output folder")
+    p.add_argument("--sim-scenes", nargs="+", default=list(SIM_SCENES))
+    p.add_argument("--eth-scenes", nargs="+", default=list(ETH_SCENES))
+    args = p.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.time()
+    if args.part in ("forecast", "all"):
+        records = forecast_part(args)
+        (out / "forecast.json").write_text(json.dumps(records, indent=1))
+        table = forecast_table(records)
+        subset = "" if args.full else " (an evenly spaced subset of windows; --full for all)"
+        header = f"# Forecast robustness{subset}\n\nCommand: `python benchmarks/robustness.py {' '.join(argv or sys.argv[1:])}`\n\n"
+        (out / "forecast.md").write_text(header + table)
+        plot_forecast(records, out / "forecast_robustness.png")
+        print(table)
+        print(f"wrote {out / 'forecast.json'}, {out / 'forecast.md'}, {out / 'forecast_robustness.png'}{subset}")
+    if args.part in ("navigation", "all"):
+        navigation_part(args)
+    print(f"done in {time.time() - t0:.0f} s")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,77 @@
+"""Tables and plots of the robustness benchmark's records (kept apart so tests can use them)."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+ORDER = ("crowdmac", "crowdmac_nomask", "convlstm", "pdfn_st", "constant_velocity", "flow", "mean", "persistence")
+
+
+def slope(rates, values) -> float:
+    """Least-squares slope of ``values`` against ``rates``."""
+    r = np.asarray(rates, dtype=float)
+    v = np.asarray(values, dtype=float)
+    if len(r) < 2:
+        return float("nan")
+    return float(np.polyfit(r, v, 1)[0])
+
+
+def _groups(records):
+    """(dataset, mode) -> forecaster -> rate -> list of (ad, fd) over scenes."""
+    g: dict = defaultdict(lambda: defaultdict(lambda: defaultdict(list)))
+    for rec in records:
+        g[(rec["dataset"], rec["miss_mode"])][rec["forecaster"]][rec["miss_rate"]].append((rec["ad_js"], rec["fd_js"]))
+    return g
+
+
+def _sorted_names(names):
+    return sorted(names, key=lambda n: (ORDER.index(n) if n in ORDER else len(ORDER), n))
+
+
+def forecast_table(records: list[dict]) -> str:
+    """Markdown: per (dataset, miss mode), AD_JS at each miss rate averaged over scenes, and the slope."""
+    lines = []
+    for (dataset, mode), by_f in sorted(_groups(records).items()):
+        scenes = sorted({r["scene"] for r in records if r["dataset"] == dataset and r["miss_mode"] == mode})
+        rates = sorted({rate for f in by_f.values() for rate in f})
+        lines.append(f"### {dataset}, {mode} misses: AD_JS (mean over {', '.join(scenes)})\n")
+        lines.append("| forecaster | " + " | ".join(f"{r:.1f}" for r in rates) + " | slope | FD_JS @0 |")
+        lines.append("|---" * (len(rates) + 3) + "|")
+        best = {r: min(np.mean([x[0] for x in by_f[f][r]]) for f in by_f if r in by_f[f]) for r in rates}
+        for name in _sorted_names(by_f):
+            ads = [np.mean([x[0] for x in by_f[name][r]]) for r in rates]
+            cells = [f"**{a:.3f}**" if np.isclose(a, best[r]) else f"{a:.3f}" for a, r in zip(ads, rates)]
+            fd0 = np.mean([x[1] for x in by_f[name][rates[0]]])
+            lines.append(f"| {name} | " + " | ".join(cells) + f" | {slope(rates, ads):+.3f} | {fd0:.3f} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def plot_forecast(records: list[dict], path: str | Path) -> None:
+    """AD_JS against miss rate, one line per forecaster, one panel per (dataset, miss mode)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    groups = _groups(records)
+    keys = sorted(groups)
+    fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.8), squeeze=False)
+    for ax, key in zip(axes[0], keys):
+        by_f = groups[key]
+        for name in _sorted_names(by_f):
+            rates = sorted(by_f[name])
+            ads = [np.mean([x[0] for x in by_f[name][r]]) for r in rates]
+            style = dict(lw=2.5, marker="o") if name.startswith("crowdmac") else dict(lw=1.3, marker=".")
+            ax.plot(rates, ads, label=name, **style)
+        ax.set_title(f"{key[0]} ({key[1]} misses)")
+        ax.set_xlabel("miss-detection rate")
+        ax.set_ylabel("AD_JS (lower is better)")
+        ax.grid(alpha=0.3)
+    axes[0][-1].legend(fontsize=8, loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

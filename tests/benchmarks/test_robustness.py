@@ -1,0 +1,57 @@
+import json
+
+import pytest
+
+pytest.importorskip("torch")
+
+from benchmarks import robustness  # noqa: E402
+from benchmarks.robustness_report import forecast_table, slope  # noqa: E402
+
+KEYS = {"dataset", "scene", "miss_mode", "miss_rate", "forecaster", "ad_js", "fd_js", "n_windows"}
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rob")
+    argv = ["--part", "forecast", "--quick", "--sim-scenes", "crossing", "--eth-scenes", "zara1", "--out", str(out)]
+    robustness.main(argv)
+    return out, argv
+
+
+def test_schema_and_files(quick_run):
+    out, _ = quick_run
+    records = json.loads((out / "forecast.json").read_text())
+    assert records and all(set(r) == KEYS for r in records)
+    assert {r["dataset"] for r in records} == {"sim", "eth_ucy"}
+    assert {"persistence", "mean", "flow", "constant_velocity"} <= {r["forecaster"] for r in records}
+    assert (out / "forecast_robustness.png").stat().st_size > 10_000
+    assert "slope" in (out / "forecast.md").read_text()
+
+
+def test_more_misses_never_help_persistence(quick_run):
+    out, _ = quick_run
+    records = json.loads((out / "forecast.json").read_text())
+    for (ds, sc, mode) in {(r["dataset"], r["scene"], r["miss_mode"]) for r in records}:
+        rows = sorted((r["miss_rate"], r["ad_js"]) for r in records if r["forecaster"] == "persistence"
+                      and (r["dataset"], r["scene"], r["miss_mode"]) == (ds, sc, mode))
+        ads = [a for _, a in rows]
+        assert all(b >= a - 1e-9 for a, b in zip(ads, ads[1:])), (ds, sc, mode, rows)
+
+
+def test_same_arguments_same_numbers(quick_run, tmp_path):
+    out, argv = quick_run
+    argv = [a if a != str(out) else str(tmp_path) for a in argv]
+    robustness.main(argv)
+    assert json.loads((out / "forecast.json").read_text()) == json.loads((tmp_path / "forecast.json").read_text())
+
+
+def test_navigation_part_degrades_gracefully(tmp_path, capsys):
+    robustness.main(["--part", "navigation", "--quick", "--out", str(tmp_path)])
+    assert "navigation" in capsys.readouterr().out
+
+
+def test_slope_and_table():
+    assert slope([0, 0.5], [0.1, 0.3]) == pytest.approx(0.4)
+    rec = [{"dataset": "sim", "scene": "a", "miss_mode": "iid", "miss_rate": r, "forecaster": "persistence",
+            "ad_js": 0.1 + r, "fd_js": 0.2, "n_windows": 3} for r in (0.0, 0.5)]
+    assert "+1.000" in forecast_table(rec)
