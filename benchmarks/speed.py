@@ -110,7 +110,7 @@ def env_part(seconds: float) -> dict:
             for model in ("cfsm", "sfm"):
                 row[f"jupedsim_{model}"] = jupedsim_ped_updates_per_s(n, seconds, model)
         except ImportError:
-            print("  (jupedsim not installed: pip install jupedsim)")
+            print("  (jupedsim not installed: `make speed` or pip install -e '.[bench]')")
         res[f"ped_updates_per_s_{n}"] = row
         msg = f"{n:4d} pedestrians: ours {ours:,.0f} ped-updates/s"
         for model in ("cfsm", "sfm"):
