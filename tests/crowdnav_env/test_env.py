@@ -9,10 +9,9 @@ from crowdnav_env import MISS_MODES, SCENARIOS, CrowdNavEnv
 
 @pytest.mark.parametrize("scenario", sorted(SCENARIOS))
 def test_gymnasium_and_sb3_checkers_pass(scenario):
-    from stable_baselines3.common.env_checker import check_env as sb3_check_env
-
     check_env(CrowdNavEnv(scenario=scenario, forecaster="persistence"), skip_render_check=True)
-    sb3_check_env(CrowdNavEnv(scenario=scenario), warn=False)
+    sb3 = pytest.importorskip("stable_baselines3.common.env_checker")  # needs torch; the env does not
+    sb3.check_env(CrowdNavEnv(scenario=scenario), warn=False)
 
 
 def test_make_without_import_and_spaces():
@@ -186,15 +185,16 @@ def test_unicycle_turns_and_moves():
 
 
 def test_vector_envs_run():
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import SubprocVecEnv
-
     venv = gym.make_vec("CrowdNav-v0", num_envs=4)
     obs, _ = venv.reset(seed=0)
     assert obs["density"].shape == (4, 8, 80, 80)
     for _ in range(3):
         obs, *_ = venv.step(venv.action_space.sample())
     venv.close()
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
     sb = make_vec_env(CrowdNavEnv, n_envs=2, vec_env_cls=SubprocVecEnv, env_kwargs={"miss_rate": 0.2})
     sb.reset()
     obs, reward, done, info = sb.step(np.zeros((2, 2), np.float32))
@@ -216,3 +216,16 @@ def test_vector_forecast_is_one_batched_call():
     obs, _ = venv.reset(seed=0)
     venv.step(venv.action_space.sample())
     assert calls == [3, 3] and obs["forecast"].shape == (3, 12, 80, 80)
+
+
+def test_env_needs_no_torch(tmp_path):
+    import subprocess
+    import sys
+
+    (tmp_path / "torch.py").write_text("raise ModuleNotFoundError('torch blocked', name='torch')\n")
+    code = ("import gymnasium as gym, numpy as np, crowdnav_env, sys\n"
+            "env = gym.make('CrowdNav-v0', forecaster='flow', miss_rate=0.2)\n"
+            "env.reset(seed=0); env.step(np.zeros(2)); assert 'torch' not in sys.modules or sys.modules['torch'] is None\n")
+    env = {"PYTHONPATH": str(tmp_path), "PATH": "/usr/bin:/bin"}
+    res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
