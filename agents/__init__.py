@@ -1,0 +1,47 @@
+"""Navigation agents for CrowdNav-v0: classical planners and trained SB3 policies.
+
+``agents.load(name)`` returns an object with ``reset()``, ``predict(raw_obs) -> action`` and a
+``forecaster`` attribute (the forecaster name the env must be made with, or None):
+
+* planners: ``straight``, ``reactive``, ``forecast_mpc`` (CrowdMAC forecasts) and
+  ``forecast_mpc_<forecaster>`` (e.g. ``forecast_mpc_oracle``, ``forecast_mpc_constant_velocity``);
+* shipped policies: ``agents/trained/<name>.zip`` (+ ``<name>.json`` with the training command);
+* a path to any ``.zip`` saved by ``python -m agents.train``.
+
+Security: SB3 ``.zip`` files contain pickled parts and unpickling can run code, so only load files
+shipped in this package or created by you.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+TRAINED_DIR = Path(__file__).resolve().parent / "trained"
+PLANNERS = ("straight", "reactive", "forecast_mpc")
+
+
+def shipped() -> list[str]:
+    """Names of the trained agents shipped in ``agents/trained``."""
+    return sorted(p.stem for p in TRAINED_DIR.glob("*.zip")) if TRAINED_DIR.exists() else []
+
+
+def load(name: str) -> Any:
+    """A planner, a shipped agent, or a saved ``.zip`` by path (see the module docstring)."""
+    from .planners import make_planner
+
+    if name in PLANNERS or name.startswith("forecast_mpc_"):
+        return make_planner(name)
+    from .policy_agent import PolicyAgent
+
+    path = Path(name)
+    if path.suffix == ".zip" or path.exists():
+        return PolicyAgent.load(path)
+    candidate = TRAINED_DIR / f"{name}.zip"
+    if candidate.exists():
+        return PolicyAgent.load(candidate, name=name)
+    raise ValueError(f"unknown agent {name!r}: not a planner ({list(PLANNERS)} or forecast_mpc_<forecaster>), "
+                     f"not shipped ({shipped()}), and no such file")
+
+
+__all__ = ["load", "shipped", "PLANNERS", "TRAINED_DIR"]

@@ -1,0 +1,226 @@
+"""Evaluate an agent or planner with the CrowdNav metrics (DESIGN §9), with 95% CIs.
+
+    python -m agents.evaluate --agent forecast_mpc_oracle --episodes 500 --miss-rate 0.3 --json out.json
+
+Episodes use test seeds 1000-1499 unless ``--seeds A-B`` says otherwise, and every agent gets the
+same seeds, so comparisons are paired (the robot is invisible by default, so the crowd of a seed
+is the same whatever the robot does). :func:`mcnemar_exact` compares two agents' per-seed
+collision outcomes; write them with ``--per-episode PATH``.
+
+Metrics: success / collision / timeout rates (they sum to 1; Wilson intervals); navigation time
+and path length over successful episodes (t intervals); per-episode minimum gap to any
+pedestrian, clamped at 0 for contact (t interval); discomfort frequency = steps with gap < 0.2 m
+/ all steps (bootstrap over episodes, since steps within an episode are not independent).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from crowdnav_env.env import CrowdNavEnv
+from crowdnav_env.simulation import FRAME_S
+
+TEST_SEEDS = range(1000, 1500)
+VALIDATION_SEEDS = range(0, 100)
+DISCOMFORT_M = 0.2
+RECORD_KEYS = ("agent", "miss_mode", "miss_rate", "episodes", "success_rate", "collision_rate", "timeout_rate",
+               "nav_time_s", "path_length_m", "min_distance_m", "discomfort_freq")
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> list[float]:
+    """Wilson score interval for k successes in n trials (sensible at 0 and n, unlike Wald)."""
+    if n == 0:
+        return [float("nan"), float("nan")]
+    p = k / n
+    den = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / den
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return [max(0.0, c - h), min(1.0, c + h)]
+
+
+def t_interval(x: Sequence[float]) -> list[float]:
+    """95% t interval of the mean (normal quantile above 30 samples)."""
+    x = np.asarray(x, dtype=np.float64)
+    if x.size < 2:
+        return [float("nan"), float("nan")] if x.size == 0 else [float(x[0])] * 2
+    try:
+        from scipy.stats import t as student_t
+
+        q = float(student_t.ppf(0.975, x.size - 1))
+    except ImportError:  # pragma: no cover
+        q = 1.96
+    h = q * x.std(ddof=1) / math.sqrt(x.size)
+    return [float(x.mean() - h), float(x.mean() + h)]
+
+
+def bootstrap_ratio(num: np.ndarray, den: np.ndarray, n_boot: int = 2000, seed: int = 0) -> list[float]:
+    """Percentile bootstrap (over episodes) of sum(num) / sum(den)."""
+    num, den = np.asarray(num, float), np.asarray(den, float)
+    if num.size == 0:
+        return [float("nan"), float("nan")]
+    idx = np.random.default_rng(seed).integers(0, num.size, size=(n_boot, num.size))
+    r = num[idx].sum(1) / np.maximum(den[idx].sum(1), 1e-12)
+    return [float(np.quantile(r, 0.025)), float(np.quantile(r, 0.975))]
+
+
+def mcnemar_exact(collide_a: Sequence[bool], collide_b: Sequence[bool]) -> dict[str, float]:
+    """Exact two-sided McNemar test on paired per-seed outcomes (e.g. collisions of two agents).
+
+    Returns the discordant counts (``a_only``: a collided, b did not) and the p-value, the
+    two-sided binomial(n = a_only + b_only, 0.5) tail.
+    """
+    a, b = np.asarray(collide_a, bool), np.asarray(collide_b, bool)
+    if a.shape != b.shape:
+        raise ValueError(f"paired outcomes must have the same length; got {a.shape} and {b.shape}")
+    n01, n10 = int((a & ~b).sum()), int((~a & b).sum())
+    n = n01 + n10
+    k = min(n01, n10)
+    p = 1.0 if n == 0 else min(1.0, 2 * sum(math.comb(n, i) for i in range(k + 1)) / 2**n)
+    return {"a_only": n01, "b_only": n10, "p_value": p}
+
+
+def parse_seeds(spec: str) -> list[int]:
+    """``"A-B"`` (inclusive) or ``"a,b,c"`` -> list of seeds."""
+    if "-" in spec and "," not in spec:
+        a, b = (int(s) for s in spec.split("-", 1))
+        if b < a:
+            raise ValueError(f"seed range {spec!r} is empty")
+        return list(range(a, b + 1))
+    return [int(s) for s in spec.split(",") if s]
+
+
+def resolve_agent(agent: Any) -> Any:
+    """A name or path -> an agent object (anything with ``predict``/``reset``/``forecaster``)."""
+    if isinstance(agent, (str, Path)):
+        from agents import load
+
+        return load(str(agent))
+    return agent
+
+
+def run_episodes(agent: Any, seeds: Iterable[int], miss_rate: float, miss_mode: str = "iid",
+                 scenario: str = "crossing", forecaster: Any = None, progress: bool = True,
+                 video: str | Path | None = None, video_episodes: int = 3) -> list[dict[str, Any]]:
+    """One dict per episode: seed, outcome, steps, path length, min gap, discomfort steps."""
+    agent = resolve_agent(agent)
+    fc = getattr(agent, "forecaster", None)
+    if forecaster is not None and fc is not None:
+        fc = forecaster  # the agent uses forecasts: --forecaster chooses which
+    env = CrowdNavEnv(scenario=scenario, miss_rate=miss_rate, miss_mode=miss_mode, forecaster=fc,
+                      render_mode="rgb_array" if video else None)
+    seeds = list(seeds)
+    it = seeds
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(seeds, desc=f"{getattr(agent, 'name', 'agent')} miss={miss_rate}", leave=False, file=sys.stderr)
+    episodes, frames = [], []
+    for i, seed in enumerate(it):
+        obs, info = env.reset(seed=int(seed))
+        agent.reset()
+        record = video is not None and i < video_episodes
+        if record:
+            frames.append(env.render())
+        pos = obs["robot"][4:6].astype(np.float64)
+        path, steps, discomfort, min_gap = 0.0, 0, 0, np.inf
+        while True:
+            obs, _, terminated, truncated, info = env.step(agent.predict(obs))
+            new = obs["robot"][4:6].astype(np.float64)
+            path += float(np.hypot(*(new - pos)))
+            pos = new
+            steps += 1
+            discomfort += int(info["min_distance"] < DISCOMFORT_M)
+            min_gap = min(min_gap, info["min_distance"])
+            if record:
+                frames.append(env.render())
+            if terminated or truncated:
+                break
+        outcome = "success" if info["is_success"] else "collision" if info["collision"] else "timeout"
+        episodes.append({"seed": int(seed), "outcome": outcome, "steps": steps, "path_length_m": path,
+                         "min_gap_m": float(min_gap), "discomfort_steps": discomfort})
+    if video is not None and frames:
+        from crowdnav_env.rendering import write_video
+
+        write_video(frames, video, fps=env.metadata["render_fps"])
+    return episodes
+
+
+def summarise(episodes: list[dict[str, Any]], agent: str, miss_rate: float, miss_mode: str) -> dict[str, Any]:
+    """The record of DESIGN §9 / issue 5 (keys :data:`RECORD_KEYS` plus ``<key>_ci`` bounds)."""
+    n = len(episodes)
+    out = np.array([e["outcome"] for e in episodes])
+    succ = [e for e in episodes if e["outcome"] == "success"]
+    rec: dict[str, Any] = {"agent": agent, "miss_mode": miss_mode, "miss_rate": float(miss_rate), "episodes": n}
+    for key, label in (("success_rate", "success"), ("collision_rate", "collision"), ("timeout_rate", "timeout")):
+        k = int((out == label).sum())
+        rec[key] = k / n if n else float("nan")
+        rec[key + "_ci"] = wilson(k, n)
+    nav = [e["steps"] * FRAME_S for e in succ]
+    plen = [e["path_length_m"] for e in succ]
+    gaps = [max(0.0, e["min_gap_m"]) for e in episodes]
+    for key, x in (("nav_time_s", nav), ("path_length_m", plen), ("min_distance_m", gaps)):
+        rec[key] = float(np.mean(x)) if x else float("nan")
+        rec[key + "_ci"] = t_interval(x)
+    disc = np.array([e["discomfort_steps"] for e in episodes], float)
+    steps = np.array([e["steps"] for e in episodes], float)
+    rec["discomfort_freq"] = float(disc.sum() / max(steps.sum(), 1.0))
+    rec["discomfort_freq_ci"] = bootstrap_ratio(disc, steps)
+    return rec
+
+
+def evaluate(agent_name_or_obj: Any, episodes: int = 500, miss_rate: float = 0.0, miss_mode: str = "iid",
+             scenario: str = "crossing", seeds: Sequence[int] | None = None, forecaster: Any = None,
+             progress: bool = True, return_episodes: bool = False, video: str | Path | None = None):
+    """Run ``episodes`` episodes (the first of ``seeds``, default test seeds 1000-1499) -> record.
+
+    With ``return_episodes=True`` returns ``(record, per_episode_list)`` for paired tests.
+    """
+    agent = resolve_agent(agent_name_or_obj)
+    seeds = list(TEST_SEEDS if seeds is None else seeds)
+    if episodes > len(seeds):
+        raise ValueError(f"{episodes} episodes requested but only {len(seeds)} seeds given")
+    eps = run_episodes(agent, seeds[:episodes], miss_rate, miss_mode, scenario, forecaster, progress, video)
+    name = agent_name_or_obj if isinstance(agent_name_or_obj, str) else getattr(agent, "name", type(agent).__name__)
+    if forecaster is not None and getattr(agent, "forecaster", None) is not None and isinstance(forecaster, str):
+        base = name.split("/")[-1]
+        name = base if base.endswith(forecaster) else f"{base}[{forecaster}]"
+    rec = summarise(eps, str(name), miss_rate, miss_mode)
+    return (rec, eps) if return_episodes else rec
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    ap.add_argument("--agent", required=True, help="planner name, shipped agent name, or path to an SB3 .zip")
+    ap.add_argument("--episodes", type=int, default=500)
+    ap.add_argument("--miss-rate", type=float, default=0.0)
+    ap.add_argument("--miss-mode", default="iid", help="iid | track | occlusion")
+    ap.add_argument("--scenario", default="crossing")
+    ap.add_argument("--seeds", default=None, help="A-B inclusive (default 1000-1499, the test seeds)")
+    ap.add_argument("--forecaster", default=None, help="override the forecaster of an agent that uses one")
+    ap.add_argument("--json", default=None, help="write the record here")
+    ap.add_argument("--per-episode", default=None, help="write per-episode outcomes here (for paired tests)")
+    ap.add_argument("--video", default=None, help="write the first 3 episodes as .mp4/.gif")
+    ap.add_argument("--no-progress", action="store_true")
+    a = ap.parse_args(argv)
+    seeds = parse_seeds(a.seeds) if a.seeds else None
+    rec, eps = evaluate(a.agent, a.episodes, a.miss_rate, a.miss_mode, a.scenario, seeds, a.forecaster,
+                        progress=not a.no_progress, return_episodes=True, video=a.video)
+    text = json.dumps(rec, indent=2)
+    print(text)
+    for path, obj in ((a.json, rec), (a.per_episode, eps)):
+        if path:
+            Path(path).parent.mkdir(parents=True, exist_ok=True)
+            Path(path).write_text(json.dumps(obj, indent=2))
+    return rec
+
+
+if __name__ == "__main__":
+    main()

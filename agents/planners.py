@@ -1,0 +1,206 @@
+"""Classical planners with the agents' interface: ``reset()``, ``predict(obs) -> action``.
+
+They show what a forecast is worth without the variance of RL (DESIGN §11): the same sampling
+MPC is run on different beliefs about the next 4.8 s, so collision differences are the forecasts'.
+
+* :class:`StraightPlanner` - full speed at the goal; the floor every avoider must beat.
+* :class:`SamplingMPC` - scores ~220 candidate velocity plans against a sequence of density maps:
+  ``reactive`` feeds it the *current* observed map for every future time (people frozen) over a
+  short horizon with a wide margin (tuned on validation seeds 0-99, see ``REACTIVE_TUNED``);
+  ``forecast_mpc`` feeds it the forecast maps over the full 4.8 s horizon.
+
+Candidate plans (vectorised numpy, no loops over candidates): a first segment at one of 24
+headings (relative to the goal direction) x 3 speeds for 0.8 s, 2.4 s or the whole horizon, then
+straight at the goal at full speed; plus "stop". Positions are sampled every 0.2 s (half a
+frame), because robot and pedestrian close in at up to ~2.2 m/s, i.e. ~0.9 m per 0.4 s frame,
+more than the 0.6 m contact distance. Between frames a sample takes the max of the two
+neighbouring maps. Densities are read by bilinear interpolation and normalised by one person's
+peak, so 1.0 = on top of someone, 0.61 = contact distance (0.6 m), 0.25 = 1 m.
+
+Cost = goal distance left at the horizon end (m) + ``w_density`` * discounted mean density along
+the plan + ``w_hard`` * discounted count of samples above ``threshold`` (the safety margin) +
+walls + a small smoothness term. The first 0.4 s of the best plan is executed (receding horizon).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from crowdnav_env.density import SIGMA_PX, WorldGrid
+from crowdnav_env.forecasters import T_PRED
+
+FRAME_S = 0.4
+PEAK = 1.0 / (2 * np.pi * SIGMA_PX**2)  # one isolated person's peak density
+WALL_M = 7.6  # arena half-width (8 m) minus the robot radius and a little
+
+
+class StraightPlanner:
+    """Heads straight for the goal at full speed, ignoring everyone."""
+
+    name = "straight"
+    forecaster = None
+
+    def reset(self) -> None:
+        """Nothing to reset (stateless)."""
+
+    def predict(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        g = np.asarray(obs["robot"][:2], dtype=np.float64)
+        d = np.hypot(*g)
+        return (g / max(d, 1e-6) * min(1.0, d / FRAME_S)).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class MPCParams:
+    """Knobs of :class:`SamplingMPC`; defaults are those of ``forecast_mpc`` (tuned on seeds 0-99)."""
+
+    horizon_frames: int = T_PRED  # 12 x 0.4 s = 4.8 s
+    threshold: float = 0.35  # normalised density counted as a near-collision (0.35 ~ 0.87 m)
+    w_hard: float = 6.0  # per discounted sample above the threshold, in metres of goal progress
+    w_density: float = 2.0  # per unit of discounted mean density along the plan
+    discount: float = 0.9  # per 0.4 s: near-term risk weighs more (forecasts blur with time)
+    w_smooth: float = 0.1  # per m/s of change from the last action (avoid dithering)
+    n_headings: int = 24
+    speeds: tuple[float, ...] = (0.35, 0.7, 1.0)
+    switch_frames: tuple[int, ...] = (2, 6, 12)
+    persistence: bool = False  # True: use only the current observed map (the reactive planner)
+
+
+class SamplingMPC:
+    """Sampling MPC over density maps (see the module docstring).
+
+    Args:
+        params: the knobs.
+        forecaster: the name of the forecaster the env must supply ("forecast" obs); ignored
+            when ``params.persistence`` (reactive).
+        name: reported name.
+        v_max_mps: the robot's top speed (holonomic action = velocity / v_max).
+    """
+
+    def __init__(self, params: MPCParams = MPCParams(), forecaster: str | None = "crowdmac",
+                 name: str = "forecast_mpc", v_max_mps: float = 1.0, grid: WorldGrid | None = None):
+        self.params = params
+        self.forecaster = None if params.persistence else forecaster
+        self.name = name
+        self.v_max = v_max_mps
+        self.grid = grid or WorldGrid()
+        self._build_candidates()
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the last action (the smoothness term's reference)."""
+        self._last = np.zeros(2)
+
+    def _build_candidates(self) -> None:
+        p = self.params
+        n_half = 2 * p.horizon_frames
+        ang = np.linspace(-np.pi, np.pi, p.n_headings, endpoint=False)
+        heads, speeds, switch = np.meshgrid(ang, np.asarray(p.speeds), np.asarray(p.switch_frames), indexing="ij")
+        self._ang = np.append(heads.ravel(), 0.0)
+        self._speed = np.append(speeds.ravel(), 0.0)
+        sw = np.append(np.minimum(switch.ravel(), p.horizon_frames), p.horizon_frames)
+        self._switch_half = 2 * sw  # first-segment length in half-frames
+        self._t = 0.5 * FRAME_S * np.arange(1, n_half + 1)  # sample times (s)
+        self._w = p.discount ** (self._t / FRAME_S)  # (J,)
+        self._w /= self._w.sum()
+
+    def _plans(self, pos: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Positions ``(K, J, 2)`` of every candidate at the sample times, and first velocities ``(K, 2)``."""
+        g = goal - pos
+        base = np.arctan2(g[1], g[0])
+        a = base + self._ang
+        v1 = self.v_max * self._speed[:, None] * np.stack([np.cos(a), np.sin(a)], axis=1)  # (K, 2)
+        t = self._t[None, :]  # (1, J)
+        t_sw = (self._switch_half * 0.5 * FRAME_S)[:, None]  # (K, 1)
+        seg1 = pos + v1[:, None, :] * np.minimum(t, t_sw)[..., None]  # (K, J, 2)
+        p_sw = pos + v1 * t_sw  # (K, 2)
+        to_goal = goal - p_sw
+        dist = np.hypot(to_goal[:, 0], to_goal[:, 1])
+        unit = to_goal / np.maximum(dist, 1e-6)[:, None]
+        run = np.minimum(self.v_max * np.maximum(t - t_sw, 0.0), dist[:, None])  # (K, J)
+        plans = seg1 + unit[:, None, :] * run[..., None]
+        return plans, v1
+
+    def _sample(self, frames: np.ndarray, plans: np.ndarray) -> np.ndarray:
+        """Normalised density ``(K, J)`` along the plans; ``frames`` ``(F, H, W)`` at t = 0, 0.4, ..."""
+        k, j, _ = plans.shape
+        uv = self.grid.world_to_px(plans) - 0.5  # pixel-centre coordinates
+        h, w = frames.shape[1:]
+        u = np.clip(uv[..., 0], 0, w - 1.001)
+        v = np.clip(uv[..., 1], 0, h - 1.001)
+        u0, v0 = u.astype(np.int64), v.astype(np.int64)
+        fu, fv = u - u0, v - v0
+        out = np.zeros((k, j))
+        half = np.arange(1, j + 1)
+        for f_idx in (np.minimum(half // 2, frames.shape[0] - 1), np.minimum((half + 1) // 2, frames.shape[0] - 1)):
+            f = np.broadcast_to(f_idx[None, :], (k, j))
+            val = ((1 - fu) * (1 - fv) * frames[f, v0, u0] + fu * (1 - fv) * frames[f, v0, u0 + 1]
+                   + (1 - fu) * fv * frames[f, v0 + 1, u0] + fu * fv * frames[f, v0 + 1, u0 + 1])
+            out = np.maximum(out, val)
+        return out / PEAK
+
+    def costs(self, obs: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """Cost of every candidate and its first velocity (for tests and visualisation)."""
+        p = self.params
+        robot = np.asarray(obs["robot"], dtype=np.float64)
+        pos, goal = robot[4:6], robot[4:6] + robot[:2]
+        current = np.asarray(obs["density"][-1], dtype=np.float32)
+        if p.persistence:
+            frames = current[None]
+        else:
+            if "forecast" not in obs:
+                raise KeyError(f"{self.name} needs obs['forecast']: make the env with forecaster={self.forecaster!r}")
+            frames = np.concatenate([current[None], np.asarray(obs["forecast"], dtype=np.float32)[:p.horizon_frames]])
+        plans, v1 = self._plans(pos, goal)
+        rho = self._sample(frames, plans)  # (K, J)
+        end = plans[:, -1]
+        cost = np.hypot(end[:, 0] - goal[0], end[:, 1] - goal[1])
+        cost = cost + p.w_density * (rho * self._w).sum(axis=1)
+        cost = cost + p.w_hard * len(self._t) * ((rho > p.threshold) * self._w).sum(axis=1)
+        outside = (np.abs(plans) > WALL_M).any(axis=2)
+        cost = cost + 100.0 * outside.mean(axis=1)
+        cost = cost + p.w_smooth * np.hypot(*(v1 - self._last * self.v_max).T)
+        return cost, v1
+
+    def predict(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        cost, v1 = self.costs(obs)
+        best = int(np.argmin(cost))
+        act = v1[best] / self.v_max
+        g = np.asarray(obs["robot"][:2], dtype=np.float64)
+        d = np.hypot(*g)
+        if self._ang[best] == 0.0 and d < FRAME_S * self.v_max:  # do not overshoot the goal
+            act = act * d / (FRAME_S * self.v_max)
+        self._last = act
+        return act.astype(np.float32)
+
+
+# Reactive: only the current observed map, so a long horizon is meaningless (a frozen person
+# looks safe to pass in front of); a short horizon and a wide margin do best (tuned on 0-99).
+REACTIVE_TUNED = MPCParams(horizon_frames=3, threshold=0.2, w_hard=6.0, w_density=4.0, discount=1.0,
+                           persistence=True)
+FORECAST_TUNED = MPCParams()
+
+
+def make_planner(name: str) -> StraightPlanner | SamplingMPC:
+    """``straight``, ``reactive``, ``forecast_mpc`` (crowdmac) or ``forecast_mpc_<forecaster>``."""
+    if name == "straight":
+        return StraightPlanner()
+    if name == "reactive":
+        return SamplingMPC(REACTIVE_TUNED, forecaster=None, name="reactive")
+    if name == "forecast_mpc":
+        return SamplingMPC(FORECAST_TUNED, forecaster="crowdmac", name="forecast_mpc")
+    if name.startswith("forecast_mpc_"):
+        fc = name[len("forecast_mpc_"):]
+        from crowdnav_env.forecasters import FORECASTERS
+
+        if fc not in FORECASTERS:
+            raise ValueError(f"unknown forecaster {fc!r} in planner {name!r}; valid: {sorted(FORECASTERS)}")
+        return SamplingMPC(FORECAST_TUNED, forecaster=fc, name=name)
+    raise ValueError(f"unknown planner {name!r}")
+
+
+def with_params(planner: SamplingMPC, **changes) -> SamplingMPC:
+    """A copy of ``planner`` with some :class:`MPCParams` changed (for tuning sweeps)."""
+    return SamplingMPC(replace(planner.params, **changes), forecaster=planner.forecaster,
+                       name=planner.name, v_max_mps=planner.v_max, grid=planner.grid)

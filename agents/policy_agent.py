@@ -1,0 +1,62 @@
+"""A trained SB3 policy behind the planners' interface (``reset``, ``predict(raw_obs)``).
+
+A saved agent is two files: ``<name>.zip`` (SB3) and ``<name>.json`` beside it, which records
+the observation config, the forecaster and the command that trained it, so evaluation rebuilds
+exactly the input the policy was trained on.
+
+Security: SB3 ``.zip`` files contain pickled objects (e.g. schedules), and unpickling runs code.
+Only load files shipped in this package (``agents/trained/``) or ones you created yourself.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .observation import ObsConfig, adapt_single
+
+ALGOS = ("ppo", "sac")
+
+
+def meta_path(zip_path: str | Path) -> Path:
+    """The JSON sidecar of a saved agent."""
+    p = Path(zip_path)
+    return p.with_suffix(".json")
+
+
+class PolicyAgent:
+    """SB3 model + obs config. ``predict`` takes the env's raw obs and returns a deterministic action."""
+
+    def __init__(self, model: Any, cfg: ObsConfig, forecaster: str | None, name: str = "policy"):
+        self.model, self.cfg, self.name = model, cfg, name
+        self.forecaster = forecaster if cfg.mode == "forecast" else None
+
+    def reset(self) -> None:
+        """The policies are feed-forward: nothing to reset."""
+
+    def predict(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        action, _ = self.model.predict(adapt_single(obs, self.cfg), deterministic=True)
+        return np.asarray(action, dtype=np.float32)
+
+    @classmethod
+    def load(cls, path: str | Path, name: str | None = None) -> "PolicyAgent":
+        """Load ``path`` (.zip) and its ``.json`` sidecar. See the module docstring on pickle."""
+        path = Path(path)
+        if not path.exists():
+            raise FileNotFoundError(f"no saved agent at {path}")
+        mp = meta_path(path)
+        if not mp.exists():
+            raise FileNotFoundError(f"{path} has no {mp.name} beside it (obs config and forecaster)")
+        meta = json.loads(mp.read_text())
+        algo = meta.get("algo", "ppo")
+        if algo not in ALGOS:
+            raise ValueError(f"{mp}: unknown algo {algo!r}; valid: {list(ALGOS)}")
+        import torch
+        from stable_baselines3 import PPO, SAC
+
+        torch.set_num_threads(1)  # batch-1 inference: threads only add overhead
+        model = (PPO if algo == "ppo" else SAC).load(str(path), device="cpu")
+        return cls(model, ObsConfig.from_dict(meta["obs"]), meta.get("forecaster"), name or path.stem)

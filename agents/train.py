@@ -1,0 +1,274 @@
+"""Train a navigation policy (PPO by default, SAC optional) on CrowdNav-v0.
+
+    python -m agents.train --obs forecast --forecaster crowdmac --miss-rate 0.3 \
+        --timesteps 300000 --n-envs 2 --seed 0 --out runs/agents/ppo_crowdmac_s0
+
+Pipeline: N subprocess envs (no forecaster; the oracle's true future is filled inside them) ->
+VecMonitor -> :class:`agents.vec.ForecastVecWrapper` (one batched forecaster call per vector
+step, then robot-centred crops) -> PPO with :class:`agents.policies.CrowdCNN`.
+
+Outputs in ``--out``: ``tb/`` (TensorBoard), ``checkpoint.zip`` (every ``--checkpoint-freq``
+steps, written atomically; a rerun with the same ``--out`` resumes from it), ``best.zip`` (best
+validation success on seeds 0..``--eval-episodes``-1), ``final.zip``, ``evaluations.jsonl`` (the
+learning curve), each ``.zip`` with a ``.json`` sidecar holding the obs config, forecaster and the
+command. Training episodes are seeded from ``2000 + 1000 * seed`` upwards (never a validation
+or test seed).
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import inspect
+import json
+import os
+import shlex
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+
+@dataclass
+class Args:
+    obs: str = "forecast"
+    """what the policy sees: state (robot only) | past (past maps) | forecast (past + forecast maps)"""
+    forecaster: str = "crowdmac"
+    """forecaster for --obs forecast: crowdmac | persistence | flow | constant_velocity | oracle"""
+    miss_rate: float = 0.3
+    """probability a pedestrian is missed per frame during training"""
+    miss_mode: str = "iid"
+    """iid | track | occlusion"""
+    scenario: str = "crossing"
+    """CrowdNav-v0 scenario"""
+    timesteps: int = 200_000
+    """total env steps (all envs together)"""
+    n_envs: int = 2
+    """parallel envs (subprocesses when > 1)"""
+    seed: int = 0
+    """training seed (torch, PPO and the training episodes' seeds 2000 + 1000 * seed + i)"""
+    out: str = "runs/agents/run"
+    """output folder; rerunning with the same folder resumes from its checkpoint"""
+    algo: str = "ppo"
+    """ppo | sac"""
+    n_steps: int = 256
+    """PPO rollout length per env"""
+    batch_size: int = 256
+    """minibatch size"""
+    n_epochs: int = 5
+    """PPO epochs per rollout"""
+    learning_rate: float = 3e-4
+    """Adam learning rate"""
+    gamma: float = 0.99
+    """discount"""
+    ent_coef: float = 0.0
+    """PPO entropy bonus"""
+    eval_freq: int = 20_000
+    """validate every this many env steps (0: never)"""
+    eval_episodes: int = 100
+    """validation episodes (seeds 0..N-1)"""
+    checkpoint_freq: int = 10_000
+    """checkpoint every this many env steps"""
+    threads: int = 1
+    """torch threads (leave 1 on a shared 2-core machine)"""
+    progress: bool = True
+    """show a progress bar"""
+    subprocess: bool = True
+    """run envs in subprocesses (SubprocVecEnv) rather than in-process (DummyVecEnv)"""
+
+
+def _field_docs(cls: type) -> dict[str, str]:
+    """Attribute docstrings (the string literal under each field), cleanrl/tyro style."""
+    tree = ast.parse(inspect.getsource(cls))
+    body = tree.body[0].body  # type: ignore[attr-defined]
+    docs = {}
+    for a, b in zip(body, body[1:]):
+        if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant):
+            docs[a.target.id] = str(b.value.value)  # type: ignore[union-attr]
+    return docs
+
+
+def parse_args(argv: Sequence[str] | None = None) -> Args:
+    """``--field-name value`` for every field of :class:`Args`; booleans take ``--x/--no-x``."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    docs = _field_docs(Args)
+    for f in dataclasses.fields(Args):
+        flag = "--" + f.name.replace("_", "-")
+        if f.type in (bool, "bool"):
+            ap.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default, help=docs.get(f.name))
+        else:
+            typ = {"int": int, "float": float, "str": str}.get(str(f.type), str)
+            ap.add_argument(flag, type=typ, default=f.default, help=docs.get(f.name))
+    args = Args(**vars(ap.parse_args(argv)))
+    if args.obs not in ("state", "past", "forecast"):
+        ap.error(f"--obs {args.obs!r}; valid: state, past, forecast")
+    if args.algo not in ("ppo", "sac"):
+        ap.error(f"--algo {args.algo!r}; valid: ppo, sac")
+    return args
+
+
+def save_agent(model: Any, path: Path, meta: dict[str, Any]) -> None:
+    """Write ``path`` (.zip) and its JSON sidecar atomically (temp file + rename), sidecar first."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    side = path.with_suffix(".json")
+    tmp_side = side.with_suffix(".json.tmp")
+    tmp_side.write_text(json.dumps(meta, indent=2))
+    os.replace(tmp_side, side)
+    tmp = path.with_name(path.stem + ".tmp.zip")
+    model.save(str(tmp))
+    os.replace(tmp, path)
+
+
+def build(args: Args, forecaster_obj: Any = None):
+    """(venv, obs config, resolved forecaster or its name) for ``args``."""
+    from crowdnav_env.forecasters import resolve_forecaster
+
+    from .observation import ObsConfig
+    from .vec import make_vec_env
+
+    cfg = ObsConfig(mode=args.obs)
+    fc: Any = None
+    if args.obs == "forecast":
+        fc = "oracle" if args.forecaster == "oracle" else (forecaster_obj or resolve_forecaster(args.forecaster))
+    venv = make_vec_env(cfg, args.n_envs, 2000 + 1000 * args.seed, fc, subprocess=args.subprocess,
+                        scenario=args.scenario, miss_rate=args.miss_rate, miss_mode=args.miss_mode)
+    return venv, cfg, fc
+
+
+def make_callbacks(args: Args, cfg: Any, fc: Any, meta: dict[str, Any], out: Path):
+    """Checkpoint + validation callbacks (SB3 ``BaseCallback``)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from .evaluate import evaluate
+    from .policy_agent import PolicyAgent
+
+    class Checkpoint(BaseCallback):
+        """Atomic ``checkpoint.zip`` every ``checkpoint_freq`` steps (the resume point)."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.last = 0
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps - self.last >= args.checkpoint_freq:
+                self.last = self.num_timesteps
+                save_agent(self.model, out / "checkpoint.zip", {**meta, "num_timesteps": self.num_timesteps})
+            return True
+
+    class Validation(BaseCallback):
+        """Success rate on validation seeds 0..N-1 (``info["is_success"]``); keeps ``best.zip``."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.last = 0
+            self.best = -1.0
+            log = out / "evaluations.jsonl"
+            if log.exists():
+                for line in log.read_text().splitlines():
+                    self.best = max(self.best, json.loads(line)["success_rate"])
+                    self.last = json.loads(line)["timesteps"]
+
+        def _on_step(self) -> bool:
+            if args.eval_freq <= 0 or self.num_timesteps - self.last < args.eval_freq:
+                return True
+            self.last = self.num_timesteps
+            agent = PolicyAgent(self.model, cfg, fc, name="validation")
+            rec = evaluate(agent, args.eval_episodes, args.miss_rate, args.miss_mode, args.scenario,
+                           seeds=range(args.eval_episodes), progress=False)
+            for k in ("success_rate", "collision_rate", "timeout_rate", "nav_time_s"):
+                self.logger.record(f"eval/{k}", rec[k])
+            row = {"timesteps": self.num_timesteps, "wall_s": time.time() - t_start,
+                   **{k: rec[k] for k in ("success_rate", "collision_rate", "timeout_rate", "nav_time_s")}}
+            with open(out / "evaluations.jsonl", "a") as fh:
+                fh.write(json.dumps(row) + "\n")
+            if rec["success_rate"] > self.best:
+                self.best = rec["success_rate"]
+                save_agent(self.model, out / "best.zip", {**meta, "num_timesteps": self.num_timesteps,
+                                                          "validation": row})
+            return True
+
+    t_start = time.time()
+    return [Checkpoint(), Validation()]
+
+
+def train(args: Args, forecaster_obj: Any = None) -> Path:
+    """Train (or resume) as ``args`` says; returns the path of ``final.zip``."""
+    import torch
+    from stable_baselines3 import PPO, SAC
+
+    from .policies import CrowdCNN
+
+    torch.set_num_threads(args.threads)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    venv, cfg, fc = build(args, forecaster_obj)
+    cmd = "python -m agents.train " + " ".join(
+        f"--{f.name.replace('_', '-')} {shlex.quote(str(getattr(args, f.name)))}"
+        for f in dataclasses.fields(Args) if not isinstance(getattr(args, f.name), bool))
+    meta = {"algo": args.algo, "obs": cfg.to_dict(), "forecaster": args.forecaster if args.obs == "forecast" else None,
+            "miss_rate": args.miss_rate, "miss_mode": args.miss_mode, "scenario": args.scenario, "seed": args.seed,
+            "timesteps": args.timesteps, "command": cmd}
+    algo = PPO if args.algo == "ppo" else SAC
+    ckpt = out / "checkpoint.zip"
+    if ckpt.exists():
+        model = algo.load(str(ckpt), env=venv, device="cpu", tensorboard_log=str(out / "tb"))
+        print(f"resuming from {ckpt} at {model.num_timesteps} steps", file=sys.stderr)
+    else:
+        policy_kwargs = dict(features_extractor_class=CrowdCNN, net_arch=dict(pi=[128], vf=[128]) if
+                             args.algo == "ppo" else [256, 256])
+        common = dict(learning_rate=args.learning_rate, gamma=args.gamma, batch_size=args.batch_size,
+                      policy_kwargs=policy_kwargs, tensorboard_log=str(out / "tb"), seed=args.seed,
+                      device="cpu", verbose=0)
+        if args.algo == "ppo":
+            model = PPO("MultiInputPolicy", venv, n_steps=args.n_steps, n_epochs=args.n_epochs,
+                        ent_coef=args.ent_coef, **common)
+        else:
+            model = SAC("MultiInputPolicy", venv, buffer_size=100_000, learning_starts=1000, **common)
+    remaining = max(0, args.timesteps - model.num_timesteps)
+    t0, s0 = time.time(), model.num_timesteps
+    if remaining:
+        model.learn(remaining, callback=make_callbacks(args, cfg, fc, meta, out), reset_num_timesteps=False,
+                    tb_log_name=args.algo, progress_bar=args.progress)
+    dt = time.time() - t0
+    final = out / "final.zip"
+    save_agent(model, final, {**meta, "num_timesteps": model.num_timesteps,
+                              "env_steps_per_s": (model.num_timesteps - s0) / max(dt, 1e-9)})
+    save_agent(model, ckpt, {**meta, "num_timesteps": model.num_timesteps})
+    venv.close()
+    return final
+
+
+def throughput(modes: Sequence[str] = ("past", "forecast"), forecaster: str = "persistence", timesteps: int = 2048,
+               n_envs: int = 2, miss_rate: float = 0.3, out: str = "runs/agents/throughput") -> dict[str, float]:
+    """PPO training env-steps/s per obs mode, measured back to back in one process (same load).
+
+    The first rollout+update of each run is a warm-up and not counted.
+    """
+    import shutil
+
+    res = {}
+    for mode in modes:
+        d = Path(out) / mode
+        shutil.rmtree(d, ignore_errors=True)
+        base = Args(obs=mode, forecaster=forecaster, miss_rate=miss_rate, n_envs=n_envs, out=str(d),
+                    eval_freq=0, checkpoint_freq=10**9, progress=False, n_steps=256)
+        train(dataclasses.replace(base, timesteps=n_envs * 256))
+        final = train(dataclasses.replace(base, timesteps=n_envs * 256 + timesteps))
+        res[mode] = json.loads(final.with_suffix(".json").read_text())["env_steps_per_s"]
+    return res
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    args = parse_args(argv)
+    final = train(args)
+    print(json.dumps({"final": str(final), "best": str(Path(args.out) / "best.zip")}))
+
+
+if __name__ == "__main__":
+    main()

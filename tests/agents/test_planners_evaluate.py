@@ -1,0 +1,97 @@
+import json
+import math
+
+import numpy as np
+import pytest
+
+import agents
+from agents.evaluate import evaluate, main as evaluate_main, mcnemar_exact, parse_seeds, wilson
+from agents.planners import PEAK, SamplingMPC, StraightPlanner, make_planner
+from crowdnav_env import CrowdNavEnv
+
+
+def test_straight_heads_for_the_goal():
+    obs = {"robot": np.array([3.0, -4.0, 0, 0, 0, 0, 1, 0], np.float32)}
+    np.testing.assert_allclose(StraightPlanner().predict(obs), [0.6, -0.8], rtol=1e-6)
+
+
+def test_mpc_steers_around_a_person_ahead_and_goes_straight_when_free():
+    from crowdnav_env.density import WorldGrid
+
+    grid = WorldGrid()
+    empty = np.zeros((12, 80, 80), np.float32)
+    robot = np.array([5.0, 0.0, 0, 0, 0.0, 0.0, 1, 0], np.float32)  # goal 5 m east
+    obs = {"robot": robot, "density": np.zeros((8, 80, 80), np.float32), "forecast": empty}
+    p = make_planner("forecast_mpc_oracle")
+    np.testing.assert_allclose(p.predict(obs), [1.0, 0.0], atol=1e-6)
+    blocked = np.repeat(grid.rasterize(np.array([[1.0, 0.0]]))[None], 12, axis=0)  # someone 1 m ahead
+    obs["forecast"] = blocked
+    p.reset()
+    a = p.predict(obs)
+    assert abs(a[1]) > 0.3 or np.hypot(*a) < 0.5  # sidesteps or waits, does not walk into them
+    cost, v1 = p.costs(obs)
+    assert cost.shape == v1.shape[:1] and np.isfinite(cost).all()
+
+
+def test_density_sampling_normalised_to_one_person_peak():
+    from crowdnav_env.density import WorldGrid
+
+    p = SamplingMPC(forecaster="oracle")
+    m = WorldGrid().rasterize(np.array([[0.1, 0.1]]))[None]
+    rho = p._sample(m, np.array([[[0.1, 0.1]]]))
+    assert 0.9 < rho[0, 0] < 1.05 and np.isclose(PEAK, 1 / (2 * np.pi * 9))
+
+
+@pytest.mark.parametrize("name", ["straight", "reactive", "forecast_mpc_persistence", "forecast_mpc_oracle"])
+def test_planners_run_an_episode(name):
+    p = agents.load(name)
+    env = CrowdNavEnv(forecaster=p.forecaster, miss_rate=0.3)
+    obs, _ = env.reset(seed=0)
+    p.reset()
+    for _ in range(10):
+        a = p.predict(obs)
+        assert a.shape == (2,) and np.all(np.abs(a) <= 1.0 + 1e-6)
+        obs, _, te, tr, _ = env.step(a)
+        if te or tr:
+            break
+
+
+def test_forecast_mpc_default_is_crowdmac():
+    assert agents.load("forecast_mpc").forecaster == "crowdmac"
+    assert agents.load("forecast_mpc_constant_velocity").forecaster == "constant_velocity"
+    with pytest.raises(ValueError):
+        agents.load("forecast_mpc_nonsense")
+    with pytest.raises(ValueError):
+        agents.load("no_such_agent")
+
+
+def test_evaluator_rates_sum_to_one_and_keys(tmp_path):
+    rec, eps = evaluate("reactive", 6, 0.3, seeds=range(0, 10), progress=False, return_episodes=True)
+    keys = {"agent", "miss_mode", "miss_rate", "episodes", "success_rate", "collision_rate", "timeout_rate",
+            "nav_time_s", "path_length_m", "min_distance_m", "discomfort_freq"}
+    assert keys <= set(rec) and set(rec) - keys == {k + "_ci" for k in keys - {"agent", "miss_mode", "miss_rate",
+                                                                              "episodes"}}
+    assert math.isclose(rec["success_rate"] + rec["collision_rate"] + rec["timeout_rate"], 1.0)
+    assert rec["episodes"] == 6 and [e["seed"] for e in eps] == list(range(6))
+    for k in ("success_rate", "collision_rate", "timeout_rate", "discomfort_freq"):
+        lo, hi = rec[k + "_ci"]
+        assert 0 <= lo <= rec[k] <= hi <= 1
+    out = tmp_path / "r.json"
+    cli = evaluate_main(["--agent", "straight", "--episodes", "3", "--seeds", "1000-1002", "--json", str(out),
+                         "--no-progress"])
+    assert json.loads(out.read_text()) == json.loads(json.dumps(cli))
+    assert cli["episodes"] == 3 and cli["agent"] == "straight"
+
+
+def test_same_seeds_same_crowd_for_every_agent():
+    a = evaluate("straight", 3, 0.0, seeds=range(1000, 1003), progress=False, return_episodes=True)[1]
+    b = evaluate("straight", 3, 0.0, seeds=range(1000, 1003), progress=False, return_episodes=True)[1]
+    assert a == b
+
+
+def test_stats_helpers():
+    assert wilson(0, 10)[0] == 0 and 0.0 < wilson(0, 10)[1] < 0.35
+    assert parse_seeds("1000-1004") == [1000, 1001, 1002, 1003, 1004]
+    r = mcnemar_exact([1] * 10 + [0] * 90, [0] * 100)
+    assert r["a_only"] == 10 and r["b_only"] == 0 and math.isclose(r["p_value"], 2 / 2**10)
+    assert mcnemar_exact([1, 0], [1, 0])["p_value"] == 1.0

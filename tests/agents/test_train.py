@@ -1,0 +1,61 @@
+import json
+
+import numpy as np
+import pytest
+
+import agents
+from agents.evaluate import evaluate
+from agents.train import main as train_main, parse_args
+from crowdnav_env import CrowdNavEnv
+
+
+def _train(out, obs="forecast", forecaster="persistence", timesteps=256, extra=()):
+    train_main(["--obs", obs, "--forecaster", forecaster, "--miss-rate", "0.3", "--timesteps", str(timesteps),
+                "--n-envs", "2", "--seed", "0", "--out", str(out), "--n-steps", "64", "--batch-size", "64",
+                "--n-epochs", "1", "--eval-freq", "128", "--eval-episodes", "2", "--checkpoint-freq", "128",
+                "--no-progress", *extra])
+
+
+def test_train_cli_end_to_end_reload_and_resume(tmp_path):
+    out = tmp_path / "run"
+    _train(out)
+    for f in ("final.zip", "final.json", "checkpoint.zip", "best.zip", "best.json", "evaluations.jsonl"):
+        assert (out / f).exists(), f
+    assert list((out / "tb").rglob("events.out.tfevents*"))
+    meta = json.loads((out / "final.json").read_text())
+    assert meta["obs"]["mode"] == "forecast" and meta["forecaster"] == "persistence"
+    assert meta["command"].startswith("python -m agents.train --obs forecast")
+    assert meta["num_timesteps"] >= 256
+
+    agent = agents.load(str(out / "final.zip"))
+    again = agents.load(str(out / "final.zip"))
+    env = CrowdNavEnv(forecaster=agent.forecaster, miss_rate=0.3)
+    obs, _ = env.reset(seed=5)
+    for _ in range(5):
+        a, b = agent.predict(obs), again.predict(obs)
+        np.testing.assert_array_equal(a, b)  # reloaded agent predicts identically
+        obs, *_ = env.step(a)
+    # the in-memory model and the saved one agree too
+    from agents.policy_agent import PolicyAgent
+    from stable_baselines3 import PPO
+
+    live = PolicyAgent(PPO.load(str(out / "checkpoint.zip")), agent.cfg, "persistence")
+    np.testing.assert_array_equal(live.predict(obs), agent.predict(obs))
+
+    rec = evaluate(str(out / "final.zip"), 2, 0.0, seeds=[1000, 1001], progress=False)
+    assert rec["episodes"] == 2
+
+    _train(out, timesteps=384)  # resume from the checkpoint
+    assert json.loads((out / "final.json").read_text())["num_timesteps"] >= 384
+
+
+def test_train_past_obs_dummy_vec(tmp_path):
+    _train(tmp_path / "past", obs="past", extra=("--no-subprocess",))
+    assert agents.load(str(tmp_path / "past" / "final.zip")).forecaster is None
+
+
+def test_help_has_docstrings(capsys):
+    with pytest.raises(SystemExit):
+        parse_args(["--help"])
+    text = capsys.readouterr().out
+    assert "what the policy sees" in text and "--miss-rate" in text and "--no-progress" in text
