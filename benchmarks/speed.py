@@ -8,7 +8,7 @@
   pedestrian-update = one pedestrian's behaviour *and* physics advanced by 0.05 s; our behaviour
   model runs at every physics substep, so both counts are the same.
 * forecast: CrowdMAC forecasts/s at batch 1 and 16 and achieved FLOP/s against a plain matmul
-  measured in the same run (needs torch; see ``crowdmac/bench.py``).
+  measured in the same run (needs torch; ``benchmarks/speed_forecast.py``).
 
 Numbers depend on what else the machine is doing: the JSON records the load average.
 """
@@ -18,9 +18,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 
 import numpy as np
+
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
 
 
 def _timed(fn, seconds: float) -> tuple[int, float]:
@@ -132,7 +137,7 @@ def main(argv: list[str] | None = None) -> None:
         out["env"] = env_part(args.seconds)
     if args.part in ("forecast", "all"):
         try:
-            from crowdmac.bench import forecast_part
+            from benchmarks.speed_forecast import forecast_part
         except ImportError as exc:
             print(f"forecast part unavailable: {exc}")
         else:

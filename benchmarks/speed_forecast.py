@@ -1,0 +1,61 @@
+"""Forecast part of ``benchmarks/speed.py``: CrowdMAC forecasts/s and achieved FLOP/s.
+
+The model's FLOP/s is reported as a fraction of a plain 2048 x 2048 matmul measured in the same run
+and the same dtype, so the figure says how much of the CPU the transformer actually uses.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+
+def _rate(fn, seconds: float) -> float:
+    fn()
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        fn()
+        n += 1
+    return n / (time.perf_counter() - t0)
+
+
+def matmul_flops(dtype, seconds: float, n: int = 2048) -> float:
+    import torch
+
+    a = torch.randn(n, n).to(dtype)
+    b = torch.randn(n, n).to(dtype)
+    return 2 * n**3 * _rate(lambda: a @ b, seconds)
+
+
+def forecast_part(seconds: float) -> dict:
+    import torch
+
+    import crowdmac
+    from crowdmac.forecaster import CrowdMACForecaster
+    from crowdmac.model import CONFIGS, CrowdMAC, forecast_flops
+
+    torch.set_flush_denormal(True)
+    try:
+        base = crowdmac.load_pretrained("sim")
+        model, source = base.model, "shipped sim weights"
+    except (ValueError, FileNotFoundError, OSError):
+        model, source = CrowdMAC(CONFIGS["small_res"]), "random small_res weights (sim weights not shipped)"
+    cfg = model.cfg
+    flops = forecast_flops(cfg)
+    rng = np.random.default_rng(0)
+    res = {"source": source, "gflop_per_forecast": flops / 1e9}
+    print(f"CrowdMAC ({source}), {flops / 1e9:.2f} GFLOP per forecast:")
+    for dtype, label in ((torch.float32, "fp32"), (torch.bfloat16, "bf16")):
+        fc = CrowdMACForecaster(model.float(), dtype=dtype)
+        peak = matmul_flops(dtype, seconds)
+        res[f"matmul_gflops_{label}"] = peak / 1e9
+        for batch in (1, 16):
+            past = (rng.random((batch, 8, 80, 80)) * 0.01).astype(np.float32)
+            per_s = batch * _rate(lambda: fc(past), seconds)
+            frac = per_s * flops / peak
+            res[f"{label}_batch{batch}"] = {"forecasts_per_s": per_s, "ms_per_forecast": 1000 / per_s,
+                                            "fraction_of_matmul": frac}
+            print(f"  {label} batch {batch:2d}: {per_s:7.1f} forecasts/s = {1000 / per_s:6.2f} ms/forecast; "
+                  f"{per_s * flops / 1e9:6.1f} GFLOP/s = {frac:.0%} of a {label} matmul ({peak / 1e9:.0f} GFLOP/s)")
+    return res
