@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
-from crowdmac.data import SCENES, ClipDataset, eth_ucy_dataset
+from crowdmac.data import SCENES, ClipDataset, eth_ucy_dataset, simulated_sequences
 from crowdmac.metrics import JSAccumulator
 
 ForecastFn = Callable[[torch.Tensor], torch.Tensor]  # (B, 8, H, W) -> (B, 12, H, W)
@@ -45,10 +45,23 @@ def evaluate_fns(fns: dict[str, ForecastFn], dataset: ClipDataset, batch_size: i
     return {k: a.result() for k, a in accs.items()}
 
 
+SIM_SCENARIOS = ("crossing", "corridor", "bottleneck", "circle_crossing", "square_crossing", "plaza")
+
+
+def sim_dataset(scenario: str, num_sequences: int = 20, num_frames: int = 40,
+                miss_rate: float = 0.0, seed: int = 1000) -> ClipDataset:
+    """Held-out CrowdNav-v0 clips (seeds >= 1000; training uses 10000+, validation 900+)."""
+    return ClipDataset(simulated_sequences([scenario], num_sequences, num_frames, seed),
+                       miss_rate=miss_rate, seed=seed)
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     """CLI entry point (``crowdmac-evaluate``)."""
     ap = argparse.ArgumentParser(description="CrowdMAC vs copy-last on ETH-UCY test scenes.")
-    ap.add_argument("--scenes", nargs="+", default=list(SCENES), choices=SCENES)
+    ap.add_argument("--scenes", nargs="+", default=None,
+                    help=f"ETH-UCY scenes {SCENES}, or with --sim CrowdNav-v0 scenarios {SIM_SCENARIOS}")
+    ap.add_argument("--sim", action="store_true",
+                    help="evaluate the 'sim' weights on held-out CrowdNav-v0 clips (seeds >= 1000)")
     ap.add_argument("--weights", default=None,
                     help="a .safetensors or .pt file (one scene) or a directory/pattern with "
                          "{scene}; default: the shipped eth_ucy/<scene> weights")
@@ -65,18 +78,24 @@ def main(argv: Sequence[str] | None = None) -> None:
 
     dtype = torch.float32 if args.fp32 else torch.bfloat16
     rows = []
-    for scene in args.scenes:
+    scenes = args.scenes or list(SIM_SCENARIOS if args.sim else SCENES)
+    for scene in scenes:
+        name = "sim" if args.sim else f"eth_ucy/{scene}"
         if args.weights is None:
-            model = crowdmac.load_weights(crowdmac.weights_path(f"eth_ucy/{scene}"))
+            model = crowdmac.load_weights(crowdmac.weights_path(name))
         else:
             model = load_checkpoint_model(args.weights.format(scene=scene))
         fc = CrowdMACForecaster(model, dtype=dtype, mass=args.mass)
-        ds = eth_ucy_dataset(scene, args.split, miss_rate=args.miss_rate, seed=args.seed)
+        if args.sim:
+            ds = sim_dataset(scene, miss_rate=args.miss_rate, seed=1000 + args.seed)
+        else:
+            ds = eth_ucy_dataset(scene, args.split, miss_rate=args.miss_rate, seed=args.seed)
         res = evaluate_fns({"crowdmac": fc.forecast_tensor, "copy_last": copy_last}, ds,
                            textbook=args.textbook)
         rows.append((scene, len(ds), res["crowdmac"], res["copy_last"]))
     metric = "textbook JS" if args.textbook else "paper JS (public-code mixture)"
-    print(f"ETH-UCY {args.split}, {metric}, miss rate {args.miss_rate}")
+    where = "CrowdNav-v0 held-out clips" if args.sim else f"ETH-UCY {args.split}"
+    print(f"{where}, {metric}, miss rate {args.miss_rate}")
     print(f"{'scene':8s} {'windows':>7s}  {'CrowdMAC AD/FD':>16s}  {'copy-last AD/FD':>16s}")
     for scene, n, m, c in rows:
         print(f"{scene:8s} {n:7d}  {m[0]:7.3f} / {m[1]:6.3f}  {c[0]:7.3f} / {c[1]:6.3f}")

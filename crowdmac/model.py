@@ -20,6 +20,10 @@ Switchable deviations (all off in the ``paper`` config; documented because the m
   to move density from input to output positions, which a 2-core CPU budget does not afford
   (DESIGN §10: 0.552 AD_JS on zara1 after 13 minutes vs copy-last 0.426); with the baseline it
   starts at copy-last and learns the motion.
+* ``l1_weight``: adds ``l1_weight * mean|pred - target|`` (same x100 units) to the masked-token
+  MSE. Why: MSE barely penalises a faint positive haze over empty ground (an error of 0.05 costs
+  0.0025 per pixel), but summed over 6400 pixels that haze doubles a forecast's mass and ruins
+  the JS metric; L1's constant gradient drives the background to exact zeros under the ReLU.
 * Inference always clamps predictions at 0: the JS metric normalises without clamping, so negative
   density is never useful (DESIGN §10). ``Forecaster(mass="last")`` additionally rescales each
   forecast frame to the last observed frame's total mass (off by default).
@@ -53,6 +57,7 @@ class CrowdMACConfig:
     target_scale: float = 100.0
     out_act: str = "none"
     residual: bool = False
+    l1_weight: float = 0.0
 
     @property
     def grid(self) -> tuple[int, int, int]:
@@ -95,9 +100,9 @@ CONFIGS: dict[str, CrowdMACConfig] = {
     # Chosen by measurement on the 2-core CPU (see crowdmac/bench_model.py and the report).
     "small": CrowdMACConfig(enc_dim=192, enc_depth=4, enc_heads=3, dec_dim=128, dec_depth=2,
                             dec_heads=4),
-    # The shipped CPU config: "small" + the copy-last residual and a ReLU output (see above).
+    # The shipped CPU config: "small" + copy-last residual, ReLU output and L1 term (see above).
     "small_res": CrowdMACConfig(enc_dim=192, enc_depth=4, enc_heads=3, dec_dim=128, dec_depth=2,
-                                dec_heads=4, residual=True, out_act="relu"),
+                                dec_heads=4, residual=True, out_act="relu", l1_weight=0.5),
     # For tests only.
     "tiny": CrowdMACConfig(enc_dim=32, enc_depth=1, enc_heads=2, dec_dim=32, dec_depth=1,
                            dec_heads=2),
@@ -257,7 +262,10 @@ class CrowdMAC(nn.Module):
         """
         pred, mask_ids = self(x_in, mask)  # (B, Nm, 256)
         target = _gather(patchify(x_target, self.cfg), mask_ids) * self.cfg.target_scale
-        return F.mse_loss(pred.float(), target.float())
+        loss = F.mse_loss(pred.float(), target.float())
+        if self.cfg.l1_weight > 0:
+            loss = loss + self.cfg.l1_weight * F.l1_loss(pred.float(), target.float())
+        return loss
 
     @torch.no_grad()
     def reconstruct(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:

@@ -104,6 +104,8 @@ class Args:
     """continue from <out>/last.pt if it exists"""
     init: str = ""
     """initialise model weights (and config) from this checkpoint / safetensors (fine-tuning)"""
+    l1_weight: float = -1.0
+    """override the config's L1 loss weight (-1 = keep the config's)"""
     threads: int = 2
     """torch intra-op threads per process"""
     max_minutes: float = 0.0
@@ -226,6 +228,10 @@ def main(argv: Sequence[str] | None = None) -> None:
         cfg = CONFIGS[args.config]
         torch.manual_seed(args.seed)
         master = CrowdMAC(copy.deepcopy(cfg))
+    if args.l1_weight >= 0 and ck is None:
+        cfg = copy.deepcopy(cfg)
+        cfg.l1_weight = args.l1_weight
+        master.cfg = cfg
     master.train()
     bf16 = args.precision == "bf16"
     work = copy.deepcopy(master).to(torch.bfloat16) if bf16 else master
