@@ -42,7 +42,8 @@ def wilson(k: int, n: int, z: float = 1.96) -> list[float]:
     den = 1 + z * z / n
     c = (p + z * z / (2 * n)) / den
     h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return [max(0.0, c - h), min(1.0, c + h)]
+    lo, hi = max(0.0, c - h), min(1.0, c + h)
+    return [0.0 if k == 0 else min(lo, p), 1.0 if k == n else max(hi, p)]  # exact at the ends
 
 
 def t_interval(x: Sequence[float]) -> list[float]:

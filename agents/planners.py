@@ -56,10 +56,10 @@ class MPCParams:
     """Knobs of :class:`SamplingMPC`; defaults are those of ``forecast_mpc`` (tuned on seeds 0-99)."""
 
     horizon_frames: int = T_PRED  # 12 x 0.4 s = 4.8 s
-    threshold: float = 0.35  # normalised density counted as a near-collision (0.35 ~ 0.87 m)
-    w_hard: float = 6.0  # per discounted sample above the threshold, in metres of goal progress
-    w_density: float = 2.0  # per unit of discounted mean density along the plan
-    discount: float = 0.9  # per 0.4 s: near-term risk weighs more (forecasts blur with time)
+    threshold: float = 0.5  # normalised density counted as a near-collision (0.5 ~ 0.7 m from one person)
+    w_hard: float = 2.0  # per discounted sample above the threshold, in metres of goal progress
+    w_density: float = 0.0  # per unit of discounted mean density along the plan
+    discount: float = 0.8  # per 0.4 s: near-term risk weighs more (forecasts blur, the plan is redone)
     w_smooth: float = 0.1  # per m/s of change from the last action (avoid dithering)
     n_headings: int = 24
     speeds: tuple[float, ...] = (0.35, 0.7, 1.0)
@@ -177,8 +177,11 @@ class SamplingMPC:
 
 # Reactive: only the current observed map, so a long horizon is meaningless (a frozen person
 # looks safe to pass in front of); a short horizon and a wide margin do best (tuned on 0-99).
-REACTIVE_TUNED = MPCParams(horizon_frames=3, threshold=0.2, w_hard=6.0, w_density=4.0, discount=1.0,
-                           persistence=True)
+# Grid on seeds 0-99, miss 0 and 0.3 (runs/agents/tune): horizon 1-5 frames x threshold
+# 0.05-0.4 x w_hard 2-6; collision rates ranged 54-82% (miss 0) and 83-96% (miss 0.3).
+REACTIVE_TUNED = MPCParams(horizon_frames=1, threshold=0.15, w_hard=2.0, discount=1.0, persistence=True)
+# Grid on seeds 0-99 with oracle forecasts (the forecast-independent part of the cost: how
+# timid to be): discount 0.7-0.9 x threshold 0.25-0.6 x w_hard 0.5-6 x w_density 0-2.
 FORECAST_TUNED = MPCParams()
 
 

@@ -1,40 +1,106 @@
 """SB3 vector env with one batched forecaster call per vector step, and the policy-obs adapter.
 
-Why here and not in the subprocesses: a learned forecaster (CrowdMAC) is far cheaper per sample
-in one batch of N than in N calls of batch 1, and one copy of its weights in the main process
-beats N copies. So the N subprocess envs run *without* a forecaster, and
-:class:`ForecastVecWrapper` forecasts all N past-map stacks at once, then crops everything
-(:func:`agents.observation.adapt_batch`) so only small policy observations reach PPO.
+Why split the adapter between the subprocesses and the main process: a learned forecaster
+(CrowdMAC) is far cheaper per sample in one batch of N than in N calls of batch 1, and one copy of
+its weights beats N, so it runs once per vector step in the main process
+(:class:`ForecastVecWrapper`). Everything else is done *inside* each subprocess env
+(:class:`SubprocAdapter`): the robot features and the crops of the past maps, and, for the
+oracle, the true future (which needs that env's simulator; only the forecast frames the policy
+uses are rasterised). So only small crops cross the process pipes; the full 8 x 80 x 80 past
+maps travel only when a learned forecaster needs them. (Measured: shipping the oracle's full
+12 x 80 x 80 forecast through the pipes cost 3x the env-steps/s.)
 
 Terminal observations (SB3 puts them in ``info["terminal_observation"]`` and PPO bootstraps
 from them on time-outs) go into the *same* forecaster call, appended to the batch, so they are
 adapted exactly like every other observation.
 
-The oracle is the exception: it needs each env's simulator. Those envs are made with
-``forecaster="oracle"`` inside the subprocess, where the true future is simulated ahead once and
-rasterised (exact, also for terminal observations), so no forecaster call happens here.
+The result is identical to :func:`agents.observation.adapt_batch` on the env's raw obs (a test
+checks it), which is what :class:`agents.policy_agent.PolicyAgent` uses at evaluation.
 """
 
 from __future__ import annotations
 
 from typing import Any, Callable
 
+import gymnasium as gym
 import numpy as np
+from gymnasium import spaces
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecEnvWrapper, VecMonitor
 
 from crowdnav_env.env import CrowdNavEnv
-from crowdnav_env.forecasters import Forecaster, is_oracle, resolve_forecaster
+from crowdnav_env.forecasters import T_OBS, Forecaster, is_oracle, resolve_forecaster
 
-from .observation import ObsConfig, adapt_batch
+from .observation import MAP_SCALE, ObsConfig, crop_maps, robot_features
+
+
+class SubprocAdapter(gym.Wrapper):
+    """Inside a subprocess: raw obs -> ``robot`` features, ``maps`` (past crops [+ oracle crops]),
+    and, when ``send_density``, the full ``density`` and the robot's pixel position ``uv``."""
+
+    def __init__(self, env: CrowdNavEnv, cfg: ObsConfig, oracle: bool, send_density: bool):
+        super().__init__(env)
+        self.cfg, self.oracle, self.send_density = cfg, oracle, send_density
+        s = cfg.crop_px
+        n_maps = 0 if cfg.mode == "state" else len(cfg.past_frames) + (len(cfg.forecast_frames) if oracle else 0)
+        sp: dict[str, spaces.Space] = {"robot": spaces.Box(-np.inf, np.inf, (7,), dtype=np.float32)}
+        if n_maps:
+            sp["maps"] = spaces.Box(0.0, np.inf, (n_maps, s, s), dtype=np.float32)
+        if send_density:
+            m = env.unwrapped.grid.size_px
+            sp["density"] = spaces.Box(0.0, np.inf, (T_OBS, m, m), dtype=np.float32)
+            sp["uv"] = spaces.Box(-np.inf, np.inf, (2,), dtype=np.float32)
+        self.observation_space = spaces.Dict(sp)
+
+    def _adapt(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        cfg, env = self.cfg, self.env.unwrapped
+        out = {"robot": robot_features(obs["robot"][None], cfg.v_max_mps)[0]}
+        if cfg.mode == "state":
+            return out
+        uv = cfg.grid.world_to_px(obs["robot"][4:6].astype(np.float64))[None]
+        maps = obs["density"][list(cfg.past_frames)]
+        if self.oracle:
+            maps = np.concatenate([maps, self._oracle_maps(env)])
+        out["maps"] = crop_maps(maps[None], uv, cfg.crop_px)[0] * np.float32(MAP_SCALE)
+        if self.send_density:
+            out["density"] = obs["density"]
+            out["uv"] = uv[0].astype(np.float32)
+        return out
+
+    def _oracle_maps(self, env: CrowdNavEnv) -> np.ndarray:
+        """The true future frames the policy uses. With the robot invisible the future does not
+        depend on the robot, so a frame rasterised now is reused two steps later (frames are every
+        other one): one new raster per step instead of six."""
+        frames = self.cfg.forecast_frames
+        fut = env.true_future_positions(max(frames) + 1)
+        if env.config["robot_visible"]:
+            self._cache.clear()  # the future is re-simulated every step
+        out = []
+        for k in frames:
+            key = env.steps + k + 1  # absolute frame index
+            if key not in self._cache:
+                self._cache[key] = env.grid.rasterize(fut[k])
+            out.append(self._cache[key])
+        for key in [key for key in self._cache if key <= env.steps]:
+            del self._cache[key]
+        return np.stack(out)
+
+    def reset(self, **kwargs):
+        self._cache: dict[int, np.ndarray] = {}
+        obs, info = self.env.reset(**kwargs)
+        return self._adapt(obs), info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return self._adapt(obs), reward, terminated, truncated, info
 
 
 class ForecastVecWrapper(VecEnvWrapper):
-    """Raw CrowdNav-v0 obs from ``venv`` -> policy obs, forecasting all envs in one call.
+    """Subprocess-adapted obs -> policy obs, forecasting all envs (and terminal obs) in one call.
 
     Args:
-        venv: SB3 VecEnv of CrowdNav-v0 envs (no forecaster, or ``"oracle"`` for the oracle).
+        venv: SB3 VecEnv of :class:`SubprocAdapter`-wrapped CrowdNav-v0 envs.
         cfg: the policy observation config.
-        forecaster: name or object; needed only for ``cfg.mode == "forecast"`` (not the oracle).
+        forecaster: a learned/map forecaster (name or object), or None (past/state/oracle).
     """
 
     def __init__(self, venv: VecEnv, cfg: ObsConfig, forecaster: str | Forecaster | None = None):
@@ -42,10 +108,9 @@ class ForecastVecWrapper(VecEnvWrapper):
         self.cfg = cfg
         self.forecaster = resolve_forecaster(forecaster) if cfg.mode == "forecast" else None
         if is_oracle(self.forecaster):
-            self.forecaster = None  # filled inside the envs (see the module docstring)
-        if cfg.mode == "forecast" and self.forecaster is None and \
-                "forecast" not in venv.observation_space.spaces:
-            raise ValueError("obs mode 'forecast' needs a forecaster (or envs made with forecaster='oracle')")
+            raise ValueError("the oracle is filled inside the envs (SubprocAdapter(oracle=True)); pass forecaster=None")
+        if self.forecaster is not None and "density" not in venv.observation_space.spaces:
+            raise ValueError("a forecaster needs envs adapted with send_density=True")
         self.forecast_calls = 0  # one per reset/step: tests check the batching
 
     def _adapt(self, obs: dict[str, np.ndarray], extra: list[dict[str, np.ndarray]]
@@ -54,10 +119,15 @@ class ForecastVecWrapper(VecEnvWrapper):
         batch = {k: np.asarray(v) for k, v in obs.items()}
         if extra:
             batch = {k: np.concatenate([batch[k], np.stack([e[k] for e in extra])]) for k in batch}
+        out = {"robot": batch["robot"]}
+        if "maps" in batch:
+            out["maps"] = batch["maps"]
         if self.forecaster is not None:
-            batch["forecast"] = np.asarray(self.forecaster(batch["density"]), dtype=np.float32)
+            fc = np.asarray(self.forecaster(batch["density"]), dtype=np.float32)
             self.forecast_calls += 1
-        out = adapt_batch(batch, self.cfg)
+            crops = crop_maps(fc[:, list(self.cfg.forecast_frames)], batch["uv"].astype(np.float64),
+                              self.cfg.crop_px) * np.float32(MAP_SCALE)
+            out["maps"] = np.concatenate([out["maps"], crops], axis=1)
         main = {k: v[:n] for k, v in out.items()}
         rest = [{k: v[n + i] for k, v in out.items()} for i in range(len(extra))]
         return main, rest
@@ -75,11 +145,12 @@ class ForecastVecWrapper(VecEnvWrapper):
         return obs, rewards, dones, infos
 
 
-def env_factory(seed: int, rank: int, env_kwargs: dict[str, Any]) -> Callable[[], CrowdNavEnv]:
+def env_factory(cfg: ObsConfig, oracle: bool, send_density: bool, env_kwargs: dict[str, Any]
+                ) -> Callable[[], gym.Env]:
     """A picklable constructor for a subprocess env (SubprocVecEnv seeds it via ``venv.seed``)."""
 
-    def make() -> CrowdNavEnv:
-        return CrowdNavEnv(**env_kwargs)
+    def make() -> gym.Env:
+        return SubprocAdapter(CrowdNavEnv(**env_kwargs), cfg, oracle, send_density)
 
     return make
 
@@ -92,12 +163,10 @@ def make_vec_env(cfg: ObsConfig, n_envs: int, seed: int, forecaster: str | Forec
     """
     fc = forecaster if cfg.mode == "forecast" else None
     oracle = fc is not None and (fc == "oracle" if isinstance(fc, str) else is_oracle(fc))
-    kwargs = dict(env_kwargs)
     if oracle:
-        kwargs["forecaster"] = "oracle"
         fc = None
-    CrowdNavEnv(**kwargs)  # validate here, with a clear error, not inside a subprocess
-    fns = [env_factory(seed, i, kwargs) for i in range(n_envs)]
+    CrowdNavEnv(**env_kwargs)  # validate here, with a clear error, not inside a subprocess
+    fns = [env_factory(cfg, oracle, fc is not None, env_kwargs) for _ in range(n_envs)]
     venv: VecEnv = SubprocVecEnv(fns, start_method="fork") if subprocess and n_envs > 1 else DummyVecEnv(fns)
     venv.seed(seed)
     if monitor:

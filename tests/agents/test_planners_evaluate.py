@@ -95,3 +95,20 @@ def test_stats_helpers():
     r = mcnemar_exact([1] * 10 + [0] * 90, [0] * 100)
     assert r["a_only"] == 10 and r["b_only"] == 0 and math.isclose(r["p_value"], 2 / 2**10)
     assert mcnemar_exact([1, 0], [1, 0])["p_value"] == 1.0
+
+
+def test_video_with_forecast_overlay(tmp_path):
+    out = tmp_path / "v.gif"
+    evaluate_main(["--agent", "forecast_mpc_persistence", "--episodes", "1", "--seeds", "1000-1000",
+                   "--video", str(out), "--no-progress"])
+    assert out.exists() and out.stat().st_size > 1000
+
+
+def test_forecast_mpc_with_crowdmac_when_weights_exist():
+    crowdmac = pytest.importorskip("crowdmac")
+    try:
+        crowdmac.load_pretrained("sim")
+    except (FileNotFoundError, ValueError) as exc:
+        pytest.skip(f"no CrowdMAC 'sim' weights yet ({exc})")
+    rec = evaluate("forecast_mpc", 1, 0.3, seeds=[0], progress=False)
+    assert rec["episodes"] == 1 and rec["agent"] == "forecast_mpc"

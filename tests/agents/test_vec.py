@@ -1,4 +1,8 @@
 import numpy as np
+import pytest
+
+from agents.observation import adapt_single
+from crowdnav_env import CrowdNavEnv
 
 from agents.observation import ObsConfig
 from agents.vec import make_vec_env
@@ -36,11 +40,25 @@ def test_one_batched_forecaster_call_per_vector_step():
     venv.close()
 
 
-def test_oracle_is_filled_in_the_envs():
-    venv = make_vec_env(ObsConfig(mode="forecast"), 2, seed=2000, forecaster="oracle", subprocess=False)
-    obs = venv.reset()
-    assert obs["maps"].shape == (2, 10, 32, 32)
-    assert venv.forecaster is None
+@pytest.mark.parametrize("mode,forecaster", [("forecast", "oracle"), ("forecast", "persistence"),
+                                             ("past", None), ("state", None)])
+def test_vector_obs_equal_single_env_adapter(mode, forecaster):
+    """Training (split adapter) and evaluation (adapt_single on raw obs) see the same input."""
+    cfg = ObsConfig(mode=mode)
+    venv = make_vec_env(cfg, 2, seed=2000, forecaster=forecaster, subprocess=False, miss_rate=0.3)
+    env = CrowdNavEnv(forecaster=forecaster, miss_rate=0.3)
+    vobs = venv.reset()
+    raw, _ = env.reset(seed=2000)
+    actions = np.array([[-0.7, 0.7], [0.3, 0.2]])
+    for step in range(4):
+        single = adapt_single(raw, cfg)
+        assert set(single) == set(vobs)
+        for k in single:
+            np.testing.assert_allclose(vobs[k][0], single[k], atol=1e-6, err_msg=f"{k} step {step}")
+        vobs, *_ = venv.step(actions)
+        raw, *_ = env.step(actions[0])
+    if forecaster == "oracle":
+        assert venv.forecaster is None  # filled inside the envs
     venv.close()
 
 
