@@ -138,7 +138,9 @@ class CrowdMACForecaster:
         """The model's reconstruction of the 8 observed maps (imputation of missed detections).
 
         Each observed token is predicted from the others: the past tokens are split into
-        ``groups`` interleaved spatial groups, and pass g masks group g (plus the whole future).
+        ``groups`` interleaved spatial groups, and pass g masks group g at the first observed time
+        index and group g+2 at the second (plus the whole future), so every token is predicted
+        once while its spatial and temporal neighbours are visible.
         Returns (B, 8, H, W) float32.
         """
         past = _check_past(past, self.t_obs, self.cfg.img)
@@ -152,7 +154,8 @@ class CrowdMACForecaster:
             rec = torch.zeros(b, self.t_obs, self.cfg.img, self.cfg.img)
             for g in range(groups):
                 m = future_mask(self.cfg, b).reshape(b, self.cfg.grid[0], n_s)
-                m[:, :n_o] = (gid == g)[None, None, :]
+                for t in range(n_o):  # time indices get different groups: a masked token's
+                    m[:, t] = (gid == (g + 2 * t) % groups)[None, :]  # temporal neighbour is seen
                 full = self._run(chunk, m.reshape(b, -1))[:, :self.t_obs]  # (B, 8, H, W)
                 pix = (m[:, :n_o].reshape(b, n_o, side, side)
                        .repeat_interleave(self.cfg.tubelet, 1)
