@@ -75,6 +75,14 @@ def load_checkpoint_model(path: str | Path) -> CrowdMAC:
     return model.eval()
 
 
+def default_dtype() -> torch.dtype:
+    """bf16 where the CPU has native bf16 matmuls (AMX / AVX512-BF16), else fp32 (emulated bf16
+    would be slower than fp32)."""
+    amx = getattr(torch.cpu, "_is_amx_tile_supported", lambda: False)()
+    avx = getattr(torch.cpu, "_is_avx512_bf16_supported", lambda: False)()
+    return torch.bfloat16 if (amx or avx) else torch.float32
+
+
 def _check_past(past: np.ndarray, t_obs: int, img: int) -> np.ndarray:
     arr = np.asarray(past)
     if arr.ndim != 4 or arr.shape[1:] != (t_obs, img, img):
@@ -91,14 +99,16 @@ class CrowdMACForecaster:
 
     Args:
         model: a trained CrowdMAC.
-        dtype: compute dtype; bf16 is ~2-3x faster on this AMX CPU (see the README's speed table).
+        dtype: compute dtype (default: bf16 on CPUs with native bf16, else fp32); bf16 is ~2-3x
+            faster on the project's AMX CPU.
         mass: "none" (paper) or "last": rescale each forecast frame to the last observed frame's
             mass (a switchable post-processing; the metric punishes wrong total mass).
         max_batch: chunk size for very large batches.
     """
 
-    def __init__(self, model: CrowdMAC, dtype: torch.dtype = torch.bfloat16, mass: str = "none",
+    def __init__(self, model: CrowdMAC, dtype: torch.dtype | None = None, mass: str = "none",
                  max_batch: int = 64, name: str = "crowdmac") -> None:
+        dtype = default_dtype() if dtype is None else dtype
         if mass not in ("none", "last"):
             raise ValueError(f"mass must be 'none' or 'last', got {mass!r}")
         self.model = model.eval().to(dtype)
