@@ -179,7 +179,8 @@ class SamplingMPC:
 # looks safe to pass in front of); a short horizon and a wide margin do best (tuned on 0-99).
 # Grid on seeds 0-99, miss 0 and 0.3 (runs/agents/tune): horizon 1-5 frames x threshold
 # 0.05-0.4 x w_hard 2-6; collision rates ranged 54-82% (miss 0) and 83-96% (miss 0.3).
-REACTIVE_TUNED = MPCParams(horizon_frames=1, threshold=0.15, w_hard=2.0, discount=1.0, persistence=True)
+REACTIVE_TUNED = MPCParams(horizon_frames=1, threshold=0.15, w_hard=2.0, w_density=4.0, discount=1.0,
+                           persistence=True)
 # Grid on seeds 0-99 with oracle forecasts (the forecast-independent part of the cost: how
 # timid to be): discount 0.7-0.9 x threshold 0.25-0.6 x w_hard 0.5-6 x w_density 0-2.
 FORECAST_TUNED = MPCParams()

@@ -245,10 +245,13 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
 
 
 def throughput(modes: Sequence[str] = ("past", "forecast"), forecaster: str = "persistence", timesteps: int = 2048,
-               n_envs: int = 2, miss_rate: float = 0.3, out: str = "runs/agents/throughput") -> dict[str, float]:
+               n_envs: int = 2, miss_rate: float = 0.3, out: str = "runs/agents/throughput",
+               forecaster_obj: Any = None) -> dict[str, float]:
     """PPO training env-steps/s per obs mode, measured back to back in one process (same load).
 
-    The first rollout+update of each run is a warm-up and not counted.
+    The first rollout+update of each run is a warm-up and not counted. ``forecaster_obj``: use
+    this forecaster object instead of resolving ``forecaster`` (e.g. a CrowdMAC checkpoint).
+    For ``benchmarks/speed.py``: ``overhead = steps_s["past"] / steps_s["forecast"] - 1``.
     """
     import shutil
 
@@ -258,8 +261,8 @@ def throughput(modes: Sequence[str] = ("past", "forecast"), forecaster: str = "p
         shutil.rmtree(d, ignore_errors=True)
         base = Args(obs=mode, forecaster=forecaster, miss_rate=miss_rate, n_envs=n_envs, out=str(d),
                     eval_freq=0, checkpoint_freq=10**9, progress=False, n_steps=256)
-        train(dataclasses.replace(base, timesteps=n_envs * 256))
-        final = train(dataclasses.replace(base, timesteps=n_envs * 256 + timesteps))
+        train(dataclasses.replace(base, timesteps=n_envs * 256), forecaster_obj)
+        final = train(dataclasses.replace(base, timesteps=n_envs * 256 + timesteps), forecaster_obj)
         res[mode] = json.loads(final.with_suffix(".json").read_text())["env_steps_per_s"]
     return res
 

@@ -48,7 +48,7 @@ class SubprocAdapter(gym.Wrapper):
         if send_density:
             m = env.unwrapped.grid.size_px
             sp["density"] = spaces.Box(0.0, np.inf, (T_OBS, m, m), dtype=np.float32)
-            sp["uv"] = spaces.Box(-np.inf, np.inf, (2,), dtype=np.float32)
+            sp["uv"] = spaces.Box(-np.inf, np.inf, (2,), dtype=np.float64)  # float64: floor() must match
         self.observation_space = spaces.Dict(sp)
 
     def _adapt(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -63,7 +63,7 @@ class SubprocAdapter(gym.Wrapper):
         out["maps"] = crop_maps(maps[None], uv, cfg.crop_px)[0] * np.float32(MAP_SCALE)
         if self.send_density:
             out["density"] = obs["density"]
-            out["uv"] = uv[0].astype(np.float32)
+            out["uv"] = uv[0]
         return out
 
     def _oracle_maps(self, env: CrowdNavEnv) -> np.ndarray:
