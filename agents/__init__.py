@@ -6,6 +6,7 @@
 * planners: ``straight``, ``reactive``, ``forecast_mpc`` (CrowdMAC forecasts) and
   ``forecast_mpc_<forecaster>`` (e.g. ``forecast_mpc_oracle``, ``forecast_mpc_constant_velocity``);
 * shipped policies: ``agents/trained/<name>.zip`` (+ ``<name>.json`` with the training command);
+  ``"ppo_past"`` loads ``ppo_past_s<lowest seed>``, :func:`seeds_of` lists every seed;
 * a path to any ``.zip`` saved by ``python -m agents.train``.
 
 Security: SB3 ``.zip`` files contain pickled parts and unpickling can run code, so only load files
@@ -26,6 +27,13 @@ def shipped() -> list[str]:
     return sorted(p.stem for p in TRAINED_DIR.glob("*.zip")) if TRAINED_DIR.exists() else []
 
 
+def seeds_of(name: str) -> list[str]:
+    """Shipped files of agent ``name`` across training seeds: ``["ppo_past_s0", "ppo_past_s1"]``."""
+    if not TRAINED_DIR.exists():
+        return []
+    return sorted(p.stem for p in TRAINED_DIR.glob(f"{name}_s*.zip") if p.stem[len(name) + 2:].isdigit())
+
+
 def load(name: str) -> Any:
     """A planner, a shipped agent, or a saved ``.zip`` by path (see the module docstring)."""
     from .planners import make_planner
@@ -40,8 +48,11 @@ def load(name: str) -> Any:
     candidate = TRAINED_DIR / f"{name}.zip"
     if candidate.exists():
         return PolicyAgent.load(candidate, name=name)
+    seeds = seeds_of(name)
+    if seeds:  # "ppo_past" -> its lowest training seed
+        return PolicyAgent.load(TRAINED_DIR / f"{seeds[0]}.zip", name=name)
     raise ValueError(f"unknown agent {name!r}: not a planner ({list(PLANNERS)} or forecast_mpc_<forecaster>), "
                      f"not shipped ({shipped()}), and no such file")
 
 
-__all__ = ["load", "shipped", "PLANNERS", "TRAINED_DIR"]
+__all__ = ["load", "seeds_of", "shipped", "PLANNERS", "TRAINED_DIR"]

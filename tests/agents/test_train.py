@@ -59,3 +59,16 @@ def test_help_has_docstrings(capsys):
         parse_args(["--help"])
     text = capsys.readouterr().out
     assert "what the policy sees" in text and "--miss-rate" in text and "--no-progress" in text
+
+
+def test_ship_copies_best_and_load_resolves_seeds(tmp_path, monkeypatch):
+    import agents.ship as ship
+
+    trained = tmp_path / "trained"
+    monkeypatch.setattr(agents, "TRAINED_DIR", trained)
+    monkeypatch.setattr(ship, "TRAINED_DIR", trained)
+    ship.main(["--agents", "ppo_past", "--seeds", "0", "--timesteps", "256", "--runs", str(tmp_path / "runs")])
+    assert (trained / "ppo_past_s0.zip").exists() and (trained / "ppo_past_s0.json").exists()
+    assert agents.seeds_of("ppo_past") == ["ppo_past_s0"] and agents.shipped() == ["ppo_past_s0"]
+    agent = agents.load("ppo_past")
+    assert agent.name == "ppo_past" and agent.forecaster is None

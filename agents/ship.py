@@ -1,0 +1,60 @@
+"""Train the shipped agents one after another (resumable) and copy them into ``agents/trained``.
+
+    nice -n 15 python -m agents.ship --timesteps 300000 --seeds 0 1 --agents ppo_past ppo_oracle ppo_crowdmac
+
+Each (agent, seed) trains in ``runs/agents/<agent>_s<seed>`` with :mod:`agents.train` (a rerun
+resumes every unfinished run from its checkpoint and skips finished ones), then its ``best.zip``
+(best validation success) is copied to ``agents/trained/<agent>_s<seed>.zip`` with the ``.json``
+sidecar that records the command. ``agents.load("ppo_past")`` loads the lowest seed;
+``agents.seeds_of("ppo_past")`` lists them all, for reporting across seeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+from pathlib import Path
+
+from . import TRAINED_DIR
+
+# name -> (obs mode, forecaster); all trained at miss_rate 0.3 (iid), the issue's protocol
+SHIPPED = {
+    "ppo_past": ("past", "persistence"),
+    "ppo_crowdmac": ("forecast", "crowdmac"),
+    "ppo_oracle": ("forecast", "oracle"),
+    "ppo_persistence": ("forecast", "persistence"),
+    "ppo_state": ("state", "persistence"),
+}
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--agents", nargs="+", default=["ppo_past", "ppo_oracle", "ppo_crowdmac"], choices=sorted(SHIPPED))
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
+    ap.add_argument("--timesteps", type=int, default=300_000)
+    ap.add_argument("--n-envs", type=int, default=2)
+    ap.add_argument("--miss-rate", type=float, default=0.3)
+    ap.add_argument("--runs", default="runs/agents")
+    a = ap.parse_args(argv)
+    from .train import main as train_main
+
+    for seed in a.seeds:  # seed-major: every agent gets one seed before any gets two
+        for name in a.agents:
+            obs, fc = SHIPPED[name]
+            out = Path(a.runs) / f"{name}_s{seed}"
+            final = out / "final.json"
+            if not (final.exists() and json.loads(final.read_text())["num_timesteps"] >= a.timesteps):
+                train_main(["--obs", obs, "--forecaster", fc, "--miss-rate", str(a.miss_rate), "--timesteps",
+                            str(a.timesteps), "--n-envs", str(a.n_envs), "--seed", str(seed), "--out", str(out),
+                            "--no-progress"])
+            src = out / "best.zip" if (out / "best.zip").exists() else out / "final.zip"
+            TRAINED_DIR.mkdir(parents=True, exist_ok=True)
+            dst = TRAINED_DIR / f"{name}_s{seed}.zip"
+            shutil.copyfile(src, dst)
+            shutil.copyfile(src.with_suffix(".json"), dst.with_suffix(".json"))
+            print(f"shipped {dst} ({dst.stat().st_size // 1024} KiB)", flush=True)
+
+
+if __name__ == "__main__":
+    main()
