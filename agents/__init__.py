@@ -27,6 +27,23 @@ def shipped() -> list[str]:
     return sorted(p.stem for p in TRAINED_DIR.glob("*.zip")) if TRAINED_DIR.exists() else []
 
 
+def available(crowdmac: bool | None = None) -> list[str]:
+    """Every loadable agent name: planners (``forecast_mpc*`` with the forecasters worth comparing)
+    and shipped policies by base name (``ppo_past``, ...). ``crowdmac=None``: include the CrowdMAC
+    ones only when its weights load."""
+    if crowdmac is None:
+        try:
+            import crowdmac as cm
+
+            crowdmac = cm.weights_path("sim").exists()
+        except ImportError:
+            crowdmac = False
+    names = ["straight", "reactive", "forecast_mpc_persistence", "forecast_mpc_constant_velocity",
+             "forecast_mpc_oracle"] + (["forecast_mpc"] if crowdmac else [])
+    bases = sorted({s.rsplit("_s", 1)[0] if s.rsplit("_s", 1)[-1].isdigit() else s for s in shipped()})
+    return names + [b for b in bases if crowdmac or "crowdmac" not in b]
+
+
 def seeds_of(name: str) -> list[str]:
     """Shipped files of agent ``name`` across training seeds: ``["ppo_past_s0", "ppo_past_s1"]``."""
     if not TRAINED_DIR.exists():
@@ -55,4 +72,4 @@ def load(name: str) -> Any:
                      f"not shipped ({shipped()}), and no such file")
 
 
-__all__ = ["load", "seeds_of", "shipped", "PLANNERS", "TRAINED_DIR"]
+__all__ = ["load", "available", "seeds_of", "shipped", "PLANNERS", "TRAINED_DIR"]

@@ -97,6 +97,17 @@ def parse_seeds(spec: str) -> list[int]:
     return [int(s) for s in spec.split(",") if s]
 
 
+def set_threads(n: int) -> None:
+    """Limit torch's intra-op threads (if torch is installed). Evaluation runs batch-1 forecasts and
+    policies, which gain nothing from threads; on a loaded 2-core machine the default 2 threads
+    made a CrowdMAC forecast 1 s instead of 46 ms (measured)."""
+    try:
+        import torch
+    except ImportError:  # pragma: no cover
+        return
+    torch.set_num_threads(n)
+
+
 def resolve_agent(agent: Any) -> Any:
     """A name or path -> an agent object (anything with ``predict``/``reset``/``forecaster``)."""
     if isinstance(agent, (str, Path)):
@@ -210,7 +221,11 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--per-episode", default=None, help="write per-episode outcomes here (for paired tests)")
     ap.add_argument("--video", default=None, help="write the first 3 episodes as .mp4/.gif")
     ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--threads", type=int, default=1,
+                    help="torch threads for a learned forecaster/policy (batch-1 inference: more threads on a "
+                         "busy 2-core machine measured 20x slower)")
     a = ap.parse_args(argv)
+    set_threads(a.threads)
     seeds = parse_seeds(a.seeds) if a.seeds else None
     rec, eps = evaluate(a.agent, a.episodes, a.miss_rate, a.miss_mode, a.scenario, seeds, a.forecaster,
                         progress=not a.no_progress, return_episodes=True, video=a.video)

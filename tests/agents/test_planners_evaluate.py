@@ -112,3 +112,9 @@ def test_forecast_mpc_with_crowdmac_when_weights_exist():
         pytest.skip(f"no CrowdMAC 'sim' weights yet ({exc})")
     rec = evaluate("forecast_mpc", 1, 0.3, seeds=[0], progress=False)
     assert rec["episodes"] == 1 and rec["agent"] == "forecast_mpc"
+
+
+def test_available_lists_planners_and_hides_crowdmac_when_asked():
+    names = agents.available(crowdmac=False)
+    assert names[:2] == ["straight", "reactive"] and "forecast_mpc_oracle" in names
+    assert "forecast_mpc" not in names and "forecast_mpc" in agents.available(crowdmac=True)
