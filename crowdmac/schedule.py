@@ -4,9 +4,12 @@ fine-tuning, run sequentially and resumably (rerun the same command after a kill
     nohup nice -n 10 python -m crowdmac.schedule --root runs/queue > runs/queue/log.txt 2>&1 &
 
 Stage 1 ("sim"): multi-task TDM masking on simulated CrowdNav-v0 clips -> weights/sim.safetensors.
-Stage 2 (each ETH-UCY split): initialise from the sim checkpoint, fine-tune with future-only masks
-(as the public code fine-tunes, and exactly the inference mask), select on the split's val set ->
-weights/eth_ucy_<scene>.safetensors. Each stage has a wall-clock cap so the queue fits its budget;
+Stage 2 (each ETH-UCY split): initialise from the sim checkpoint, fine-tune with the same
+multi-task TDM masking and plain MSE (L1 term off), select on the split's val set (the starting
+point included) -> weights/eth_ucy_<scene>.safetensors. Why not the public code's future-only
+fine-tuning: on zara1 it made val AD_JS worse within 1k samples (0.333 -> 0.44 -> 0.47), with
+forecast mass decaying over the horizon (11.4 -> 5.0 people against 12.7 observed); the L1 term
+had the same effect on the sim run (predicted mass ~9 against 16.7), which is why it is off here. Each stage has a wall-clock cap so the queue fits its budget;
 a capped stage still exports its best validated checkpoint.
 """
 
@@ -34,8 +37,8 @@ def stages(root: Path, sim_samples: int, ft_samples: int, sim_minutes: float,
         d = root / f"ft_{scene}"
         out.append((str(d), common + [
             "--data", "eth_ucy", "--scene", scene, "--out", str(d), "--init",
-            str(root / "sim" / "best.pt"), "--tasks", "future", "--no-temporal",
-            "--fixed-ratio", "0", "--lr", "2.5e-4", "--weight-decay", "1e-4",
+            str(root / "sim" / "best.pt"), "--l1-weight", "0", "--lr", "2.5e-4",
+            "--weight-decay", "1e-4",
             "--total-samples", str(ft_samples), "--warmup-samples", "1000",
             "--eval-every", "2500", "--max-minutes", str(ft_minutes),
             "--export", str(WEIGHTS_DIR / f"eth_ucy_{scene}.safetensors")]))

@@ -297,6 +297,14 @@ def main(argv: Sequence[str] | None = None) -> None:
     t0, loss_sum, loss_n, since = time.time(), 0.0, 0, samples
     t_eval = time.time()
     gb = args.batch_size * world
+    if samples == 0:  # the starting point is a candidate too (matters when fine-tuning)
+        val = validate() if rank == 0 else (0.0, 0.0)
+        checkpoint(val)
+        if rank == 0:
+            with open(log_path, "a", newline="") as fh:
+                csv.writer(fh).writerow([0, "", f"{val[0]:.5f}", f"{val[1]:.5f}", f"{val_cl[0]:.5f}",
+                                         f"{val_cl[1]:.5f}", f"{lr_at(args, 0):.3e}", ""])
+            bar.write(f"samples 0: val AD/FD {val[0]:.4f}/{val[1]:.4f}")
     while samples < args.total_samples:
         idx = sample_indices(n_train, args.seed, samples, gb)[rank * args.batch_size:(rank + 1) * args.batch_size]
         items = []

@@ -46,7 +46,7 @@ def test_tiny_run_writes_checkpoints(tmp_path):
                  "--export", str(tmp_path / "w.safetensors")])
     ck = torch.load(out / "last.pt", weights_only=True)
     assert ck["samples_seen"] == 16 and set(ck) >= {"config", "model", "opt", "gen_states", "best"}
-    assert (out / "log.csv").read_text().count("\n") == 3 and (out / "done").exists()
+    assert (out / "log.csv").read_text().count("\n") == 4 and (out / "done").exists()
     assert load_weights(tmp_path / "w.safetensors").cfg.enc_dim == 32
     assert load_checkpoint_model(out / "best.pt").cfg.enc_dim == 32
 
