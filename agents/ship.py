@@ -28,6 +28,19 @@ SHIPPED = {
 }
 
 
+def slim_copy(src: Path, dst: Path) -> None:
+    """Copy a saved agent without its optimiser moments (Adam's two buffers per weight: 2/3 of the
+    file). The shipped file is for evaluation; resume training from the run's checkpoint instead."""
+    from .policy_agent import PolicyAgent
+
+    model = PolicyAgent.load(src).model
+    pol = model.policy
+    pol.optimizer = pol.optimizer_class(pol.parameters(), lr=1e-4, **pol.optimizer_kwargs)
+    tmp = dst.with_name(dst.stem + ".tmp.zip")
+    model.save(str(tmp))
+    tmp.replace(dst)
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--agents", nargs="+", default=["ppo_past", "ppo_oracle", "ppo_crowdmac"], choices=sorted(SHIPPED))
@@ -51,7 +64,7 @@ def main(argv: list[str] | None = None) -> None:
             src = out / "best.zip" if (out / "best.zip").exists() else out / "final.zip"
             TRAINED_DIR.mkdir(parents=True, exist_ok=True)
             dst = TRAINED_DIR / f"{name}_s{seed}.zip"
-            shutil.copyfile(src, dst)
+            slim_copy(src, dst)
             shutil.copyfile(src.with_suffix(".json"), dst.with_suffix(".json"))
             print(f"shipped {dst} ({dst.stat().st_size // 1024} KiB)", flush=True)
 
