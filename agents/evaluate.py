@@ -5,7 +5,8 @@
 Episodes use test seeds 1000-1499 unless ``--seeds A-B`` says otherwise, and every agent gets the
 same seeds, so comparisons are paired (the robot is invisible by default, so the crowd of a seed
 is the same whatever the robot does). :func:`mcnemar_exact` compares two agents' per-seed
-collision outcomes; write them with ``--per-episode PATH``.
+collision outcomes (:func:`paired_collision_test` matches two runs by seed); write them with
+``--per-episode PATH``.
 
 Metrics: success / collision / timeout rates (they sum to 1; Wilson intervals); navigation time
 and path length over successful episodes (t intervals); per-episode minimum gap to any
@@ -85,6 +86,19 @@ def mcnemar_exact(collide_a: Sequence[bool], collide_b: Sequence[bool]) -> dict[
     k = min(n01, n10)
     p = 1.0 if n == 0 else min(1.0, 2 * sum(math.comb(n, i) for i in range(k + 1)) / 2**n)
     return {"a_only": n01, "b_only": n10, "p_value": p}
+
+
+def paired_collision_test(episodes_a: list[dict[str, Any]], episodes_b: list[dict[str, Any]]) -> dict[str, Any]:
+    """McNemar exact on two agents' per-episode records (``evaluate(..., return_episodes=True)``
+    or ``--per-episode`` files), matched by seed; refuses unpaired runs. Adds both collision rates."""
+    a = {e["seed"]: e["outcome"] == "collision" for e in episodes_a}
+    b = {e["seed"]: e["outcome"] == "collision" for e in episodes_b}
+    if set(a) != set(b):
+        raise ValueError(f"the runs are not paired: {len(set(a) ^ set(b))} seeds appear in only one")
+    seeds = sorted(a)
+    res = mcnemar_exact([a[s] for s in seeds], [b[s] for s in seeds])
+    return {**res, "n": len(seeds), "collision_rate_a": float(np.mean([a[s] for s in seeds])),
+            "collision_rate_b": float(np.mean([b[s] for s in seeds]))}
 
 
 def parse_seeds(spec: str) -> list[int]:

@@ -118,3 +118,14 @@ def test_available_lists_planners_and_hides_crowdmac_when_asked():
     names = agents.available(crowdmac=False)
     assert names[:2] == ["straight", "reactive"] and "forecast_mpc_oracle" in names
     assert "forecast_mpc" not in names and "forecast_mpc" in agents.available(crowdmac=True)
+
+
+def test_paired_collision_test_matches_by_seed():
+    from agents.evaluate import paired_collision_test
+
+    a = [{"seed": s, "outcome": "collision" if s < 3 else "success"} for s in range(10)]
+    b = [{"seed": s, "outcome": "success"} for s in reversed(range(10))]
+    r = paired_collision_test(a, b)
+    assert (r["a_only"], r["b_only"], r["n"]) == (3, 0, 10) and r["collision_rate_a"] == 0.3
+    with pytest.raises(ValueError, match="not paired"):
+        paired_collision_test(a, b[:-1])
