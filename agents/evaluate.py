@@ -203,11 +203,16 @@ def summarise(episodes: list[dict[str, Any]], agent: str, miss_rate: float, miss
 
 def evaluate(agent_name_or_obj: Any, episodes: int = 500, miss_rate: float = 0.0, miss_mode: str = "iid",
              scenario: str = "crossing", seeds: Sequence[int] | None = None, forecaster: Any = None,
-             progress: bool = True, return_episodes: bool = False, video: str | Path | None = None):
+             progress: bool = True, return_episodes: bool = False, video: str | Path | None = None,
+             threads: int | None = 1):
     """Run ``episodes`` episodes (the first of ``seeds``, default test seeds 1000-1499) -> record.
 
     With ``return_episodes=True`` returns ``(record, per_episode_list)`` for paired tests.
+    ``threads``: torch intra-op threads to use (process-wide; None leaves them alone), see
+    :func:`set_threads`.
     """
+    if threads is not None:
+        set_threads(threads)
     agent = resolve_agent(agent_name_or_obj)
     seeds = list(TEST_SEEDS if seeds is None else seeds)
     if episodes > len(seeds):
@@ -239,10 +244,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
                     help="torch threads for a learned forecaster/policy (batch-1 inference: more threads on a "
                          "busy 2-core machine measured 20x slower)")
     a = ap.parse_args(argv)
-    set_threads(a.threads)
     seeds = parse_seeds(a.seeds) if a.seeds else None
     rec, eps = evaluate(a.agent, a.episodes, a.miss_rate, a.miss_mode, a.scenario, seeds, a.forecaster,
-                        progress=not a.no_progress, return_episodes=True, video=a.video)
+                        progress=not a.no_progress, return_episodes=True, video=a.video, threads=a.threads)
     text = json.dumps(rec, indent=2)
     print(text)
     for path, obj in ((a.json, rec), (a.per_episode, eps)):

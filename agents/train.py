@@ -180,7 +180,7 @@ def make_callbacks(args: Args, cfg: Any, fc: Any, meta: dict[str, Any], out: Pat
             self.last = self.num_timesteps
             agent = PolicyAgent(self.model, cfg, fc, name="validation")
             rec = evaluate(agent, args.eval_episodes, args.miss_rate, args.miss_mode, args.scenario,
-                           seeds=range(args.eval_episodes), progress=False)
+                           seeds=range(args.eval_episodes), progress=False, threads=args.threads)
             for k in ("success_rate", "collision_rate", "timeout_rate", "nav_time_s"):
                 self.logger.record(f"eval/{k}", rec[k])
             row = {"timesteps": self.num_timesteps, "wall_s": time.time() - t_start,
