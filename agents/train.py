@@ -44,6 +44,8 @@ class Args:
     """iid | track | occlusion"""
     scenario: str = "crossing"
     """CrowdNav-v0 scenario"""
+    collision_penalty: float = -0.25
+    """training reward on collision (env default -0.25, CrowdNav's); evaluation metrics do not use rewards"""
     timesteps: int = 200_000
     """total env steps (all envs together)"""
     n_envs: int = 2
@@ -137,7 +139,8 @@ def build(args: Args, forecaster_obj: Any = None):
     if args.obs == "forecast":
         fc = "oracle" if args.forecaster == "oracle" else (forecaster_obj or resolve_forecaster(args.forecaster))
     venv = make_vec_env(cfg, args.n_envs, 2000 + 1000 * args.seed, fc, subprocess=args.subprocess,
-                        scenario=args.scenario, miss_rate=args.miss_rate, miss_mode=args.miss_mode)
+                        scenario=args.scenario, miss_rate=args.miss_rate, miss_mode=args.miss_mode,
+                        collision_penalty=args.collision_penalty)
     return venv, cfg, fc
 
 
