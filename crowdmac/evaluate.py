@@ -96,11 +96,11 @@ def main(argv: Sequence[str] | None = None) -> None:
     metric = "textbook JS" if args.textbook else "paper JS (public-code mixture)"
     where = "CrowdNav-v0 held-out clips" if args.sim else f"ETH-UCY {args.split}"
     print(f"{where}, {metric}, miss rate {args.miss_rate}")
-    print(f"{'scene':8s} {'windows':>7s}  {'CrowdMAC AD/FD':>16s}  {'copy-last AD/FD':>16s}")
+    print(f"{'scene':15s} {'windows':>7s}  {'CrowdMAC AD/FD':>16s}  {'copy-last AD/FD':>16s}")
     for scene, n, m, c in rows:
-        print(f"{scene:8s} {n:7d}  {m[0]:7.3f} / {m[1]:6.3f}  {c[0]:7.3f} / {c[1]:6.3f}")
+        print(f"{scene:15s} {n:7d}  {m[0]:7.3f} / {m[1]:6.3f}  {c[0]:7.3f} / {c[1]:6.3f}")
     mean = lambda j, i: float(np.mean([r[j][i] for r in rows]))  # noqa: E731
-    print(f"{'average':8s} {'':7s}  {mean(2, 0):7.3f} / {mean(2, 1):6.3f}  "
+    print(f"{'average':15s} {'':7s}  {mean(2, 0):7.3f} / {mean(2, 1):6.3f}  "
           f"{mean(3, 0):7.3f} / {mean(3, 1):6.3f}")
 
 
