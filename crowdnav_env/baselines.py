@@ -118,34 +118,39 @@ class ConstantVelocityForecaster:
     t_obs = T_OBS
     t_pred = T_PRED
 
-    def __init__(self, gate_px: float = 5.0, track_frames: int = 4):
+    def __init__(self, gate_px: float = 5.0, track_frames: int = 4, max_gap: int = 2):
         self.gate_px = gate_px
         self.track_frames = track_frames
+        self.max_gap = max_gap
 
     def velocities(self, frames: list[np.ndarray]) -> np.ndarray:
         """Velocity (px/frame) of each point of the last frame, from points ``(N_t, 2)`` per frame.
 
         Tracks are grown backwards from the last frame by greedy nearest neighbour within
-        ``gate_px`` of the constant-velocity guess; a point without a match stands still.
+        ``gate_px`` per frame of the constant-velocity guess; a track may bridge up to
+        ``max_gap`` frames in which its person was missed. A point without a match stands still.
         """
         pos = np.asarray(frames[-1], dtype=np.float64).reshape(-1, 2)
         vel = np.zeros_like(pos)
-        tracks = [[p] for p in pos]
-        for k in range(2, min(self.track_frames, len(frames)) + 1):
+        last_pt = pos.copy()  # oldest matched point of each track
+        last_age = np.ones(len(pos))  # how many frames back that point is (1 = the last frame)
+        horizon = min(self.track_frames + self.max_gap, len(frames))
+        for k in range(2, horizon + 1):
             cand = np.asarray(frames[-k], dtype=np.float64).reshape(-1, 2)
             if cand.shape[0] == 0:
-                break
+                continue
             used = np.zeros(cand.shape[0], dtype=bool)
-            for i, tr in enumerate(tracks):
-                if len(tr) < k - 1:
+            for i in range(len(pos)):
+                gap = k - last_age[i]
+                if gap > self.max_gap + 1 or last_age[i] >= self.track_frames:
                     continue
-                d = np.hypot(*(cand - (tr[-1] - vel[i])).T)
+                d = np.hypot(*(cand - (last_pt[i] - vel[i] * gap)).T)
                 d[used] = np.inf
                 j = int(np.argmin(d))
-                if d[j] <= self.gate_px:
+                if d[j] <= self.gate_px * gap:
                     used[j] = True
-                    tr.append(cand[j])
-                    vel[i] = (tr[0] - tr[-1]) / (len(tr) - 1)
+                    last_pt[i], last_age[i] = cand[j], k
+                    vel[i] = (pos[i] - cand[j]) / (k - 1)
         return vel
 
     def from_points(self, frames: list[np.ndarray], height: int, width: int,
@@ -164,6 +169,6 @@ class ConstantVelocityForecaster:
         b, _, h, w = past.shape
         out = np.empty((b, self.t_pred, h, w), dtype=np.float32)
         for i in range(b):
-            found = [find_people(m) for m in past[i, -self.track_frames:]]
+            found = [find_people(m) for m in past[i, -(self.track_frames + self.max_gap):]]
             out[i] = self.from_points([p for p, _ in found], h, w, masses=found[-1][1])
         return out

@@ -159,6 +159,7 @@ class CrowdNavEnv(gym.Env):
                                           self.robot_goal, rr, bool(self.config["robot_visible"]))
         self._walls = self._crowd.walls
         self._ahead: deque = deque()  # crowd frames simulated ahead of the robot (invisible robot)
+        self._ahead_maps: deque = deque()  # their true maps, rasterised once when first asked for
         self.detector = DetectionModel(self.detection_config, np.random.default_rng(detect_seed), ARENA_HALF_M)
         self.detector.reset(self._crowd.n)
         self._obs_maps: deque = deque(maxlen=T_OBS)
@@ -227,6 +228,8 @@ class CrowdNavEnv(gym.Env):
 
     def _next_crowd_frame(self, robot_path: np.ndarray):
         if self._ahead:
+            if self._ahead_maps:
+                self._ahead_maps.popleft()
             return self._ahead.popleft()
         ped_path = self._crowd.step_frame(robot_path)
         return ped_path, self._crowd.pos.copy(), self._crowd.active.copy()
@@ -310,5 +313,11 @@ class CrowdNavEnv(gym.Env):
 
     def true_future(self, n: int = T_PRED) -> np.ndarray:
         """The next ``n`` true density maps, ``(n, 80, 80)`` float32."""
-        return np.stack([self.grid.rasterize(p) for p in self.true_future_positions(n)]).reshape(
-            n, self.grid.size_px, self.grid.size_px)
+        positions = self.true_future_positions(n)
+        if self.config["robot_visible"] and not self.scenario.is_replay:
+            maps = [self.grid.rasterize(p) for p in positions]
+        else:  # frames replayed later: rasterise each once, however often it is asked for
+            while len(self._ahead_maps) < n:
+                self._ahead_maps.append(self.grid.rasterize(positions[len(self._ahead_maps)]))
+            maps = list(self._ahead_maps)[:n]
+        return np.stack(maps).reshape(n, self.grid.size_px, self.grid.size_px)

@@ -72,3 +72,10 @@ def test_mean_and_persistence_values():
     past = np.arange(8, dtype=np.float32)[None, :, None, None] * np.ones((1, 8, 4, 4), np.float32)
     assert PersistenceForecaster()(past)[0, 3, 0, 0] == 7.0
     assert MeanForecaster()(past)[0, 3, 0, 0] == 3.5
+
+
+def test_constant_velocity_bridges_a_missed_frame():
+    pts, _ = _walker(v_px=(1.0, 0.0))
+    pts[-2] = np.zeros((0, 2))  # missed in the frame before the last
+    vel = ConstantVelocityForecaster().velocities(pts)
+    np.testing.assert_allclose(vel, [[1.0, 0.0]], atol=1e-9)
