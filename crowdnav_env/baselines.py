@@ -8,7 +8,8 @@
   given) are linked into tracks backwards from the last frame, extrapolated at constant velocity
   and rasterised with the shared rasteriser. A person missed in the last frame is lost, exactly as
   a detection-based pipeline loses them. From maps alone, people closer than about 2 sigma (1.2 m)
-  merge into one peak, which is why the point route is stronger.
+  merge into one peak, which is why the point route is stronger; ``CrowdNav-v0`` therefore feeds
+  it the detector's points (``env.detections()``) rather than the maps.
 
 Both follow the :class:`~crowdnav_env.forecasters.Forecaster` protocol (maps in, maps out).
 """

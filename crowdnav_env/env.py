@@ -259,6 +259,9 @@ class CrowdNavEnv(gym.Env):
         if self.forecaster is not None:
             if is_oracle(self.forecaster):
                 forecast = self.true_future(T_PRED)
+            elif hasattr(self.forecaster, "from_points"):  # trajectory route: the detector's points
+                m = self.grid.size_px
+                forecast = self.forecaster.from_points([self.grid.world_to_px(p) for p in self.detections()], m, m)
             else:
                 forecast = np.asarray(self.forecaster(obs["density"][None]), dtype=np.float32)[0]
             self._last_forecast = forecast

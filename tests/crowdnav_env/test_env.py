@@ -229,3 +229,13 @@ def test_env_needs_no_torch(tmp_path):
     env = {"PYTHONPATH": str(tmp_path), "PATH": "/usr/bin:/bin"}
     res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
+
+
+def test_env_feeds_constant_velocity_the_detections():
+    from crowdnav_env.baselines import ConstantVelocityForecaster
+
+    env = CrowdNavEnv(forecaster="constant_velocity")
+    obs, _ = env.reset(seed=0)
+    pts = [env.grid.world_to_px(p) for p in env.detections()]
+    np.testing.assert_allclose(obs["forecast"], ConstantVelocityForecaster().from_points(pts, 80, 80))
+    assert obs["forecast"][0].sum() == pytest.approx(obs["density"][-1].sum(), rel=0.02)
