@@ -2,6 +2,9 @@
 
 ``python benchmarks/robustness.py [--part forecast|navigation|all] [--quick] [--full] [--out DIR]``
 
+Navigation part: every shipped agent and planner at miss rates 0, 0.3, 0.5 on paired test seeds
+(``benchmarks/robustness_navigation.py``).
+
 Forecast part (the CrowdMAC paper's Fig. 4, measured here): every forecaster forecasts 12 future
 density maps from 8 observed maps built from miss-detected inputs; targets are always the true
 future maps. Datasets:
@@ -174,8 +177,8 @@ def forecast_part(args) -> list[dict]:
 def navigation_part(args) -> list[dict] | None:
     try:
         from agents.evaluate import evaluate  # noqa: F401
-    except ImportError:
-        print("navigation part: not available yet (the agents package has no evaluator in this version)")
+    except ImportError as exc:
+        print(f"navigation part: not available ({exc}); install the agents extra: pip install -e '.[agents]'")
         return None
     from benchmarks.robustness_navigation import navigation_records
 

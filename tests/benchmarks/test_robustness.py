@@ -45,9 +45,16 @@ def test_same_arguments_same_numbers(quick_run, tmp_path):
     assert json.loads((out / "forecast.json").read_text()) == json.loads((tmp_path / "forecast.json").read_text())
 
 
-def test_navigation_part_degrades_gracefully(tmp_path, capsys):
-    robustness.main(["--part", "navigation", "--quick", "--out", str(tmp_path)])
-    assert "navigation" in capsys.readouterr().out
+def test_navigation_part_quick(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    robustness.main(["--part", "navigation", "--quick", "--episodes", "2", "--out", str(tmp_path)])
+    records = json.loads((tmp_path / "navigation.json").read_text())
+    keys = {"agent", "miss_mode", "miss_rate", "episodes", "success_rate", "collision_rate", "timeout_rate",
+            "nav_time_s", "path_length_m", "min_distance_m", "discomfort_freq"}
+    assert records and all(keys <= set(r) for r in records)
+    for r in records:
+        assert r["success_rate"] + r["collision_rate"] + r["timeout_rate"] == pytest.approx(1.0)
+    assert (tmp_path / "navigation_robustness.png").exists()
 
 
 def test_slope_and_table():

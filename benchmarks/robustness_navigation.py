@@ -1,0 +1,90 @@
+"""Navigation part of ``benchmarks/robustness.py``: every shipped agent and planner x miss rate.
+
+Paired: every agent meets the same test seeds (1000, 1001, ...) at every miss rate. Writes
+``navigation.json`` (records of ``agents.evaluate``), ``navigation.md`` and
+``navigation_robustness.png`` (collision rate against miss rate, 95% Wilson intervals).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+NAV_RATES = (0.0, 0.3, 0.5)
+QUICK_NAV_RATES = (0.0, 0.3)
+DEFAULT_EPISODES = 20  # per (agent, miss rate) in the 5-minute default run; --episodes 500 for the protocol
+
+
+def navigation_records(args) -> list[dict]:
+    from tqdm import tqdm
+
+    from agents import available
+    from agents.evaluate import evaluate, paired_collision_test
+
+    rates = QUICK_NAV_RATES if args.quick else NAV_RATES
+    episodes = args.episodes or (4 if args.quick else (500 if args.full else DEFAULT_EPISODES))
+    names = available()
+    if args.quick:
+        names = [n for n in names if n in ("straight", "reactive", "forecast_mpc_oracle")]
+    out = Path(args.out)
+    records, per_episode = [], {}
+    for name in tqdm(names, desc="navigation robustness", unit="agent"):
+        for rate in rates:
+            rec, eps = evaluate(name, episodes=episodes, miss_rate=rate, progress=False, return_episodes=True)
+            records.append(rec)
+            per_episode[(name, rate)] = eps
+    (out / "navigation.json").write_text(json.dumps(records, indent=1))
+    tests = []
+    if "forecast_mpc" in names:
+        for other in ("forecast_mpc_constant_velocity", "reactive", "forecast_mpc_persistence"):
+            if other in names:
+                for rate in rates:
+                    t = paired_collision_test(per_episode[("forecast_mpc", rate)], per_episode[(other, rate)])
+                    tests.append((other, rate, t))
+    table = navigation_table(records, tests)
+    (out / "navigation.md").write_text(f"# Navigation robustness ({episodes} paired episodes per cell)\n\n" + table)
+    plot_navigation(records, out / "navigation_robustness.png")
+    print(table)
+    print(f"wrote {out / 'navigation.json'}, {out / 'navigation.md'}, {out / 'navigation_robustness.png'}"
+          + ("" if episodes >= 500 else f" ({episodes} episodes per cell; --episodes 500 or --full for the protocol)"))
+    return records
+
+
+def navigation_table(records: list[dict], tests=()) -> str:
+    lines = ["| agent | miss rate | collision [95% CI] | success | timeout | time to goal (s) | min gap (m) | discomfort |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in records:
+        lo, hi = r["collision_rate_ci"]
+        lines.append(f"| {r['agent']} | {r['miss_rate']:.1f} | {r['collision_rate']:.2f} [{lo:.2f}, {hi:.2f}] | "
+                     f"{r['success_rate']:.2f} | {r['timeout_rate']:.2f} | {r['nav_time_s']:.1f} | "
+                     f"{r['min_distance_m']:.2f} | {r['discomfort_freq']:.3f} |")
+    if tests:
+        lines += ["", "Paired exact McNemar tests on per-seed collisions (forecast_mpc = CrowdMAC forecasts):", "",
+                  "| forecast_mpc vs | miss rate | result |", "|---|---|---|"]
+        for other, rate, t in tests:
+            lines.append(f"| {other} | {rate:.1f} | {json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in t.items()})} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_navigation(records: list[dict], path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    for name in sorted({r["agent"] for r in records}):
+        rows = sorted((r["miss_rate"], r["collision_rate"], *r["collision_rate_ci"]) for r in records if r["agent"] == name)
+        x, y, lo, hi = (np.array(v) for v in zip(*rows))
+        style = dict(lw=2.5, marker="o") if name == "forecast_mpc" else dict(lw=1.3, marker=".")
+        ax.errorbar(x, y, yerr=[y - lo, hi - y], capsize=3, label=name, **style)
+    ax.set_xlabel("miss-detection rate (iid)")
+    ax.set_ylabel("collision rate")
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
