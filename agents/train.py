@@ -17,9 +17,7 @@ or test seed).
 
 from __future__ import annotations
 
-import ast
 import dataclasses
-import inspect
 import json
 import os
 import shlex
@@ -30,6 +28,8 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
+
+from crowdnav_env.cli import parse_dataclass
 
 
 @dataclass
@@ -82,36 +82,13 @@ class Args:
     """run envs in subprocesses (SubprocVecEnv) rather than in-process (DummyVecEnv)"""
 
 
-def _field_docs(cls: type) -> dict[str, str]:
-    """Attribute docstrings (the string literal under each field), cleanrl/tyro style."""
-    tree = ast.parse(inspect.getsource(cls))
-    body = tree.body[0].body  # type: ignore[attr-defined]
-    docs = {}
-    for a, b in zip(body, body[1:]):
-        if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant):
-            docs[a.target.id] = str(b.value.value)  # type: ignore[union-attr]
-    return docs
-
-
 def parse_args(argv: Sequence[str] | None = None) -> Args:
     """``--field-name value`` for every field of :class:`Args`; booleans take ``--x/--no-x``."""
-    import argparse
-
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    docs = _field_docs(Args)
-    for f in dataclasses.fields(Args):
-        flag = "--" + f.name.replace("_", "-")
-        if f.type in (bool, "bool"):
-            ap.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default, help=docs.get(f.name))
-        else:
-            typ = {"int": int, "float": float, "str": str}.get(str(f.type), str)
-            ap.add_argument(flag, type=typ, default=f.default, help=docs.get(f.name))
-    args = Args(**vars(ap.parse_args(argv)))
+    args = parse_dataclass(Args, argv, __doc__.split("\n\n")[0])
     if args.obs not in ("state", "past", "forecast"):
-        ap.error(f"--obs {args.obs!r}; valid: state, past, forecast")
+        raise SystemExit(f"--obs {args.obs!r}; valid: state, past, forecast")
     if args.algo not in ("ppo", "sac"):
-        ap.error(f"--algo {args.algo!r}; valid: ppo, sac")
+        raise SystemExit(f"--algo {args.algo!r}; valid: ppo, sac")
     return args
 
 

@@ -14,6 +14,7 @@ import numpy as np
 import torch
 
 from crowdmac.model import CrowdMAC, CrowdMACConfig, future_mask
+from crowdnav_env.forecasters import check_past
 
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 
@@ -84,14 +85,11 @@ def default_dtype() -> torch.dtype:
 
 
 def _check_past(past: np.ndarray, t_obs: int, img: int) -> np.ndarray:
-    arr = np.asarray(past)
-    if arr.ndim != 4 or arr.shape[1:] != (t_obs, img, img):
+    """The env's validation (shape, dtype, finite) plus this model's map size."""
+    arr = check_past(past, t_obs)
+    if arr.shape[2:] != (img, img):
         raise ValueError(f"past maps must have shape (B, {t_obs}, {img}, {img}); got {arr.shape}")
-    if not np.issubdtype(arr.dtype, np.floating):
-        raise ValueError(f"past maps must be floating point; got dtype {arr.dtype}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError("past maps contain NaN or infinite values")
-    return arr.astype(np.float32, copy=False)
+    return arr
 
 
 class CrowdMACForecaster:

@@ -17,15 +17,12 @@ on this CPU) while AdamW updates an fp32 master copy, so small updates are not r
 
 from __future__ import annotations
 
-import argparse
-import ast
 import copy
 import csv
-import inspect
 import math
 import os
 import time
-from dataclasses import MISSING, asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Sequence
 
@@ -33,6 +30,8 @@ import numpy as np
 import torch
 import torch.distributed as dist
 import torch.nn as nn
+
+from crowdnav_env.cli import parse_dataclass
 
 from crowdmac.data import (Augment, ClipDataset, eth_ucy_dataset, load_sequences, save_sequences,
                            simulated_sequences)
@@ -114,31 +113,9 @@ class Args:
     """at the end, write the best weights (fp16 safetensors) to this path too"""
 
 
-def _field_docs(cls: type) -> dict[str, str]:
-    """Attribute docstrings of a dataclass (the string right after each field)."""
-    tree = ast.parse(inspect.getsource(cls))
-    body = tree.body[0].body  # type: ignore[attr-defined]
-    docs = {}
-    for a, b in zip(body, body[1:]):
-        if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant):
-            docs[a.target.id] = str(b.value.value)  # type: ignore[union-attr]
-    return docs
-
-
 def parse_args(argv: Sequence[str] | None = None) -> Args:
     """argparse from the dataclass: --field-name, bools as --x / --no-x, docstrings as help."""
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0],
-                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    docs = _field_docs(Args)
-    for f in fields(Args):
-        name = "--" + f.name.replace("_", "-")
-        default = f.default if f.default is not MISSING else None
-        if isinstance(default, bool):
-            ap.add_argument(name, action=argparse.BooleanOptionalAction, default=default,
-                            help=docs.get(f.name, ""))
-        else:
-            ap.add_argument(name, type=type(default), default=default, help=docs.get(f.name, ""))
-    return Args(**vars(ap.parse_args(argv)))
+    return parse_dataclass(Args, argv, __doc__.split("\n")[0])
 
 
 def lr_at(args: Args, samples: int) -> float:
