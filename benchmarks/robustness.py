@@ -140,8 +140,8 @@ def forecast_part(args) -> list[dict]:
     from crowdnav_env.forecasters import resolve_forecaster
 
     rates = QUICK_RATES if args.quick else MISS_RATES
-    n_sim = 6 if args.quick else (args.windows or 48)
-    n_eth = 8 if args.quick else (None if args.full else (args.windows or 48))
+    n_sim = 6 if args.quick else (args.windows or 32)
+    n_eth = 8 if args.quick else (None if args.full else (args.windows or 32))
     if args.full:
         n_sim = max(n_sim, 240)
     baselines = {name: resolve_forecaster(name) for name in MAP_BASELINES}
@@ -190,12 +190,21 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--part", choices=["forecast", "navigation", "all"], default="all")
     p.add_argument("--quick", action="store_true", help="fewer windows and rates (about a minute)")
     p.add_argument("--full", action="store_true", help="every ETH-UCY test window, 240 sim windows per setting")
-    p.add_argument("--windows", type=int, default=None, help="windows per setting (default 48)")
+    p.add_argument("--windows", type=int, default=None, help="windows per setting (default 32)")
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch threads (1: small tensors, and robust when other jobs share the CPU)")
     p.add_argument("--episodes", type=int, default=None, help="navigation episodes per setting")
     p.add_argument("--out", default="results/robustness", help="output folder")
     p.add_argument("--sim-scenes", nargs="+", default=list(SIM_SCENES))
     p.add_argument("--eth-scenes", nargs="+", default=list(ETH_SCENES))
     args = p.parse_args(argv)
+    try:
+        import torch
+
+        torch.set_num_threads(args.threads)
+        torch.set_flush_denormal(True)
+    except ImportError:
+        pass
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.time()

@@ -13,12 +13,14 @@ from crowdmac.model import CONFIGS, CrowdMAC, CrowdMACConfig
 
 PRETRAINED = ("sim", "eth_ucy/eth", "eth_ucy/hotel", "eth_ucy/univ", "eth_ucy/zara1",
               "eth_ucy/zara2")
+# the same model trained without masking of observed tokens (future-only masks): what masking buys
+ABLATIONS = ("sim_nomask", "eth_ucy/zara1_nomask")
 
 
 def weights_path(name: str):
     """File of the shipped weights ``name`` ("eth_ucy/zara1" -> weights/eth_ucy_zara1.safetensors)."""
-    if name not in PRETRAINED:
-        raise ValueError(f"unknown pretrained CrowdMAC {name!r}; choose from {PRETRAINED}")
+    if name not in PRETRAINED + ABLATIONS:
+        raise ValueError(f"unknown pretrained CrowdMAC {name!r}; choose from {PRETRAINED + ABLATIONS}")
     return WEIGHTS_DIR / (name.replace("/", "_") + ".safetensors")
 
 
@@ -27,5 +29,5 @@ def load_pretrained(name: str = "sim", **kwargs) -> CrowdMACForecaster:
     return CrowdMACForecaster(load_weights(weights_path(name)), name=f"crowdmac/{name}", **kwargs)
 
 
-__all__ = ["CONFIGS", "PRETRAINED", "CrowdMAC", "CrowdMACConfig", "CrowdMACForecaster",
+__all__ = ["ABLATIONS", "CONFIGS", "PRETRAINED", "CrowdMAC", "CrowdMACConfig", "CrowdMACForecaster",
            "load_pretrained", "load_weights", "save_weights", "weights_path"]
