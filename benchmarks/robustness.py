@@ -139,13 +139,15 @@ def forecast_part(args) -> list[dict]:
 
     from crowdnav_env.forecasters import resolve_forecaster
 
-    rates = QUICK_RATES if args.quick else MISS_RATES
+    rates = tuple(args.rates) if args.rates else (QUICK_RATES if args.quick else MISS_RATES)
     n_sim = 6 if args.quick else (args.windows or 32)
     n_eth = 8 if args.quick else (None if args.full else (args.windows or 32))
     if args.full:
         n_sim = max(n_sim, 240)
-    baselines = {name: resolve_forecaster(name) for name in MAP_BASELINES}
-    baselines["constant_velocity"] = None
+    wanted = set(args.forecasters) if args.forecasters else set(MAP_BASELINES + LEARNED + ("constant_velocity",))
+    baselines = {name: resolve_forecaster(name) for name in MAP_BASELINES if name in wanted}
+    if "constant_velocity" in wanted:
+        baselines["constant_velocity"] = None
     jobs = [("sim", s, m, r) for s in args.sim_scenes for m in SIM_MODES for r in rates]
     jobs += [("eth_ucy", s, "iid", r) for s in args.eth_scenes for r in rates]
     learned_cache: dict[tuple[str, str], object] = {}
@@ -154,7 +156,7 @@ def forecast_part(args) -> list[dict]:
     for dataset, scene, mode, rate in tqdm(jobs, desc="forecast robustness", unit="setting"):
         weights = "sim" if dataset == "sim" else f"eth_ucy/{scene}"
         fcs = dict(baselines)
-        for kind in LEARNED:
+        for kind in (k for k in LEARNED if k in wanted):
             if (kind, weights) not in learned_cache:
                 f, why = load_learned(kind, weights)
                 learned_cache[(kind, weights)] = f
@@ -195,8 +197,10 @@ def main(argv: list[str] | None = None) -> None:
                    help="torch threads (1: small tensors, and robust when other jobs share the CPU)")
     p.add_argument("--episodes", type=int, default=None, help="navigation episodes per setting")
     p.add_argument("--out", default="results/robustness", help="output folder")
-    p.add_argument("--sim-scenes", nargs="+", default=list(SIM_SCENES))
-    p.add_argument("--eth-scenes", nargs="+", default=list(ETH_SCENES))
+    p.add_argument("--sim-scenes", nargs="*", default=list(SIM_SCENES))
+    p.add_argument("--eth-scenes", nargs="*", default=list(ETH_SCENES))
+    p.add_argument("--forecasters", nargs="*", default=None, help="only these forecasters (default: all)")
+    p.add_argument("--rates", nargs="*", type=float, default=None, help="miss rates (default 0, 0.1, ..., 0.5)")
     args = p.parse_args(argv)
     try:
         import torch
