@@ -35,6 +35,48 @@ def save_weights(model: CrowdMAC, path: str | Path, dtype: torch.dtype = torch.f
     tmp.replace(path)
 
 
+QUANT_SUFFIX = ".__scale"  # per-row fp16 scale of an int8-quantised tensor
+
+
+def quantize_weights(src: str | Path, dst: str | Path) -> None:
+    """Rewrite shipped weights with row-wise symmetric int8 for the large matrices (half of fp16).
+
+    Why: the six shipped models plus the ablations must stay within the 30 MB budget; int8 with one
+    scale per output row changes forecasts far below the metric's resolution (checked in tests).
+    """
+    from safetensors import safe_open  # noqa: PLC0415
+    from safetensors.torch import save_file  # noqa: PLC0415
+
+    with safe_open(str(src), framework="pt") as f:
+        meta = dict(f.metadata() or {})
+        tensors = {k: f.get_tensor(k) for k in f.keys()}
+    out = {}
+    for k, v in tensors.items():
+        if v.ndim >= 2 and v.numel() >= 4096 and v.is_floating_point():
+            rows = v.float().reshape(v.shape[0], -1)
+            scale = rows.abs().amax(dim=1).clamp_min(1e-12) / 127.0  # (rows,)
+            out[k] = torch.round(rows / scale[:, None]).to(torch.int8).reshape(v.shape)
+            out[k + QUANT_SUFFIX] = scale.to(torch.float16)
+        else:
+            out[k] = v
+    meta["quant"] = "int8-rowwise"
+    tmp = Path(str(dst) + ".tmp")
+    save_file(out, str(tmp), metadata=meta)
+    tmp.replace(dst)
+
+
+def _dequantize(tensors: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    out = {}
+    for k, v in tensors.items():
+        if k.endswith(QUANT_SUFFIX):
+            continue
+        scale = tensors.get(k + QUANT_SUFFIX)
+        if scale is not None:
+            v = (v.float().reshape(v.shape[0], -1) * scale.float()[:, None]).reshape(v.shape)
+        out[k] = v.float()
+    return out
+
+
 def load_weights(path: str | Path) -> CrowdMAC:
     """Load a CrowdMAC from a safetensors file written by :func:`save_weights` (fp32, eval mode)."""
     from safetensors import safe_open  # noqa: PLC0415
@@ -56,7 +98,7 @@ def load_weights(path: str | Path) -> CrowdMAC:
         raise ValueError(f"{path}: bad CrowdMAC config ({exc})") from None
     model = CrowdMAC(cfg)
     try:
-        model.load_state_dict({k: v.float() for k, v in tensors.items()}, strict=True)
+        model.load_state_dict(_dequantize(tensors), strict=True)
     except RuntimeError as exc:
         raise ValueError(f"{path}: weights do not match their config ({exc})") from None
     return model.eval()

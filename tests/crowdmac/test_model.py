@@ -128,3 +128,20 @@ def test_shipped_weights_load(name):
 def test_shipped_weights_size():
     total = sum(p.stat().st_size for p in crowdmac.WEIGHTS_DIR.glob("*.safetensors"))
     assert total <= 30e6
+
+
+def test_int8_weights_are_half_the_size_and_forecast_the_same(tmp_path):
+    import numpy as np
+
+    from crowdmac.forecaster import CrowdMACForecaster, load_weights, quantize_weights, save_weights
+    from crowdmac.model import CONFIGS, CrowdMAC
+
+    torch.manual_seed(0)
+    model = CrowdMAC(CONFIGS["tiny"]).eval()
+    save_weights(model, tmp_path / "w.safetensors")
+    quantize_weights(tmp_path / "w.safetensors", tmp_path / "q.safetensors")
+    assert (tmp_path / "q.safetensors").stat().st_size < 0.8 * (tmp_path / "w.safetensors").stat().st_size
+    x = np.random.default_rng(0).random((2, 8, 80, 80)).astype(np.float32) * 0.02
+    a = CrowdMACForecaster(load_weights(tmp_path / "w.safetensors"), dtype=torch.float32)(x)
+    b = CrowdMACForecaster(load_weights(tmp_path / "q.safetensors"), dtype=torch.float32)(x)
+    assert np.abs(a - b).max() <= 0.02 * max(np.abs(a).max(), 1e-6)
