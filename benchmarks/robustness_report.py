@@ -32,8 +32,18 @@ def _sorted_names(names):
 
 
 def forecast_table(records: list[dict]) -> str:
-    """Markdown: per (dataset, miss mode), AD_JS at each miss rate averaged over scenes, and the slope."""
+    """Markdown: per (dataset, miss mode), AD_JS at each miss rate averaged over scenes, and the slope.
+
+    A forecaster whose weights exist for only some scenes is labelled with them, and the same
+    dataset is also tabulated on each such scene alone, so no average compares unlike sets.
+    """
     lines = []
+    partial = sorted({r["scene"] for r in records if r["forecaster"] in ("crowdmac_nomask", "convlstm")
+                      and r["dataset"] == "eth_ucy"})
+    for scene in partial:
+        sub = [dict(r, miss_mode=f"{r['miss_mode']} ({scene} alone)") for r in records
+               if r["dataset"] == "eth_ucy" and r["scene"] == scene]
+        records = records + sub
     for (dataset, mode), by_f in sorted(_groups(records).items()):
         scenes = sorted({r["scene"] for r in records if r["dataset"] == dataset and r["miss_mode"] == mode})
         rates = sorted({rate for f in by_f.values() for rate in f})
@@ -41,11 +51,16 @@ def forecast_table(records: list[dict]) -> str:
         lines.append("| forecaster | " + " | ".join(f"{r:.1f}" for r in rates) + " | slope | FD_JS @0 |")
         lines.append("|---" * (len(rates) + 3) + "|")
         best = {r: min(np.mean([x[0] for x in by_f[f][r]]) for f in by_f if r in by_f[f]) for r in rates}
+        covered = defaultdict(set)
+        for r in records:
+            if r["dataset"] == dataset and r["miss_mode"] == mode:
+                covered[r["forecaster"]].add(r["scene"])
         for name in _sorted_names(by_f):
             ads = [np.mean([x[0] for x in by_f[name][r]]) for r in rates]
             cells = [f"**{a:.3f}**" if np.isclose(a, best[r]) else f"{a:.3f}" for a, r in zip(ads, rates)]
             fd0 = np.mean([x[1] for x in by_f[name][rates[0]]])
-            lines.append(f"| {name} | " + " | ".join(cells) + f" | {slope(rates, ads):+.3f} | {fd0:.3f} |")
+            label = name if covered[name] == set(scenes) else f"{name} ({', '.join(sorted(covered[name]))} only)"
+            lines.append(f"| {label} | " + " | ".join(cells) + f" | {slope(rates, ads):+.3f} | {fd0:.3f} |")
         lines.append("")
     return "\n".join(lines)
 
