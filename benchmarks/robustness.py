@@ -71,7 +71,9 @@ def sim_windows(scene: str, mode: str, rate: float, n_windows: int, seed0: int =
                 if len(past) == n_windows:
                     break
             g = obs["robot"][:2]
-            obs, *_ = env.step(g / max(1e-6, float(np.hypot(*g))))
+            obs, _, terminated, truncated, _ = env.step(g / max(1e-6, float(np.hypot(*g))))
+            if terminated or truncated:
+                break
         episode += 1
     return np.stack(past), np.stack(future), points
 

@@ -111,6 +111,15 @@ class CrowdNavEnv(gym.Env):
         elif isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 0 <= n <= 500:
             raise ValueError(f"num_pedestrians={n!r} is out of range; valid: an integer in [0, 500] or None")
         self.num_pedestrians = n
+        for key in ("robot_radius_m", "v_max_mps", "omega_max_radps", "time_limit_s"):
+            v = cfg[key]
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) or not np.isfinite(v) or v <= 0:
+                raise ValueError(f"{key}={v!r} is out of range; valid: a finite number > 0")
+        for key in ("success_reward", "collision_penalty", "discomfort_dist_m", "discomfort_penalty_factor",
+                    "progress_reward_per_m"):
+            v = cfg[key]
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) or not np.isfinite(v):
+                raise ValueError(f"{key}={v!r} is out of range; valid: a finite number")
         if not isinstance(cfg["robot_visible"], (bool, np.bool_)):
             raise ValueError(f"robot_visible={cfg['robot_visible']!r}; valid choices: [True, False]")
         self.detection_config = self._detection_config(cfg)
@@ -141,8 +150,8 @@ class CrowdNavEnv(gym.Env):
         unknown = sorted(set(options) - set(PERCEPTION_KEYS))
         if unknown:
             raise ValueError(f"unknown reset option(s) {unknown}; valid: {list(PERCEPTION_KEYS)}")
-        if options:
-            self.detection_config = self._detection_config({**self.config, **options})
+        # the knobs hold for this episode only: a reset without options goes back to the config
+        self.detection_config = self._detection_config({**self.config, **options})
         crowd_seed, detect_seed = self.np_random.integers(0, 2**63 - 1, size=2)
         crowd_rng = np.random.default_rng(crowd_seed)
         self.robot_start, self.robot_goal = self.scenario.robot_start_goal(crowd_rng)
@@ -192,7 +201,7 @@ class CrowdNavEnv(gym.Env):
         ped_path, pos, active = self._next_crowd_frame(robot_path)
         self._record_frame(pos, active)
         self.steps += 1
-        gap = robot_gaps(robot_path[1:], ped_path, np.ones(ped_path.shape[1], dtype=np.bool_),
+        gap = robot_gaps(robot_path[1:], ped_path, np.ones(ped_path.shape[1], dtype=np.bool_),  # parked: far away
                          self.config["robot_radius_m"], self._crowd.ped_radius_m)
         self._last_gap_m = float(gap)
         self.min_gap_m = min(self.min_gap_m, self._last_gap_m)

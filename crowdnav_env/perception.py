@@ -43,7 +43,8 @@ class DetectionConfig:
             ("track_mean_dropout_frames", self.track_mean_dropout_frames, 1.0, 1e6),
         ]
         for name, value, lo, hi in checks:
-            if not isinstance(value, (int, float, np.floating, np.integer)) or not np.isfinite(value) \
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
+                    or not np.isfinite(value) \
                     or not lo <= value <= hi:
                 raise ValueError(f"{name}={value!r} is out of range; valid: a number in [{lo}, {hi}]")
         if self.miss_mode not in MISS_MODES:

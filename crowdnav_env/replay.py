@@ -22,16 +22,25 @@ REPLAY_SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
 _PARK_M = 1000.0
 
 
-@lru_cache(maxsize=None)
 def load_recording(scene: str) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Per frame: (pedestrian ids ``(N_t,)``, positions ``(N_t, 2)`` m), scene centred on the origin."""
+    """Per frame: (pedestrian ids ``(N_t,)``, positions ``(N_t, 2)`` m), scene centred on the origin.
+
+    A scene made of several recordings (univ) lists them one after the other; an episode never
+    crosses from one to the next (see :func:`recording_parts`).
+    """
+    return [f for part in recording_parts(scene) for f in part]
+
+
+@lru_cache(maxsize=None)
+def recording_parts(scene: str) -> tuple[list[tuple[np.ndarray, np.ndarray]], ...]:
+    """The scene's recordings, each a list of frames as in :func:`load_recording`."""
     if scene not in REPLAY_SCENES:
         raise ValueError(f"unknown replay scene {scene!r}; valid choices: {list(REPLAY_SCENES)}")
     path = resources.files("crowdnav_env") / "data" / "eth_ucy_m.npz"
     try:
         with resources.as_file(path) as p, np.load(p) as data:
             parts = [k[: -len("/xy")] for k in data.files if k.endswith("/xy") and k.startswith(scene)]
-            frames: list[tuple[np.ndarray, np.ndarray]] = []
+            parts_frames: list[list[tuple[np.ndarray, np.ndarray]]] = []
             all_xy = []
             for part in sorted(parts):
                 f, ped, xy = data[f"{part}/frame"], data[f"{part}/ped"], data[f"{part}/xy"].astype(np.float64)
@@ -39,14 +48,15 @@ def load_recording(scene: str) -> list[tuple[np.ndarray, np.ndarray]]:
                     raise ValueError(f"{path}: arrays of {part!r} have inconsistent shapes")
                 all_xy.append(xy)
                 order = np.argsort(f, kind="stable")
-                f, ped, xy = f[order], ped[order] + 100000 * len(frames), xy[order]
+                f, ped, xy = f[order], ped[order] + 100000 * len(parts_frames), xy[order]
                 bounds = np.searchsorted(f, np.arange(f.max() + 2))
-                frames += [(ped[bounds[t]:bounds[t + 1]], xy[bounds[t]:bounds[t + 1]]) for t in range(f.max() + 1)]
+                parts_frames.append([(ped[bounds[t]:bounds[t + 1]], xy[bounds[t]:bounds[t + 1]])
+                                     for t in range(f.max() + 1)])
     except (OSError, KeyError, ValueError) as exc:
         raise ValueError(f"cannot read the vendored ETH-UCY recording {path}: {exc}") from exc
     xy_all = np.vstack(all_xy)
     centre = 0.5 * (xy_all.min(axis=0) + xy_all.max(axis=0))
-    return [(ids, xy - centre) for ids, xy in frames]
+    return tuple([(ids, xy - centre) for ids, xy in part] for part in parts_frames)
 
 
 class ReplayCrowd:
@@ -54,7 +64,9 @@ class ReplayCrowd:
 
     def __init__(self, scene: str, rng: np.random.Generator, min_frames: int,
                  substeps: int = SUBSTEPS_PER_FRAME, substep_s: float = SUBSTEP_S):
-        self.frames = load_recording(scene)
+        parts = recording_parts(scene)
+        lengths = np.array([len(p) for p in parts], dtype=float)
+        self.frames = parts[int(rng.choice(len(parts), p=lengths / lengths.sum()))] if len(parts) > 1 else parts[0]
         if len(self.frames) < 2:
             raise ValueError(f"recording {scene!r} is too short")
         self.substeps = substeps

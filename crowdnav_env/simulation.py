@@ -152,8 +152,8 @@ class CrowdSimulation:
         state = self._state()
         self.pos[:] = state[self._ped_rows, 0:2]
         self.vel[:] = state[self._ped_rows, 2:4]
+        out[-1] = self.pos  # where everyone was at the frame's end, before anybody respawns
         self._handle_arrivals()
-        out[-1] = self.pos
         return out
 
     def _handle_arrivals(self) -> None:

@@ -14,6 +14,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector.utils import batch_space
 
+from .density import WorldGrid
 from .forecasters import MAX_DENSITY, T_PRED, Forecaster, is_oracle, resolve_forecaster
 
 
@@ -32,6 +33,11 @@ class BatchedForecast(gym.vector.VectorWrapper):
     def _with_forecast(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         if is_oracle(self.forecaster):
             forecast = np.stack(self.env.call("true_future", T_PRED))
+        elif hasattr(self.forecaster, "from_points"):  # trajectory route, as in the single env
+            grid = WorldGrid()
+            h, w = obs["density"].shape[2:]
+            forecast = np.stack([self.forecaster.from_points([grid.world_to_px(p) for p in dets], h, w)
+                                 for dets in self.env.call("detections")])
         else:
             forecast = self.forecaster(obs["density"])
         return {**obs, "forecast": np.asarray(forecast, dtype=np.float32)}
@@ -51,9 +57,12 @@ def make_vector_env(num_envs: int = 1, forecaster: str | Forecaster | None = Non
     from .env import CrowdNavEnv
 
     CrowdNavEnv(**env_kwargs)  # validate the arguments here, with a clear error, not in a subprocess
+    if max_episode_steps is not None and (not isinstance(max_episode_steps, int) or max_episode_steps < 1):
+        raise ValueError(f"max_episode_steps={max_episode_steps!r}; valid: a positive integer or None")
 
     def make():
-        return CrowdNavEnv(**env_kwargs)
+        env = CrowdNavEnv(**env_kwargs)
+        return gym.wrappers.TimeLimit(env, max_episode_steps) if max_episode_steps else env
 
     vec_cls = gym.vector.AsyncVectorEnv if async_envs else gym.vector.SyncVectorEnv
     venv = vec_cls([make for _ in range(num_envs)])

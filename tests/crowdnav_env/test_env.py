@@ -239,3 +239,29 @@ def test_env_feeds_constant_velocity_the_detections():
     pts = [env.grid.world_to_px(p) for p in env.detections()]
     np.testing.assert_allclose(obs["forecast"], ConstantVelocityForecaster().from_points(pts, 80, 80))
     assert obs["forecast"][0].sum() == pytest.approx(obs["density"][-1].sum(), rel=0.02)
+
+
+def test_reset_options_last_one_episode():
+    env = CrowdNavEnv()
+    env.reset(seed=0, options={"miss_rate": 1.0})
+    _, info = env.reset(seed=0)
+    assert info["num_detected"] == info["num_pedestrians"]
+
+
+@pytest.mark.parametrize("kw", [{"time_limit_s": 0}, {"robot_radius_m": -1}, {"v_max_mps": np.nan},
+                                {"miss_rate": True}, {"progress_reward_per_m": np.inf}])
+def test_bad_numbers_are_rejected(kw):
+    with pytest.raises(ValueError, match=next(iter(kw))):
+        CrowdNavEnv(**kw)
+
+
+def test_vector_constant_velocity_matches_single_env():
+    venv = gym.make_vec("CrowdNav-v0", num_envs=2, forecaster="constant_velocity")
+    obs, _ = venv.reset(seed=[5, 6])
+    single, _ = CrowdNavEnv(forecaster="constant_velocity").reset(seed=5)
+    np.testing.assert_allclose(obs["forecast"][0], single["forecast"], atol=1e-6)
+    venv = gym.make_vec("CrowdNav-v0", num_envs=1, max_episode_steps=3)
+    venv.reset(seed=0)
+    for _ in range(3):
+        *_, trunc, _ = venv.step(np.zeros((1, 2), np.float32))
+    assert trunc[0]

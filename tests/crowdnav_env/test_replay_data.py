@@ -28,3 +28,13 @@ def test_every_scene_loads(scene):
 def test_unknown_scene():
     with pytest.raises(ValueError, match="valid choices"):
         load_recording("mars")
+
+
+def test_univ_episodes_stay_inside_one_recording():
+    from crowdnav_env.replay import ReplayCrowd, recording_parts
+
+    parts = recording_parts("univ")
+    assert len(parts) == 2
+    for seed in range(20):
+        crowd = ReplayCrowd("univ", np.random.default_rng(seed), min_frames=95)
+        assert any(crowd.frames is p for p in parts) and crowd.t + 95 <= len(crowd.frames)
