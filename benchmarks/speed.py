@@ -100,7 +100,16 @@ def jupedsim_ped_updates_per_s(n_peds: int, seconds: float, model: str = "cfsm")
         for _ in range(8):
             sim.iterate()
 
-    n, dt = _timed(frame, seconds)
+    frame()
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        try:
+            frame()
+        except RuntimeError as exc:  # JuPedSim can push an agent out of the walkable area when dense
+            print(f"  (JuPedSim {model} stopped after {n} frames: {exc}; rate over those frames)")
+            break
+        n += 1
+    dt = time.perf_counter() - t0
     assert sim.agent_count() == n_peds, "agents left the square: the comparison would be inflated"
     return n * 8 * n_peds / dt
 
