@@ -45,7 +45,7 @@ SIM_SCENES = ("crossing", "corridor", "bottleneck")
 ETH_SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
 SIM_MODES = ("iid", "track", "occlusion")
 LEARNED = ("crowdmac", "crowdmac_nomask", "convlstm")
-MAP_BASELINES = ("persistence", "mean", "flow")
+BASELINES = ("persistence", "mean", "flow", "constant_velocity")
 
 
 # --- window sets ---------------------------------------------------------------------------------
@@ -67,7 +67,7 @@ def sim_windows(scene: str, mode: str, rate: float, n_windows: int, seed0: int =
             if step % every == 0:
                 past.append(obs["density"])
                 future.append(env.true_future(12))
-                points.append([env.grid.world_to_px(p) for p in env.detections()])
+                points.append(env.detections_px())
                 if len(past) == n_windows:
                     break
             g = obs["robot"][:2]
@@ -123,15 +123,12 @@ def load_learned(kind: str, weights: str):
 def run_forecasters(past, future, points, forecasters: dict, batch: int = 32) -> dict[str, tuple[float, float]]:
     from crowdmac.metrics import ad_fd_js
 
-    from crowdnav_env.baselines import ConstantVelocityForecaster
+    from crowdnav_env.forecasters import run_forecast
 
     out = {}
-    cv = ConstantVelocityForecaster()
-    for name, f in forecasters.items():
-        if name == "constant_velocity":  # the trajectory route: it sees the same detections as points
-            pred = np.stack([cv.from_points(p, 80, 80) for p in points])
-        else:
-            pred = np.concatenate([f(past[i:i + batch]) for i in range(0, len(past), batch)])
+    for name, f in forecasters.items():  # every forecaster sees the same detections (maps or points)
+        pred = np.concatenate([run_forecast(f, past[i:i + batch], points[i:i + batch])
+                               for i in range(0, len(past), batch)])
         out[name] = ad_fd_js(pred, future)
     return out
 
@@ -146,10 +143,8 @@ def forecast_part(args) -> list[dict]:
     n_eth = 8 if args.quick else (None if args.full else (args.windows or 32))
     if args.full:
         n_sim = max(n_sim, 240)
-    wanted = set(args.forecasters) if args.forecasters else set(MAP_BASELINES + LEARNED + ("constant_velocity",))
-    baselines = {name: resolve_forecaster(name) for name in MAP_BASELINES if name in wanted}
-    if "constant_velocity" in wanted:
-        baselines["constant_velocity"] = None
+    wanted = set(args.forecasters) if args.forecasters else set(BASELINES + LEARNED)
+    baselines = {name: resolve_forecaster(name) for name in BASELINES if name in wanted}
     jobs = [("sim", s, m, r) for s in args.sim_scenes for m in SIM_MODES for r in rates]
     jobs += [("eth_ucy", s, "iid", r) for s in args.eth_scenes for r in rates]
     learned_cache: dict[tuple[str, str], object] = {}

@@ -29,13 +29,6 @@ MAP_SIZE_PX = 80  # CrowdMAC's map side
 SIGMA_PX = 3.0  # CrowdMAC's ground-truth Gaussian
 
 
-def _axis_weights(coord_px: np.ndarray, size: int, sigma_px: float) -> np.ndarray:
-    """Per-point 1-D Gaussian weights along one axis, shape ``(N, size)``, unnormalised."""
-    centres = np.arange(size, dtype=np.float64) + 0.5  # (size,)
-    d = centres[None, :] - coord_px[:, None]  # (N, size)
-    return np.exp(-0.5 * (d / sigma_px) ** 2)
-
-
 def rasterize_px(
     points_uv: np.ndarray,
     height: int = MAP_SIZE_PX,
@@ -62,16 +55,10 @@ def rasterize_px(
     pts = pts[inside]
     if pts.shape[0] == 0:
         return np.zeros((height, width), dtype=np.float32)
-    if weights is None:
-        out = np.zeros((height, width), dtype=np.float64)
-        rasterize_kernel(np.ascontiguousarray(pts), height, width, float(sigma_px), out)
-        return out.astype(np.float32)
-    gu = _axis_weights(pts[:, 0], width, sigma_px)  # (N, W)
-    gv = _axis_weights(pts[:, 1], height, sigma_px)  # (N, H)
-    gu /= gu.sum(axis=1, keepdims=True)
-    gv /= gv.sum(axis=1, keepdims=True)
-    w = np.asarray(weights, dtype=np.float64).reshape(-1)[inside]
-    return ((gv * w[:, None]).T @ gu).astype(np.float32)  # (H, W)
+    mass = np.ones(pts.shape[0]) if weights is None else np.asarray(weights, dtype=np.float64).reshape(-1)[inside]
+    out = np.zeros((height, width), dtype=np.float64)
+    rasterize_kernel(np.ascontiguousarray(pts), np.ascontiguousarray(mass), height, width, float(sigma_px), out)
+    return out.astype(np.float32)
 
 
 def rasterize_px_frames(

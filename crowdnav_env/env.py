@@ -10,7 +10,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .density import WorldGrid
-from .forecasters import MAX_DENSITY, T_OBS, T_PRED, is_oracle, resolve_forecaster
+from .forecasters import MAX_DENSITY, T_OBS, T_PRED, is_oracle, resolve_forecaster, run_forecast, uses_points
 from .perception import DetectionConfig, DetectionModel
 from .replay import REPLAY_SCENES, ReplayCrowd
 from .scenarios import ARENA_HALF_M, SCENARIOS, make_scenario
@@ -172,7 +172,6 @@ class CrowdNavEnv(gym.Env):
         self.detector = DetectionModel(self.detection_config, np.random.default_rng(detect_seed), ARENA_HALF_M)
         self.detector.reset(self._crowd.n)
         self._obs_maps: deque = deque(maxlen=T_OBS)
-        self._true_pos: deque = deque(maxlen=T_OBS)
         self._detected: deque = deque(maxlen=T_OBS)
         self._record_frame(self._crowd.pos.copy(), self._crowd.active.copy())
         still = np.repeat(self.robot_pos[None], SUBSTEPS_PER_FRAME + 1, axis=0)
@@ -246,7 +245,6 @@ class CrowdNavEnv(gym.Env):
     def _record_frame(self, pos: np.ndarray, active: np.ndarray) -> None:
         det = self.detector.detect(pos, active, self.robot_pos)
         self._obs_maps.append(self.grid.rasterize(det.positions_m))
-        self._true_pos.append(pos[active])
         self._detected.append((pos, active, det))
 
     def _reward(self, collision: bool, success: bool, goal_dist_m: float) -> float:
@@ -268,11 +266,9 @@ class CrowdNavEnv(gym.Env):
         if self.forecaster is not None:
             if is_oracle(self.forecaster):
                 forecast = self.true_future(T_PRED)
-            elif hasattr(self.forecaster, "from_points"):  # trajectory route: the detector's points
-                m = self.grid.size_px
-                forecast = self.forecaster.from_points([self.grid.world_to_px(p) for p in self.detections()], m, m)
             else:
-                forecast = np.asarray(self.forecaster(obs["density"][None]), dtype=np.float32)[0]
+                points = [self.detections_px()] if uses_points(self.forecaster) else None
+                forecast = run_forecast(self.forecaster, obs["density"][None], points)[0]
             self._last_forecast = forecast
             obs["forecast"] = forecast
         return obs
@@ -295,10 +291,14 @@ class CrowdNavEnv(gym.Env):
         """
         return [det.positions_m.copy() for _, _, det in self._detected]
 
+    def detections_px(self) -> list[np.ndarray]:
+        """:meth:`detections` in map pixels ``(u, v)``, the coordinates of the density maps."""
+        return [self.grid.world_to_px(det.positions_m) for _, _, det in self._detected]
+
     # --- ground truth, for oracles and benchmarks ------------------------------------------------
     def true_density(self) -> np.ndarray:
         """Maps of all pedestrians (what a perfect detector would see) for the 8 observed frames."""
-        return np.stack([self.grid.rasterize(p) for p in self._true_pos])
+        return np.stack([self.grid.rasterize(pos[active]) for pos, active, _ in self._detected])
 
     def true_future_positions(self, n: int) -> list[np.ndarray]:
         """True positions ``(N_t, 2)`` of the next ``n`` frames.

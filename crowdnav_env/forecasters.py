@@ -39,28 +39,36 @@ def check_past(past: np.ndarray, t_obs: int = T_OBS) -> np.ndarray:
     return arr.astype(np.float32, copy=False)
 
 
-class PersistenceForecaster:
+class _StaticForecaster:
+    """One map made from the past, repeated for every future frame."""
+
+    name = ""
+    t_obs = T_OBS
+    t_pred = T_PRED
+
+    def _map(self, past: np.ndarray) -> np.ndarray:  # (B, t_obs, H, W) -> (B, 1, H, W)
+        raise NotImplementedError
+
+    def __call__(self, past: np.ndarray) -> np.ndarray:
+        return np.repeat(self._map(check_past(past, self.t_obs)), self.t_pred, axis=1)
+
+
+class PersistenceForecaster(_StaticForecaster):
     """Copy the last observed frame into every future frame."""
 
     name = "persistence"
-    t_obs = T_OBS
-    t_pred = T_PRED
 
-    def __call__(self, past: np.ndarray) -> np.ndarray:
-        past = check_past(past, self.t_obs)
-        return np.repeat(past[:, -1:], self.t_pred, axis=1)
+    def _map(self, past):
+        return past[:, -1:]
 
 
-class MeanForecaster:
+class MeanForecaster(_StaticForecaster):
     """The mean of the observed frames, for every future frame."""
 
     name = "mean"
-    t_obs = T_OBS
-    t_pred = T_PRED
 
-    def __call__(self, past: np.ndarray) -> np.ndarray:
-        past = check_past(past, self.t_obs)
-        return np.repeat(past.mean(axis=1, keepdims=True), self.t_pred, axis=1)
+    def _map(self, past):
+        return past.mean(axis=1, keepdims=True)
 
 
 class OracleForecaster:
@@ -123,3 +131,21 @@ def resolve_forecaster(spec: str | Forecaster | None) -> Forecaster | None:
 
 def is_oracle(f: Forecaster | None) -> bool:
     return bool(getattr(f, "needs_true_future", False))
+
+
+def uses_points(f: Forecaster | None) -> bool:
+    """Whether ``f`` forecasts from the detector's points (``from_points``), not only from maps."""
+    return hasattr(f, "from_points")
+
+
+def run_forecast(f: Forecaster, past: np.ndarray, points: list | None = None) -> np.ndarray:
+    """One batched forecast ``(B, t_pred, H, W)`` float32: the single place that decides the route.
+
+    A forecaster with ``from_points`` (the trajectory route) gets ``points`` -- per batch item, the
+    detections of each observed frame as ``(M_t, 2)`` map-pixel arrays -- when the caller has them;
+    everything else gets the maps. The env, the vector wrapper and the benchmark all call this.
+    """
+    if points is not None and uses_points(f):
+        h, w = past.shape[2:]
+        return np.stack([f.from_points(p, h, w) for p in points]).astype(np.float32, copy=False)
+    return np.asarray(f(past), dtype=np.float32)

@@ -73,7 +73,8 @@ def render_frame(env) -> np.ndarray:
     h = env.robot_heading
     tip = px(env.robot_pos + 0.5 * np.array([np.cos(h), np.sin(h)]))
     cv2.line(img, c, tip, (255, 255, 255), 2, cv2.LINE_AA)
-    n_in, n_det = env._info()["num_pedestrians"], env._info()["num_detected"]
+    info = env._info()
+    n_in, n_det = info["num_pedestrians"], info["num_detected"]
     cfg = env.detection_config
     text = (f"{env.config['scenario']}  t={env.steps * 0.4:4.1f}s  detected {n_det}/{n_in}  "
             f"miss {cfg.miss_rate:.2f} ({cfg.miss_mode})")

@@ -107,7 +107,8 @@ class ReplayCrowd:
         present = set(int(i) for i in ids)
         for pid in [p for p in self._slot_of if p not in present]:
             del self._slot_of[pid]
-        free = [s for s in range(self.n) if s not in set(self._slot_of.values())]
+        taken = set(self._slot_of.values())
+        free = [s for s in range(self.n) if s not in taken]
         self.active[:] = False
         self.pos[:] = _PARK_M + 3.0 * np.arange(self.n)[:, None]
         for pid, p in zip(ids, xy):

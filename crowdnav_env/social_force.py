@@ -207,16 +207,15 @@ def substep_velocities(
 
 
 @njit(cache=True, fastmath=True)
-def rasterize_kernel(uv: np.ndarray, height: int, width: int, sigma_px: float, out: np.ndarray) -> None:
-    """Add one unit-mass (over the map) Gaussian per point of ``uv`` ``(N, 2)`` to ``out`` (H, W)."""
+def rasterize_kernel(uv: np.ndarray, mass: np.ndarray, height: int, width: int, sigma_px: float,
+                     out: np.ndarray) -> None:
+    """Add one Gaussian of ``mass[n]`` (over the map) per point of ``uv`` ``(N, 2)`` inside the map to ``out``."""
     gu = np.empty(width)
     gv = np.empty(height)
     inv = -0.5 / (sigma_px * sigma_px)
     for n in range(uv.shape[0]):
         u = uv[n, 0]
         v = uv[n, 1]
-        if not (u >= 0.0 and u < width and v >= 0.0 and v < height):
-            continue
         su = 0.0
         for c in range(width):
             d = c + 0.5 - u
@@ -227,7 +226,7 @@ def rasterize_kernel(uv: np.ndarray, height: int, width: int, sigma_px: float, o
             d = r + 0.5 - v
             gv[r] = np.exp(d * d * inv)
             sv += gv[r]
-        norm = 1.0 / (su * sv)
+        norm = mass[n] / (su * sv)
         # beyond 5 sigma a pixel holds < 4e-6 of the mass: skip the work, keep the normaliser exact
         reach = 5.0 * sigma_px
         c0 = max(0, int(u - reach))

@@ -14,8 +14,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector.utils import batch_space
 
-from .density import WorldGrid
-from .forecasters import MAX_DENSITY, T_PRED, Forecaster, is_oracle, resolve_forecaster
+from .forecasters import MAX_DENSITY, T_PRED, Forecaster, is_oracle, resolve_forecaster, run_forecast, uses_points
 
 
 class BatchedForecast(gym.vector.VectorWrapper):
@@ -33,14 +32,10 @@ class BatchedForecast(gym.vector.VectorWrapper):
     def _with_forecast(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         if is_oracle(self.forecaster):
             forecast = np.stack(self.env.call("true_future", T_PRED))
-        elif hasattr(self.forecaster, "from_points"):  # trajectory route, as in the single env
-            grid = WorldGrid()
-            h, w = obs["density"].shape[2:]
-            forecast = np.stack([self.forecaster.from_points([grid.world_to_px(p) for p in dets], h, w)
-                                 for dets in self.env.call("detections")])
         else:
-            forecast = self.forecaster(obs["density"])
-        return {**obs, "forecast": np.asarray(forecast, dtype=np.float32)}
+            points = list(self.env.call("detections_px")) if uses_points(self.forecaster) else None
+            forecast = run_forecast(self.forecaster, obs["density"], points)
+        return {**obs, "forecast": forecast}
 
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)
