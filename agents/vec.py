@@ -28,7 +28,7 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecEnvWrapper, VecMonitor
 
 from crowdnav_env.env import CrowdNavEnv
-from crowdnav_env.forecasters import T_OBS, Forecaster, is_oracle, resolve_forecaster
+from crowdnav_env.forecasters import T_OBS, Forecaster, is_oracle, resolve_forecaster, run_forecast
 
 from .observation import MAP_SCALE, ObsConfig, crop_maps, robot_features
 
@@ -123,7 +123,7 @@ class ForecastVecWrapper(VecEnvWrapper):
         if "maps" in batch:
             out["maps"] = batch["maps"]
         if self.forecaster is not None:
-            fc = np.asarray(self.forecaster(batch["density"]), dtype=np.float32)
+            fc = run_forecast(self.forecaster, batch["density"])  # maps only: points stay in the subprocesses
             self.forecast_calls += 1
             crops = crop_maps(fc[:, list(self.cfg.forecast_frames)], batch["uv"].astype(np.float64),
                               self.cfg.crop_px) * np.float32(MAP_SCALE)
