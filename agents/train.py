@@ -68,6 +68,10 @@ class Args:
     """discount"""
     ent_coef: float = 0.0
     """PPO entropy bonus"""
+    dagger_rounds: int = 0
+    """DAgger rounds from the forecast_mpc_oracle teacher before PPO (0: PPO from scratch; see agents/imitation.py)"""
+    dagger_episodes: int = 40
+    """teacher/student episodes per DAgger round"""
     eval_freq: int = 20_000
     """validate every this many env steps (0: never)"""
     eval_episodes: int = 100
@@ -158,23 +162,43 @@ def make_callbacks(args: Args, cfg: Any, fc: Any, meta: dict[str, Any], out: Pat
             if args.eval_freq <= 0 or self.num_timesteps - self.last < args.eval_freq:
                 return True
             self.last = self.num_timesteps
-            agent = PolicyAgent(self.model, cfg, fc, name="validation")
-            rec = evaluate(agent, args.eval_episodes, args.miss_rate, args.miss_mode, args.scenario,
-                           seeds=range(args.eval_episodes), progress=False, threads=args.threads)
-            for k in ("success_rate", "collision_rate", "timeout_rate", "nav_time_s"):
-                self.logger.record(f"eval/{k}", rec[k])
-            row = {"timesteps": self.num_timesteps, "wall_s": time.time() - t_start,
-                   **{k: rec[k] for k in ("success_rate", "collision_rate", "timeout_rate", "nav_time_s")}}
-            with open(out / "evaluations.jsonl", "a") as fh:
-                fh.write(json.dumps(row) + "\n")
-            if rec["success_rate"] > self.best:
-                self.best = rec["success_rate"]
-                save_agent(self.model, out / "best.zip", {**meta, "num_timesteps": self.num_timesteps,
-                                                          "validation": row})
+            self.best = validate(self.model, self.num_timesteps, self.best, self.logger)
             return True
 
+    def validate(model: Any, timesteps: int, best: float, logger: Any = None) -> float:
+        """Validation episodes -> evaluations.jsonl; keeps best.zip. Returns the new best."""
+        agent = PolicyAgent(model, cfg, fc, name="validation")
+        rec = evaluate(agent, args.eval_episodes, args.miss_rate, args.miss_mode, args.scenario,
+                       seeds=range(args.eval_episodes), progress=False, threads=args.threads)
+        if logger is not None:
+            for k in ("success_rate", "collision_rate", "timeout_rate", "nav_time_s"):
+                logger.record(f"eval/{k}", rec[k])
+        row = {"timesteps": timesteps, "wall_s": time.time() - t_start,
+               **{k: rec[k] for k in ("success_rate", "collision_rate", "timeout_rate", "nav_time_s")}}
+        with open(out / "evaluations.jsonl", "a") as fh:
+            fh.write(json.dumps(row) + "\n")
+        if rec["success_rate"] > best:
+            best = rec["success_rate"]
+            save_agent(model, out / "best.zip", {**meta, "num_timesteps": timesteps, "validation": row})
+        return best
+
     t_start = time.time()
-    return [Checkpoint(), Validation()]
+    return [Checkpoint(), Validation()], validate
+
+
+def imitate(args: Args, model: Any, cfg: Any, fc: Any, out: Path, meta: dict[str, Any]) -> None:
+    """DAgger initialisation (agents/imitation.py); writes dagger.jsonl and the resume checkpoint."""
+    from .imitation import DaggerConfig, dagger
+
+    if args.algo != "ppo":
+        raise SystemExit("--dagger-rounds needs --algo ppo (it fits the Gaussian policy's mean)")
+    dc = DaggerConfig(rounds=args.dagger_rounds, episodes_per_round=args.dagger_episodes, gamma=args.gamma)
+    env_kwargs = dict(scenario=args.scenario, miss_rate=args.miss_rate, miss_mode=args.miss_mode,
+                      collision_penalty=args.collision_penalty)
+    log = dagger(model, cfg, fc, env_kwargs, 2000 + 1000 * args.seed + 500_000, dc, args.seed, args.progress)
+    with open(out / "dagger.jsonl", "w") as fh:
+        fh.writelines(json.dumps(row) + "\n" for row in log)
+    save_agent(model, out / "checkpoint.zip", {**meta, "num_timesteps": 0, "dagger": log})
 
 
 def train(args: Args, forecaster_obj: Any = None) -> Path:
@@ -210,10 +234,15 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
                         ent_coef=args.ent_coef, **common)
         else:
             model = SAC("MultiInputPolicy", venv, buffer_size=100_000, learning_starts=1000, **common)
+    if not ckpt.exists() and args.dagger_rounds > 0:
+        imitate(args, model, cfg, fc, out, meta)
+        if args.eval_freq > 0:  # the imitated policy is the first candidate for best.zip
+            make_callbacks(args, cfg, fc, meta, out)[1](model, 0, -1.0)
+    callbacks, _ = make_callbacks(args, cfg, fc, meta, out)  # reads the validation log so far
     remaining = max(0, args.timesteps - model.num_timesteps)
     t0, s0 = time.time(), model.num_timesteps
     if remaining:
-        model.learn(remaining, callback=make_callbacks(args, cfg, fc, meta, out), reset_num_timesteps=False,
+        model.learn(remaining, callback=callbacks, reset_num_timesteps=False,
                     tb_log_name=args.algo, progress_bar=args.progress)
     dt = time.time() - t0
     final = out / "final.zip"

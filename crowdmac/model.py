@@ -13,13 +13,19 @@ equals scattering them back into place, at less cost.
 
 Switchable deviations (all off in the ``paper`` config; documented because the metric needs them):
 * ``out_act``: "none" (paper) | "softplus" | "relu" applied to the head's output during training.
-* ``residual``: predict on top of the last observed frame (copy-last). Each masked token (t, r, c)
-  gets as baseline the (r, c) patch of frame ``t_obs - 1`` (repeated over its 4 frames) x 100, but
-  only when the token holding that frame, (t_obs/4 - 1, r, c), is visible, so masks that hide the
-  last observed frame (past prediction, TDM) never leak it. Why: a from-scratch MAE must first learn
-  to move density from input to output positions, which a 2-core CPU budget does not afford
-  (DESIGN §10: 0.552 AD_JS on zara1 after 13 minutes vs copy-last 0.426); with the baseline it
-  starts at copy-last and learns the motion.
+* ``residual``: predict on top of copy-last. Each masked token (t, r, c) gets as baseline the (r, c)
+  patch of the nearest *visible* observation at that place, repeated over its 4 frames, x 100: the
+  last frame of the latest visible token (t' < t, r, c), else the first frame of the earliest visible
+  token (t' > t, r, c), else zero. At inference (all past visible) this is exactly copy-last for every
+  future token. Why this rule: it never leaks a masked frame, and it gives every masked token a
+  baseline under every task (past prediction, interpolation, TDM that hides the last observed
+  frame), so the head always learns a correction. An earlier rule added copy-last only when the
+  token holding frame ``t_obs - 1`` was visible and zero otherwise; the head then had to emit
+  deltas for some tokens and absolute maps for others, and the sim run's validation score got
+  worse as training went on (0.206 -> 0.29 AD_JS between 5k and 18k samples). Why a residual at
+  all: a from-scratch MAE must first learn to move density from input to output positions, which a
+  2-core CPU budget does not afford (DESIGN §10: 0.552 AD_JS on zara1 after 13 minutes vs copy-last
+  0.426); with the baseline it starts at copy-last and learns the motion.
 * ``l1_weight``: adds ``l1_weight * mean|pred - target|`` (same x100 units) to the masked-token
   MSE. Why: MSE barely penalises a faint positive haze over empty ground (an error of 0.05 costs
   0.0025 per pixel), but summed over 6400 pixels that haze doubles a forecast's mass and ruins
@@ -236,15 +242,26 @@ class CrowdMAC(nn.Module):
         return out
 
     def baseline(self, x: torch.Tensor, mask: torch.Tensor, mask_ids: torch.Tensor) -> torch.Tensor:
-        """Copy-last baseline for the masked tokens (B, Nm, 256), x target_scale (``residual``)."""
+        """Nearest-visible copy baseline for the masked tokens (B, Nm, 256), x target_scale."""
         cfg = self.cfg
-        last = x[:, cfg.t_obs - 1:cfg.t_obs]  # (B, 1, H, W)
-        b, n_hw = x.shape[0], cfg.tokens_per_time
-        base = patchify(last.expand(-1, cfg.frames, -1, -1), cfg)[:, :n_hw]  # (B, H'W', 256)
-        slab = cfg.obs_time_tokens - 1
-        seen = ~mask[:, slab * n_hw:(slab + 1) * n_hw]  # (B, H'W')
-        base = base * seen[..., None].to(base.dtype) * cfg.target_scale
-        return _gather(base, mask_ids % n_hw)  # (B, Nm, 256)
+        b, (t_tok, _, _), n_hw = x.shape[0], cfg.grid, cfg.tokens_per_time
+        p2 = cfg.patch * cfg.patch
+        tok = patchify(x, cfg).reshape(b, t_tok, n_hw, cfg.tubelet, p2)  # (B, T', HW, 4, 64)
+        vis = (~mask).reshape(b, t_tok, n_hw, 1)  # (B, T', HW, 1)
+        fill, have = torch.zeros_like(tok[:, 0, :, 0]), torch.zeros_like(vis[:, 0])  # (B, HW, 64)
+        earlier = []  # per time index: last frame of the latest visible earlier token (or 0)
+        for k in range(t_tok):
+            earlier.append((fill, have))
+            fill, have = torch.where(vis[:, k], tok[:, k, :, -1], fill), have | vis[:, k]
+        fill = torch.zeros_like(fill)
+        per_time = [fill] * t_tok  # zeros where neither an earlier nor a later token is visible
+        for k in reversed(range(t_tok)):  # fill = first frame of the earliest visible later token
+            per_time[k] = torch.where(earlier[k][1], earlier[k][0], fill)
+            fill = torch.where(vis[:, k], tok[:, k, :, 0], fill)
+        base = torch.stack(per_time, dim=1)  # (B, T', HW, 64)
+        base = base[:, :, :, None].expand(-1, -1, -1, cfg.tubelet, -1)  # (B, T', HW, 4, 64)
+        base = base.reshape(b, cfg.num_tokens, cfg.patch_dim) * cfg.target_scale
+        return _gather(base, mask_ids)  # (B, Nm, 256)
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """x (B, 20, 80, 80), mask (B, 500) bool -> (pred (B, Nm, 256), masked ids (B, Nm))."""

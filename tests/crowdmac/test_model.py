@@ -67,9 +67,26 @@ def test_residual_starts_at_copy_last_and_does_not_leak():
     x = torch.rand(2, 20, 80, 80) * 0.01
     rec = m.reconstruct(x, future_mask(m.cfg, 2))
     assert torch.allclose(rec[:, 8:], x[:, 7:8].expand(-1, 12, -1, -1), atol=1e-6)
+    # past prediction (future visible): each past token copies the first future frame at its place
     mask = torch.ones(2, 500, dtype=torch.bool)
-    mask[:, 300:] = False  # past prediction: last observed frame hidden -> baseline 0
-    pred, _ = m(x, mask)
+    mask[:, 200:] = False
+    rec = m.reconstruct(x, mask)
+    assert torch.allclose(rec[:, :8], x[:, 8:9].expand(-1, 8, -1, -1), atol=1e-6)
+    # a masked token never copies itself: hide the last observed token at one place only, and
+    # its baseline is the latest earlier visible frame (frame 3), not frame 7
+    mask = future_mask(m.cfg, 2)
+    mask[:, 100] = True
+    x2 = x.clone()
+    x2[:, 4:8] = 7.0  # the hidden token's content, wherever it is
+    rec = m.reconstruct(x2, mask)
+    assert torch.allclose(rec[:, 4:8, :8, :8], x[:, 3:4, :8, :8].expand(-1, 4, -1, -1), atol=1e-6)
+    assert torch.allclose(rec[:, 8:, :8, :8], x[:, 3:4, :8, :8].expand(-1, 12, -1, -1), atol=1e-6)
+    # nothing visible anywhere at a place -> baseline 0
+    mask = torch.zeros(2, 500, dtype=torch.bool)
+    mask[:, [0, 100, 200, 300, 400]] = True
+    x3 = x.clone()
+    x3[:, :, :8, :8] = 9.0
+    pred, _ = m(x3, mask)
     assert float(pred.detach().abs().max()) == 0.0
 
 

@@ -1,0 +1,173 @@
+"""DAgger from a planner teacher: the initialisation of the shipped PPO policies.
+
+Why: PPO from scratch on ``crossing`` did not learn to avoid people on this CPU budget (200k
+steps: 83% collisions on validation, ``runs/agents/ppo_past_s0``), the same reason CrowdNav's
+CADRL/SARL agents are initialised by imitating ORCA demonstrations. The teacher here is
+``forecast_mpc_oracle`` (the sampling MPC on the true future: 0% collisions on validation). It
+sees the true future; the student sees only its own observation (past crops, or past + forecast
+crops from *its* forecaster), so how much of the teacher it can copy is limited by what its input
+reveals -- which is the comparison of interest.
+
+DAgger (Ross et al., 2011): round 0 runs the teacher; round r > 0 runs the student with
+probability 1 - beta**r per step; every visited state is labelled with the teacher's action and
+added to one growing dataset, on which the policy's action mean is fitted by MSE (and its value
+head by regression on the discounted returns of the executed episodes, so PPO fine-tuning starts
+from a sensible critic). Afterwards the policy's log-std is set to ``log_std_after`` (PPO's
+default std of 1 would drown the imitated actions in noise on a [-1, 1] action box).
+
+Training episodes use the same seeds as PPO training (``2000 + 1000 * seed`` upwards), never a
+validation or test seed.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from crowdnav_env.env import CrowdNavEnv
+from crowdnav_env.forecasters import is_oracle, resolve_forecaster
+
+from .observation import ObsConfig, adapt_single
+from .planners import make_planner
+
+
+@dataclass(frozen=True)
+class DaggerConfig:
+    """Knobs of :func:`dagger` (the defaults trained the shipped agents)."""
+
+    rounds: int = 4
+    episodes_per_round: int = 40
+    beta: float = 0.5  # teacher share of the executed actions in round r: beta**r
+    epochs: int = 8  # passes over the aggregated dataset after each round
+    batch_size: int = 256
+    learning_rate: float = 1e-3
+    gamma: float = 0.99  # for the value targets (PPO's discount)
+    log_std_after: float = math.log(0.2)
+    teacher: str = "forecast_mpc_oracle"
+
+
+def _teacher_obs(env: CrowdNavEnv, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The teacher's view: the env's obs with the true future as its forecast."""
+    return {**obs, "forecast": env.true_future()}
+
+
+def collect(policy_predict: Any, cfg: ObsConfig, env: CrowdNavEnv, teacher: Any, seeds: list[int],
+            p_student: float, rng: np.random.Generator, gamma: float, progress: bool = True
+            ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, dict[str, int]]:
+    """Run ``seeds`` mixing student and teacher actions; label every state with the teacher.
+
+    Returns (student obs batch, teacher actions (N, 2), discounted returns (N,), outcome counts).
+    """
+    obs_rows: dict[str, list[np.ndarray]] = {}
+    actions, returns, outcomes = [], [], {"success": 0, "collision": 0, "timeout": 0}
+    it = seeds
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(seeds, desc=f"dagger p_student={p_student:.2f}", leave=False, file=sys.stderr)
+    for seed in it:
+        obs, _ = env.reset(seed=int(seed))
+        teacher.reset()
+        rewards = []
+        while True:
+            s_obs = adapt_single(obs, cfg)
+            a_teacher = teacher.predict(_teacher_obs(env, obs))
+            for k, v in s_obs.items():
+                obs_rows.setdefault(k, []).append(v)
+            actions.append(a_teacher)
+            a = policy_predict(s_obs) if p_student > 0 and rng.random() < p_student else a_teacher
+            obs, r, terminated, truncated, info = env.step(np.asarray(a, dtype=np.float32))
+            rewards.append(r)
+            if terminated or truncated:
+                break
+        g, ret = 0.0, []
+        for r in reversed(rewards):  # a time-out is cut off, not an end: bootstrapping is PPO's job
+            g = r + gamma * g
+            ret.append(g)
+        returns.extend(reversed(ret))
+        outcomes["success" if info["is_success"] else "collision" if info["collision"] else "timeout"] += 1
+    batch = {k: np.stack(v) for k, v in obs_rows.items()}
+    return batch, np.asarray(actions, np.float32), np.asarray(returns, np.float32), outcomes
+
+
+def fit(policy: Any, obs: dict[str, np.ndarray], actions: np.ndarray, returns: np.ndarray,
+        dc: DaggerConfig, gen: Any) -> float:
+    """Fit the SB3 policy's action mean (MSE to the teacher) and value (to ``returns``); last loss."""
+    import torch
+    import torch.nn.functional as F
+
+    params = [p for n, p in policy.named_parameters() if n != "log_std"]
+    opt = torch.optim.Adam(params, lr=dc.learning_rate)
+    n = len(actions)
+    obs_t = {k: torch.as_tensor(v) for k, v in obs.items()}
+    act_t, ret_t = torch.as_tensor(actions), torch.as_tensor(returns)
+    policy.set_training_mode(True)
+    loss_v = float("nan")
+    for _ in range(dc.epochs):
+        perm = torch.randperm(n, generator=gen)
+        for i in range(0, n, dc.batch_size):
+            idx = perm[i:i + dc.batch_size]
+            feats = policy.extract_features({k: v[idx] for k, v in obs_t.items()})
+            latent_pi, latent_vf = policy.mlp_extractor(feats)
+            mean = policy.action_net(latent_pi)  # (b, 2)
+            value = policy.value_net(latent_vf).squeeze(-1)  # (b,)
+            loss = F.mse_loss(mean, act_t[idx]) + 0.5 * F.mse_loss(value, ret_t[idx])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            loss_v = float(loss.detach())
+    policy.set_training_mode(False)
+    return loss_v
+
+
+def dagger(model: Any, cfg: ObsConfig, forecaster: Any, env_kwargs: dict[str, Any], first_seed: int,
+           dc: DaggerConfig = DaggerConfig(), seed: int = 0, progress: bool = True) -> list[dict[str, Any]]:
+    """DAgger-initialise ``model`` (an SB3 PPO on ``cfg`` observations) in place; per-round log.
+
+    ``forecaster`` is what the student's forecast observations come from (a name, an object, or
+    None for ``past``/``state``); ``env_kwargs`` the CrowdNav-v0 settings of the training run.
+    """
+    import torch
+
+    fc = None
+    if cfg.mode == "forecast":
+        fc = "oracle" if forecaster == "oracle" else resolve_forecaster(forecaster)
+        if is_oracle(fc):
+            fc = "oracle"
+    env = CrowdNavEnv(forecaster=fc, **env_kwargs)
+    teacher = make_planner(dc.teacher)
+    rng = np.random.default_rng(seed)
+    gen = torch.Generator().manual_seed(seed)
+    data: dict[str, list] = {"obs": [], "act": [], "ret": []}
+    log, next_seed = [], first_seed
+
+    def student(o: dict[str, np.ndarray]) -> np.ndarray:
+        a, _ = model.predict(o, deterministic=True)
+        return a
+
+    for r in range(dc.rounds):
+        seeds = list(range(next_seed, next_seed + dc.episodes_per_round))
+        next_seed += dc.episodes_per_round
+        p_student = 0.0 if r == 0 else 1.0 - dc.beta ** r
+        obs, act, ret, outcomes = collect(student, cfg, env, teacher, seeds, p_student, rng, dc.gamma, progress)
+        data["obs"].append(obs)
+        data["act"].append(act)
+        data["ret"].append(ret)
+        all_obs = {k: np.concatenate([o[k] for o in data["obs"]]) for k in obs}
+        loss = fit(model.policy, all_obs, np.concatenate(data["act"]), np.concatenate(data["ret"]), dc, gen)
+        row = {"round": r, "p_student": p_student, "samples": int(len(np.concatenate(data["act"]))),
+               "loss": loss, **{f"executed_{k}": v for k, v in outcomes.items()}}
+        log.append(row)
+        if progress:
+            print(f"dagger {row}", file=sys.stderr)
+    with torch.no_grad():
+        model.policy.log_std.fill_(dc.log_std_after)
+    env.close()
+    return log
+
+
+__all__ = ["DaggerConfig", "dagger", "collect", "fit"]

@@ -1,0 +1,67 @@
+"""DAgger initialisation: labels come from the teacher, the fit moves the policy toward them."""
+
+import json
+
+import numpy as np
+import torch
+
+from agents.imitation import DaggerConfig, collect, fit
+from agents.observation import ObsConfig
+from agents.planners import make_planner
+from agents.train import main as train_main
+from crowdnav_env import CrowdNavEnv
+
+
+def test_collect_labels_every_state_with_the_teacher():
+    env = CrowdNavEnv(miss_rate=0.3)
+    teacher = make_planner("forecast_mpc_oracle")
+    cfg = ObsConfig(mode="past")
+    calls = []
+
+    def student(o):
+        calls.append(1)
+        return np.zeros(2, np.float32)  # a student that never moves
+
+    rng = np.random.default_rng(0)
+    obs, act, ret, outcomes = collect(student, cfg, env, teacher, [2000], 1.0, rng, 0.99, progress=False)
+    n = len(act)
+    assert obs["maps"].shape == (n, 4, 32, 32) and obs["robot"].shape == (n, 7) and ret.shape == (n,)
+    assert len(calls) == n and sum(outcomes.values()) == 1
+    assert np.abs(act).max() > 0.1  # the teacher wants to move even though the student stands still
+    # round 0 (teacher only) on the same seed reaches the goal without collision
+    _, act0, _, out0 = collect(student, cfg, env, teacher, [2000], 0.0, rng, 0.99, progress=False)
+    assert out0["collision"] == 0 and len(calls) == n
+
+
+def test_fit_reduces_the_imitation_loss(tmp_path):
+    from stable_baselines3 import PPO
+
+    from agents.policies import CrowdCNN
+    from agents.vec import make_vec_env
+
+    cfg = ObsConfig(mode="past")
+    venv = make_vec_env(cfg, 1, 0, subprocess=False)
+    model = PPO("MultiInputPolicy", venv, n_steps=64, policy_kwargs=dict(features_extractor_class=CrowdCNN),
+                device="cpu", seed=0)
+    rng = np.random.default_rng(1)
+    obs = {"robot": rng.normal(size=(64, 7)).astype(np.float32),
+           "maps": rng.random((64, 4, 32, 32)).astype(np.float32)}
+    act = np.tanh(obs["robot"][:, :2]).astype(np.float32)
+    ret = rng.normal(size=64).astype(np.float32)
+    gen = torch.Generator().manual_seed(0)
+    first = fit(model.policy, obs, act, ret, DaggerConfig(epochs=1), gen)
+    last = fit(model.policy, obs, act, ret, DaggerConfig(epochs=30), gen)
+    assert last < 0.5 * first
+    venv.close()
+
+
+def test_train_cli_with_dagger(tmp_path):
+    out = tmp_path / "dag"
+    train_main(["--obs", "past", "--miss-rate", "0.3", "--timesteps", "128", "--n-envs", "1", "--out", str(out),
+                "--n-steps", "64", "--batch-size", "64", "--n-epochs", "1", "--eval-freq", "64",
+                "--eval-episodes", "1", "--dagger-rounds", "2", "--dagger-episodes", "1", "--no-progress"])
+    log = [json.loads(x) for x in (out / "dagger.jsonl").read_text().splitlines()]
+    assert [r["round"] for r in log] == [0, 1] and log[1]["samples"] > log[0]["samples"]
+    evals = [json.loads(x) for x in (out / "evaluations.jsonl").read_text().splitlines()]
+    assert evals[0]["timesteps"] == 0  # the imitated policy is validated before PPO starts
+    assert (out / "best.zip").exists() and (out / "final.zip").exists()
