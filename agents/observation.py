@@ -43,6 +43,7 @@ class ObsConfig:
 
     mode: str = "past"
     crop_px: int = 32
+    pool: int = 1  # average-pool the crop by this factor (a wider view at the same CNN cost)
     past_frames: tuple[int, ...] = (1, 3, 5, 7)
     forecast_frames: tuple[int, ...] = (1, 3, 5, 7, 9, 11)
     v_max_mps: float = 1.0
@@ -53,6 +54,13 @@ class ObsConfig:
             raise ValueError(f"obs mode {self.mode!r}; valid choices: {list(OBS_MODES)}")
         if self.crop_px < 4 or self.crop_px % 2:
             raise ValueError(f"crop_px must be an even number >= 4; got {self.crop_px}")
+        if self.pool < 1 or self.crop_px % self.pool or self.crop_px // self.pool < 4:
+            raise ValueError(f"pool must divide crop_px={self.crop_px} and leave >= 4 px; got {self.pool}")
+
+    @property
+    def map_px(self) -> int:
+        """Side of the policy's map input (crop_px / pool)."""
+        return self.crop_px // self.pool
 
     @property
     def n_channels(self) -> int:
@@ -77,7 +85,7 @@ class ObsConfig:
     def observation_space(self) -> spaces.Dict:
         sp = {"robot": spaces.Box(-np.inf, np.inf, (ROBOT_DIM,), dtype=np.float32)}
         if self.n_channels:
-            sp["maps"] = spaces.Box(0.0, np.inf, (self.n_channels, self.crop_px, self.crop_px), dtype=np.float32)
+            sp["maps"] = spaces.Box(0.0, np.inf, (self.n_channels, self.map_px, self.map_px), dtype=np.float32)
         return spaces.Dict(sp)
 
 
@@ -117,6 +125,16 @@ def crop_maps(maps: np.ndarray, centre_uv: np.ndarray, crop_px: int) -> np.ndarr
     return out
 
 
+def ego_maps(maps: np.ndarray, centre_uv: np.ndarray, cfg: ObsConfig) -> np.ndarray:
+    """Crops (:func:`crop_maps`), average-pooled by ``cfg.pool``, x :data:`MAP_SCALE`: ``(N, C, S, S)``."""
+    out = crop_maps(maps, centre_uv, cfg.crop_px)
+    if cfg.pool > 1:
+        n, c, s, _ = out.shape
+        p = cfg.pool
+        out = out.reshape(n, c, s // p, p, s // p, p).mean(axis=(3, 5))
+    return out * np.float32(MAP_SCALE)
+
+
 def adapt_batch(obs: dict[str, np.ndarray], cfg: ObsConfig) -> dict[str, np.ndarray]:
     """Batched raw obs (``robot`` (N, 8), ``density`` (N, 8, H, W), ``forecast`` (N, 12, H, W))
     -> policy obs (``robot`` (N, 7), ``maps`` (N, C, crop, crop)), float32."""
@@ -131,7 +149,7 @@ def adapt_batch(obs: dict[str, np.ndarray], cfg: ObsConfig) -> dict[str, np.ndar
         stacks.append(np.asarray(obs["forecast"])[:, list(cfg.forecast_frames)])
     maps = np.concatenate(stacks, axis=1) if len(stacks) > 1 else stacks[0]
     uv = cfg.grid.world_to_px(robot[:, 4:6])
-    out["maps"] = crop_maps(maps, uv, cfg.crop_px) * np.float32(MAP_SCALE)
+    out["maps"] = ego_maps(maps, uv, cfg)
     return out
 
 

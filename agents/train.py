@@ -68,6 +68,10 @@ class Args:
     """discount"""
     ent_coef: float = 0.0
     """PPO entropy bonus"""
+    crop_px: int = 32
+    """side of the robot-centred map crop (px; 0.2 m each)"""
+    pool: int = 1
+    """average-pool the crop by this factor (e.g. --crop-px 64 --pool 2: 12.8 m seen at 0.4 m/px)"""
     dagger_rounds: int = 0
     """DAgger rounds from the forecast_mpc_oracle teacher before PPO (0: PPO from scratch; see agents/imitation.py)"""
     dagger_episodes: int = 40
@@ -115,7 +119,7 @@ def build(args: Args, forecaster_obj: Any = None):
     from .observation import ObsConfig
     from .vec import make_vec_env
 
-    cfg = ObsConfig(mode=args.obs)
+    cfg = ObsConfig(mode=args.obs, crop_px=args.crop_px, pool=args.pool)
     fc: Any = None
     if args.obs == "forecast":
         fc = "oracle" if args.forecaster == "oracle" else (forecaster_obj or resolve_forecaster(args.forecaster))

@@ -30,7 +30,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv,
 from crowdnav_env.env import CrowdNavEnv
 from crowdnav_env.forecasters import T_OBS, Forecaster, is_oracle, resolve_forecaster, run_forecast
 
-from .observation import MAP_SCALE, ObsConfig, crop_maps, robot_features
+from .observation import ObsConfig, ego_maps, robot_features
 
 
 class SubprocAdapter(gym.Wrapper):
@@ -40,7 +40,7 @@ class SubprocAdapter(gym.Wrapper):
     def __init__(self, env: CrowdNavEnv, cfg: ObsConfig, oracle: bool, send_density: bool):
         super().__init__(env)
         self.cfg, self.oracle, self.send_density = cfg, oracle, send_density
-        s = cfg.crop_px
+        s = cfg.map_px
         n_maps = 0 if cfg.mode == "state" else len(cfg.past_frames) + (len(cfg.forecast_frames) if oracle else 0)
         sp: dict[str, spaces.Space] = {"robot": spaces.Box(-np.inf, np.inf, (7,), dtype=np.float32)}
         if n_maps:
@@ -60,7 +60,7 @@ class SubprocAdapter(gym.Wrapper):
         maps = obs["density"][list(cfg.past_frames)]
         if self.oracle:
             maps = np.concatenate([maps, self._oracle_maps(env)])
-        out["maps"] = crop_maps(maps[None], uv, cfg.crop_px)[0] * np.float32(MAP_SCALE)
+        out["maps"] = ego_maps(maps[None], uv, cfg)[0]
         if self.send_density:
             out["density"] = obs["density"]
             out["uv"] = uv[0]
@@ -125,8 +125,7 @@ class ForecastVecWrapper(VecEnvWrapper):
         if self.forecaster is not None:
             fc = run_forecast(self.forecaster, batch["density"])  # maps only: points stay in the subprocesses
             self.forecast_calls += 1
-            crops = crop_maps(fc[:, list(self.cfg.forecast_frames)], batch["uv"].astype(np.float64),
-                              self.cfg.crop_px) * np.float32(MAP_SCALE)
+            crops = ego_maps(fc[:, list(self.cfg.forecast_frames)], batch["uv"].astype(np.float64), self.cfg)
             out["maps"] = np.concatenate([out["maps"], crops], axis=1)
         main = {k: v[:n] for k, v in out.items()}
         rest = [{k: v[n + i] for k, v in out.items()} for i in range(len(extra))]

@@ -193,17 +193,19 @@ class ClipDataset(Dataset):
     """All 20-frame windows of a set of sequences -> (observed, clean), each (20, 80, 80) float32.
 
     ``observed`` equals ``clean`` except that, with ``miss_rate > 0``, its first ``t_obs`` frames
-    come from iid-thinned detections. Without augmentation, per-frame maps are rasterised once and
+    come from iid-thinned detections (at that rate, or with ``miss_uniform`` at a rate drawn per
+    clip from U[0, miss_rate], so one model serves every rate). Without augmentation, per-frame maps are rasterised once and
     cached (evaluation is then just slicing). Randomness is a function of (seed, epoch, index), so
     a resumed run sees exactly the same samples.
     """
 
     def __init__(self, sequences: list[tuple[FrameSeq, tuple[float, float]]],
                  augment: Augment | None = None, miss_rate: float = 0.0, seed: int = 0,
-                 t_obs: int = T_OBS) -> None:
+                 t_obs: int = T_OBS, miss_uniform: bool = False) -> None:
         self.seqs = [s for s, _ in sequences]
         self.centres = [c for _, c in sequences]
         self.augment, self.miss_rate, self.seed, self.t_obs = augment, miss_rate, seed, t_obs
+        self.miss_uniform = miss_uniform
         self.epoch = 0
         pairs = [(i, int(s)) for i, seq in enumerate(self.seqs) for s in valid_starts(seq)]
         self.index = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)  # (num_windows, 2)
@@ -234,7 +236,8 @@ class ClipDataset(Dataset):
             clean = np.stack([rasterize_px(p) for p in frames])
         observed = clean
         if self.miss_rate > 0:
-            thin = drop_iid(frames[:self.t_obs], self.miss_rate, rng)
+            rate = rng.uniform(0.0, self.miss_rate) if self.miss_uniform else self.miss_rate
+            thin = drop_iid(frames[:self.t_obs], rate, rng)
             observed = clean.copy()
             observed[:self.t_obs] = np.stack([rasterize_px(p) for p in thin])
         return torch.from_numpy(np.ascontiguousarray(observed)), torch.from_numpy(
@@ -242,9 +245,9 @@ class ClipDataset(Dataset):
 
 
 def eth_ucy_dataset(scene: str, split: str, augment: Augment | None = None,
-                    miss_rate: float = 0.0, seed: int = 0) -> ClipDataset:
+                    miss_rate: float = 0.0, seed: int = 0, miss_uniform: bool = False) -> ClipDataset:
     """The windows of ETH-UCY leave-one-out split ``scene/split``."""
-    return ClipDataset(eth_ucy_sequences(scene, split), augment, miss_rate, seed)
+    return ClipDataset(eth_ucy_sequences(scene, split), augment, miss_rate, seed, miss_uniform=miss_uniform)
 
 
 def simulated_sequences(scenarios: Sequence[str], num_sequences: int, num_frames: int,

@@ -184,13 +184,19 @@ class CrowdMACForecaster:
             return np.zeros((0, self.t_pred, self.cfg.img, self.cfg.img), np.float32)
         return np.concatenate([self.forecast_tensor(c).numpy() for c in self._chunks(past)])
 
-    def complete(self, past: np.ndarray, groups: int = 4) -> np.ndarray:
+    def complete(self, past: np.ndarray, groups: int = 4, keep_observed: bool = True) -> np.ndarray:
         """The model's reconstruction of the 8 observed maps (imputation of missed detections).
 
         Each observed token is predicted from the others: the past tokens are split into
         ``groups`` interleaved spatial groups, and pass g masks group g at the first observed time
         index and group g+2 at the second (plus the whole future), so every token is predicted
         once while its spatial and temporal neighbours are visible.
+
+        ``keep_observed`` (default): the result is the pixelwise max of the observed map and the
+        reconstruction. Why: a missed detection only ever *removes* a person, so the observed map
+        is a lower bound of the true one, and imputation should add what is missing, not redraw
+        (and blur) the people that were seen. Turn it off when the detector also invents people
+        (``false_positive_rate > 0``) or to inspect the raw reconstruction.
         Returns (B, 8, H, W) float32.
         """
         past = _check_past(past, self.t_obs, self.cfg.img)
@@ -211,5 +217,7 @@ class CrowdMACForecaster:
                        .repeat_interleave(self.cfg.tubelet, 1)
                        .repeat_interleave(self.cfg.patch, 2).repeat_interleave(self.cfg.patch, 3))
                 rec = torch.where(pix, full, rec)
+            if keep_observed:
+                rec = torch.maximum(rec, torch.as_tensor(chunk, dtype=rec.dtype))
             outs.append(rec.numpy())
         return np.concatenate(outs)

@@ -237,6 +237,8 @@ class CrowdMAC(nn.Module):
             out = F.softplus(out)
         elif self.cfg.out_act == "relu":
             out = F.relu(out)
+        elif self.cfg.out_act == "relu_st":  # ReLU forward, identity backward (straight-through)
+            out = out + (F.relu(out) - out).detach()
         elif self.cfg.out_act != "none":
             raise ValueError(f"unknown out_act {self.cfg.out_act!r}")
         return out

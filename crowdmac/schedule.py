@@ -23,6 +23,16 @@ from pathlib import Path
 from crowdmac.forecaster import WEIGHTS_DIR
 
 FT_ORDER = ("zara1", "eth", "hotel", "univ", "zara2")
+# The zara1 masking ablation (issue: future-only, + TM, + DM, TDM, TDM + multi-task), each a
+# fine-tune from the same sim checkpoint with the same budget. DM alone uses a fixed ratio of 0.76,
+# the mean of TDM's gamma over the two observed time indices for lambda ~ U[0, 9].
+ABLATION = {
+    "future_only": ["--tasks", "future", "--no-temporal", "--no-density", "--fixed-ratio", "0"],
+    "tm": ["--tasks", "future", "--temporal", "--no-density"],
+    "dm": ["--tasks", "future", "--no-temporal", "--density", "--fixed-ratio", "0.76"],
+    "tdm": ["--tasks", "future", "--temporal", "--density"],
+    "tdm_multitask": ["--tasks", "future,past,interp", "--temporal", "--density"],
+}
 
 
 def stages(root: Path, sim_samples: int, ft_samples: int, sim_minutes: float,
@@ -45,6 +55,20 @@ def stages(root: Path, sim_samples: int, ft_samples: int, sim_minutes: float,
     return out
 
 
+def ablation_stages(root: Path, init: str, samples: int, minutes: float, config: str,
+                    threads: int) -> list[tuple[str, list[str]]]:
+    """(run dir, train argv) of each zara1 ablation row; nothing is exported (not shipped)."""
+    out = []
+    for name, flags in ABLATION.items():
+        d = root / f"ab_{name}"
+        out.append((str(d), ["--config", config, "--threads", str(threads), "--resume", "--val-limit", "400",
+                             "--data", "eth_ucy", "--scene", "zara1", "--out", str(d), "--init", init,
+                             "--l1-weight", "0", "--lr", "2.5e-4", "--weight-decay", "1e-4",
+                             "--total-samples", str(samples), "--warmup-samples", "1000",
+                             "--eval-every", "2500", "--max-minutes", str(minutes), *flags]))
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--root", default="runs/queue")
@@ -54,10 +78,17 @@ def main() -> None:
     ap.add_argument("--ft-minutes", type=float, default=16.0)
     ap.add_argument("--config", default="small_res")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--ablation", action="store_true",
+                    help="run the zara1 masking ablation (from ROOT/sim/best.pt, --ft-samples each) instead")
     args = ap.parse_args()
     root = Path(args.root)
-    for run_dir, argv in stages(root, args.sim_samples, args.ft_samples, args.sim_minutes,
-                                args.ft_minutes, args.config, args.threads):
+    if args.ablation:
+        todo = ablation_stages(root, str(root / "sim" / "best.pt"), args.ft_samples, args.ft_minutes,
+                               args.config, args.threads)
+    else:
+        todo = stages(root, args.sim_samples, args.ft_samples, args.sim_minutes, args.ft_minutes,
+                      args.config, args.threads)
+    for run_dir, argv in todo:
         if (Path(run_dir) / "done").exists() or (Path(run_dir) / "capped").exists():
             print(f"skip {run_dir} (finished)", flush=True)
             continue

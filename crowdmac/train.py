@@ -91,6 +91,8 @@ class Args:
     """rotation / scaling / flip augmentation of trajectories"""
     miss_rate: float = 0.0
     """iid miss-detection on the observed inputs during training (robustness training)"""
+    miss_uniform: bool = False
+    """draw each clip's miss rate from U[0, miss_rate] instead of using miss_rate itself"""
     precision: str = "bf16"
     """bf16 (fp32 master weights) or fp32"""
     eval_every: int = 5_000
@@ -105,6 +107,8 @@ class Args:
     """initialise model weights (and config) from this checkpoint / safetensors (fine-tuning)"""
     l1_weight: float = -1.0
     """override the config's L1 loss weight (-1 = keep the config's)"""
+    out_act: str = ""
+    """override the config's training output activation: none | relu | softplus ("" = keep the config's)"""
     threads: int = 2
     """torch intra-op threads per process"""
     max_minutes: float = 0.0
@@ -130,7 +134,7 @@ def build_data(args: Args) -> tuple[ClipDataset, ClipDataset]:
     """(train, val) datasets; val never augmented, never the test split."""
     aug = Augment() if args.augment else None
     if args.data == "eth_ucy":
-        return (eth_ucy_dataset(args.scene, "train", aug, args.miss_rate, args.seed),
+        return (eth_ucy_dataset(args.scene, "train", aug, args.miss_rate, args.seed, args.miss_uniform),
                 eth_ucy_dataset(args.scene, "val"))
     if args.data != "sim":
         raise ValueError(f"unknown data {args.data!r}")
@@ -142,7 +146,8 @@ def build_data(args: Args) -> tuple[ClipDataset, ClipDataset]:
             path.parent.mkdir(parents=True, exist_ok=True)
             save_sequences(path, simulated_sequences(scen, n, args.sim_frames, seed))
         seqs[split] = load_sequences(path)
-    return (ClipDataset(seqs["train"], aug, args.miss_rate, args.seed), ClipDataset(seqs["val"]))
+    return (ClipDataset(seqs["train"], aug, args.miss_rate, args.seed, miss_uniform=args.miss_uniform),
+            ClipDataset(seqs["val"]))
 
 
 class _LossModule(nn.Module):
@@ -208,6 +213,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     if args.l1_weight >= 0 and ck is None:
         cfg = copy.deepcopy(cfg)
         cfg.l1_weight = args.l1_weight
+        master.cfg = cfg
+    if args.out_act and ck is None:
+        cfg = copy.deepcopy(cfg)
+        cfg.out_act = args.out_act
         master.cfg = cfg
     master.train()
     bf16 = args.precision == "bf16"

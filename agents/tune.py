@@ -1,0 +1,75 @@
+"""Grid-tune a planner's :class:`agents.planners.MPCParams` on validation seeds (never test seeds).
+
+    python -m agents.tune --planner forecast_mpc --episodes 100 --miss-rates 0,0.3 \
+        --grid '{"threshold": [0.25, 0.35, 0.5], "w_density": [0, 2]}' --out runs/agents/tune/mpc.jsonl
+
+Why: a planner's safety margin interacts with how sharp its beliefs are. The shipped margins were
+tuned on oracle forecasts, which are sharp; a learned forecaster's maps are a conditional mean
+(blurred where the future is uncertain), so a person's forecast peak can sit below a threshold
+tuned on sharp maps. Tuning each planner on validation seeds 0-99 keeps a comparison from
+being decided by one planner's margin. Each line of ``--out`` is one (setting, miss rate); the
+best setting (highest mean success over the miss rates, ties by fewer collisions) is printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .evaluate import evaluate
+from .planners import SamplingMPC, make_planner, with_params
+
+
+def tune(planner: str, grid: dict[str, list], episodes: int = 100, miss_rates=(0.0, 0.3),
+         out: str | None = None) -> tuple[dict, list[dict]]:
+    """Every setting of ``grid`` x miss rate on seeds 0..episodes-1 -> (best setting, all rows)."""
+    base = make_planner(planner)
+    if not isinstance(base, SamplingMPC):
+        raise ValueError(f"{planner!r} has no MPC parameters to tune")
+    rows, scores = [], []
+    for values in itertools.product(*grid.values()):
+        change = dict(zip(grid, values))
+        p = with_params(base, **change)
+        per_rate = []
+        for rate in miss_rates:
+            r = evaluate(p, episodes, rate, seeds=range(episodes), progress=False)
+            row = {"planner": planner, "miss_rate": rate, **change, "success_rate": r["success_rate"],
+                   "collision_rate": r["collision_rate"], "timeout_rate": r["timeout_rate"],
+                   "nav_time_s": r["nav_time_s"]}
+            rows.append(row)
+            per_rate.append(row)
+            print(json.dumps(row), flush=True)
+            if out:
+                Path(out).parent.mkdir(parents=True, exist_ok=True)
+                with open(out, "a") as fh:
+                    fh.write(json.dumps(row) + "\n")
+        scores.append((float(np.mean([r["success_rate"] for r in per_rate])),
+                       -float(np.mean([r["collision_rate"] for r in per_rate])), change))
+    best = max(scores, key=lambda s: (s[0], s[1]))
+    return {"planner": planner, **best[2], "mean_success": best[0], "mean_collision": -best[1]}, rows
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--planner", default="forecast_mpc")
+    ap.add_argument("--grid", required=True, help='JSON: {"MPCParams field": [values, ...], ...}')
+    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--miss-rates", default="0,0.3")
+    ap.add_argument("--out", default=None, help="append one JSON line per (setting, miss rate)")
+    a = ap.parse_args(argv)
+    try:
+        grid = json.loads(a.grid)
+    except json.JSONDecodeError as e:
+        raise SystemExit(f"--grid is not valid JSON: {e}") from None
+    if not isinstance(grid, dict) or not all(isinstance(v, list) and v for v in grid.values()):
+        raise SystemExit('--grid must be a JSON object of non-empty lists, e.g. {"threshold": [0.3, 0.5]}')
+    best, _ = tune(a.planner, grid, a.episodes, tuple(float(x) for x in a.miss_rates.split(",")), a.out)
+    print("best", json.dumps(best))
+
+
+if __name__ == "__main__":
+    main()
