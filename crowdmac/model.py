@@ -12,24 +12,31 @@ embedding) and the head runs on the mask tokens only; attention is permutation i
 equals scattering them back into place, at less cost.
 
 Switchable deviations (all off in the ``paper`` config; documented because the metric needs them):
-* ``out_act``: "none" (paper) | "softplus" | "relu" applied to the head's output during training.
+* ``out_act`` applied to the head's output during training: "none" (paper) | "softplus" | "relu" |
+  "relu_st" (ReLU forward, identity backward). Why "relu_st" (the shipped weights): with a plain
+  ReLU on top of the residual, an empty pixel whose pre-activation is negative gets no gradient,
+  so the model can learn to remove density but not to put it where a person will walk. Measured
+  on the sim validation clips (true mass 16.6 people per frame): ReLU runs' forecasts fell to
+  12 -> 6 people from the first to the last future frame and their val AD_JS rose from 0.21 to
+  0.31-0.33 within 10k samples, with or without the L1 term; with "none" val improved steadily
+  (0.209 -> 0.2035 over 30k samples) but the inference clamp turned its negative ripples into a
+  positive haze (19-22 people). The straight-through ReLU keeps the forward pass non-negative,
+  so haze is penalised, while every pixel still receives the gradient of its error.
 * ``residual``: predict on top of copy-last. Each masked token (t, r, c) gets as baseline the (r, c)
   patch of the nearest *visible* observation at that place, repeated over its 4 frames, x 100: the
   last frame of the latest visible token (t' < t, r, c), else the first frame of the earliest visible
   token (t' > t, r, c), else zero. At inference (all past visible) this is exactly copy-last for every
   future token. Why this rule: it never leaks a masked frame, and it gives every masked token a
   baseline under every task (past prediction, interpolation, TDM that hides the last observed
-  frame), so the head always learns a correction. An earlier rule added copy-last only when the
-  token holding frame ``t_obs - 1`` was visible and zero otherwise; the head then had to emit
-  deltas for some tokens and absolute maps for others, and the sim run's validation score got
-  worse as training went on (0.206 -> 0.29 AD_JS between 5k and 18k samples). Why a residual at
-  all: a from-scratch MAE must first learn to move density from input to output positions, which a
-  2-core CPU budget does not afford (DESIGN §10: 0.552 AD_JS on zara1 after 13 minutes vs copy-last
-  0.426); with the baseline it starts at copy-last and learns the motion.
+  frame), so the head always learns a correction (an earlier rule gave copy-last only when the
+  token holding frame ``t_obs - 1`` was visible, and zero otherwise, so the head had to emit
+  deltas for some tokens and absolute maps for others). Why a residual at all: a from-scratch MAE
+  must first learn to move density from input to output positions, which a 2-core CPU budget
+  does not afford (DESIGN §10: 0.552 AD_JS on zara1 after 13 minutes vs copy-last 0.426); with
+  the baseline it starts at copy-last.
 * ``l1_weight``: adds ``l1_weight * mean|pred - target|`` (same x100 units) to the masked-token
-  MSE. Why: MSE barely penalises a faint positive haze over empty ground (an error of 0.05 costs
-  0.0025 per pixel), but summed over 6400 pixels that haze doubles a forecast's mass and ruins
-  the JS metric; L1's constant gradient drives the background to exact zeros under the ReLU.
+  MSE. Off in the shipped weights: L1's optimum is the median, which is zero wherever a person's
+  future position is uncertain, so forecasts lose mass over the horizon (see ``out_act``).
 * Inference always clamps predictions at 0: the JS metric normalises without clamping, so negative
   density is never useful (DESIGN §10). ``Forecaster(mass="last")`` additionally rescales each
   forecast frame to the last observed frame's total mass (off by default).
@@ -106,9 +113,9 @@ CONFIGS: dict[str, CrowdMACConfig] = {
     # Chosen by measurement on the 2-core CPU (see crowdmac/bench_model.py and the report).
     "small": CrowdMACConfig(enc_dim=192, enc_depth=4, enc_heads=3, dec_dim=128, dec_depth=2,
                             dec_heads=4),
-    # The shipped CPU config: "small" + copy-last residual, ReLU output and L1 term (see above).
+    # The shipped CPU config: "small" + copy-last residual and a straight-through ReLU (see above).
     "small_res": CrowdMACConfig(enc_dim=192, enc_depth=4, enc_heads=3, dec_dim=128, dec_depth=2,
-                                dec_heads=4, residual=True, out_act="relu", l1_weight=0.5),
+                                dec_heads=4, residual=True, out_act="relu_st"),
     # For tests only.
     "tiny": CrowdMACConfig(enc_dim=32, enc_depth=1, enc_heads=2, dec_dim=32, dec_depth=1,
                            dec_heads=2),

@@ -1,16 +1,23 @@
-"""The training queue that produced the shipped weights: sim pretraining, then per-split ETH-UCY
-fine-tuning, run sequentially and resumably (rerun the same command after a kill).
+"""The training queue that produced the shipped weights, run sequentially and resumably (rerun the
+same command after a kill; finished stages are skipped):
 
     nohup nice -n 10 python -m crowdmac.schedule --root runs/queue > runs/queue/log.txt 2>&1 &
+    python -m crowdmac.schedule --root runs/queue --ablation     # the zara1 masking ablation
 
-Stage 1 ("sim"): multi-task TDM masking on simulated CrowdNav-v0 clips -> weights/sim.safetensors.
-Stage 2 (each ETH-UCY split): initialise from the sim checkpoint, fine-tune with the same
-multi-task TDM masking and plain MSE (L1 term off), select on the split's val set (the starting
-point included) -> weights/eth_ucy_<scene>.safetensors. Why not the public code's future-only
-fine-tuning: on zara1 it made val AD_JS worse within 1k samples (0.333 -> 0.44 -> 0.47), with
-forecast mass decaying over the horizon (11.4 -> 5.0 people against 12.7 observed); the L1 term
-had the same effect on the sim run (predicted mass ~9 against 16.7), which is why it is off here. Each stage has a wall-clock cap so the queue fits its budget;
-a capped stage still exports its best validated checkpoint.
+Stage 1 ("sim_pre"): config ``small_res`` with ``--out-act none`` (paper), multi-task TDM masking,
+lr 5e-4 on simulated CrowdNav-v0 clips of six scenarios.
+Stage 2 ("sim"): from stage 1's best, future prediction with TDM on the observed tokens, ReLU with
+straight-through gradient, lr 2e-4, inputs with iid misses at a per-clip rate ~ U[0, 0.5] (targets
+clean) -> weights/sim.safetensors, the env's forecaster.
+Stage 3 (each ETH-UCY split): from stage 2's best, future prediction with TDM, clean inputs,
+lr 2e-4, selection on the split's val windows (the starting point included) ->
+weights/eth_ucy_<scene>.safetensors.
+
+Why these choices (measured, see crowdmac/model.py): the earlier ReLU output and L1 term made the
+forecast mass decay over the horizon (16.6 true people -> 6 by the last frame on sim validation),
+because a ReLU passes no gradient to an empty pixel that a person is about to walk into; the
+straight-through ReLU keeps outputs non-negative without that trap. Each stage has a wall-clock
+cap; a capped stage still exports its best validated checkpoint.
 """
 
 from __future__ import annotations
@@ -38,19 +45,23 @@ ABLATION = {
 def stages(root: Path, sim_samples: int, ft_samples: int, sim_minutes: float,
            ft_minutes: float, config: str, threads: int) -> list[tuple[str, list[str]]]:
     """(run dir, train argv) of every stage, in order."""
-    common = ["--config", config, "--threads", str(threads), "--resume", "--val-limit", "400"]
-    out = [(str(root / "sim"), common + [
-        "--data", "sim", "--out", str(root / "sim"), "--total-samples", str(sim_samples),
-        "--warmup-samples", "3000", "--eval-every", "5000", "--max-minutes", str(sim_minutes),
-        "--export", str(WEIGHTS_DIR / "sim.safetensors")])]
+    common = ["--config", config, "--threads", str(threads), "--resume", "--l1-weight", "0"]
+    out = [(str(root / "sim_pre"), common + [
+        "--data", "sim", "--out", str(root / "sim_pre"), "--out-act", "none",
+        "--total-samples", str(2 * sim_samples), "--warmup-samples", "3000", "--eval-every", "5000",
+        "--max-minutes", str(sim_minutes)]),
+        (str(root / "sim"), common + [
+        "--data", "sim", "--out", str(root / "sim"), "--init", str(root / "sim_pre" / "best.pt"),
+        "--out-act", "relu_st", "--tasks", "future", "--lr", "2e-4", "--miss-rate", "0.5", "--miss-uniform",
+        "--total-samples", str(sim_samples), "--warmup-samples", "1000", "--eval-every", "5000",
+        "--max-minutes", str(sim_minutes), "--export", str(WEIGHTS_DIR / "sim.safetensors")])]
     for scene in FT_ORDER:
         d = root / f"ft_{scene}"
         out.append((str(d), common + [
-            "--data", "eth_ucy", "--scene", scene, "--out", str(d), "--init",
-            str(root / "sim" / "best.pt"), "--l1-weight", "0", "--lr", "2.5e-4",
-            "--weight-decay", "1e-4",
+            "--val-limit", "400", "--data", "eth_ucy", "--scene", scene, "--out", str(d), "--init",
+            str(root / "sim" / "best.pt"), "--tasks", "future", "--lr", "2e-4", "--weight-decay", "1e-4",
             "--total-samples", str(ft_samples), "--warmup-samples", "1000",
-            "--eval-every", "2500", "--max-minutes", str(ft_minutes),
+            "--eval-every", "2000", "--max-minutes", str(ft_minutes),
             "--export", str(WEIGHTS_DIR / f"eth_ucy_{scene}.safetensors")]))
     return out
 
@@ -63,16 +74,16 @@ def ablation_stages(root: Path, init: str, samples: int, minutes: float, config:
         d = root / f"ab_{name}"
         out.append((str(d), ["--config", config, "--threads", str(threads), "--resume", "--val-limit", "400",
                              "--data", "eth_ucy", "--scene", "zara1", "--out", str(d), "--init", init,
-                             "--l1-weight", "0", "--lr", "2.5e-4", "--weight-decay", "1e-4",
+                             "--l1-weight", "0", "--lr", "2e-4", "--weight-decay", "1e-4",
                              "--total-samples", str(samples), "--warmup-samples", "1000",
-                             "--eval-every", "2500", "--max-minutes", str(minutes), *flags]))
+                             "--eval-every", "2000", "--max-minutes", str(minutes), *flags]))
     return out
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--root", default="runs/queue")
-    ap.add_argument("--sim-samples", type=int, default=50_000)
+    ap.add_argument("--sim-samples", type=int, default=40_000, help="stage 2 (stage 1 plans twice this)")
     ap.add_argument("--ft-samples", type=int, default=25_000)
     ap.add_argument("--sim-minutes", type=float, default=33.0)
     ap.add_argument("--ft-minutes", type=float, default=16.0)

@@ -162,3 +162,21 @@ def test_int8_weights_are_half_the_size_and_forecast_the_same(tmp_path):
     a = CrowdMACForecaster(load_weights(tmp_path / "w.safetensors"), dtype=torch.float32)(x)
     b = CrowdMACForecaster(load_weights(tmp_path / "q.safetensors"), dtype=torch.float32)(x)
     assert np.abs(a - b).max() <= 0.02 * max(np.abs(a).max(), 1e-6)
+
+
+def test_relu_st_is_nonnegative_but_passes_gradient_to_empty_pixels():
+    m = _model(residual=True, out_act="relu_st")
+    torch.nn.init.zeros_(m.head.weight)
+    torch.nn.init.constant_(m.head.bias, -1.0)  # every pre-activation negative where the baseline is 0
+    x = torch.zeros(2, 20, 80, 80)
+    target = torch.zeros(2, 20, 80, 80)
+    target[:, 8:, 40, 40] = 0.01  # someone walks into empty ground
+    mask = future_mask(m.cfg, 2)
+    pred, _ = m(x, mask)
+    assert float(pred.detach().min()) >= 0.0
+    m.forward_loss(x, target, mask).backward()
+    assert float(m.head.bias.grad.abs().sum()) > 0  # a plain ReLU would give exactly zero here
+    m2 = _model(residual=True, out_act="relu")
+    m2.load_state_dict(m.state_dict())
+    m2.forward_loss(x, target, mask).backward()
+    assert float(m2.head.bias.grad.abs().sum()) == 0.0
