@@ -13,8 +13,9 @@ from crowdmac.model import CONFIGS, CrowdMAC, CrowdMACConfig
 
 PRETRAINED = ("sim", "eth_ucy/eth", "eth_ucy/hotel", "eth_ucy/univ", "eth_ucy/zara1",
               "eth_ucy/zara2")
-# the same model trained without masking of observed tokens (future-only masks): what masking buys
-ABLATIONS = ("sim_nomask", "eth_ucy/zara1_nomask")
+# the zara1 fine-tune without masking of observed tokens (the ablation's "future-only" row, same
+# init and budget as eth_ucy/zara1): what masking buys
+ABLATIONS = ("eth_ucy/zara1_nomask",)
 
 
 def weights_path(name: str):
