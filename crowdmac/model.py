@@ -51,6 +51,9 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 
+OUT_ACTS = ("none", "softplus", "relu", "relu_st")
+
+
 @dataclass
 class CrowdMACConfig:
     """Architecture + loss settings; saved (as JSON) inside every checkpoint and weights file."""
@@ -71,6 +74,10 @@ class CrowdMACConfig:
     out_act: str = "none"
     residual: bool = False
     l1_weight: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.out_act not in OUT_ACTS:
+            raise ValueError(f"CrowdMACConfig.out_act={self.out_act!r}; valid: {list(OUT_ACTS)}")
 
     @property
     def grid(self) -> tuple[int, int, int]:

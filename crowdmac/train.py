@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import copy
 import csv
+import dataclasses
 import math
 import os
 import time
@@ -215,8 +216,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         cfg.l1_weight = args.l1_weight
         master.cfg = cfg
     if args.out_act and ck is None:
-        cfg = copy.deepcopy(cfg)
-        cfg.out_act = args.out_act
+        cfg = dataclasses.replace(cfg, out_act=args.out_act)  # validates the name
         master.cfg = cfg
     master.train()
     bf16 = args.precision == "bf16"

@@ -74,3 +74,23 @@ def test_simulated_source(monkeypatch, tmp_path):
     ds = D.ClipDataset(back)
     assert len(ds) == 2 * 5
     np.testing.assert_allclose(ds[0][1].sum((1, 2)).numpy(), 5.0, rtol=1e-4)
+
+
+def test_miss_uniform_draws_a_rate_per_clip():
+    from crowdmac.data import ClipDataset
+
+    rng = np.random.default_rng(0)
+    seq = [rng.uniform(10, 70, size=(40, 2)) for _ in range(20)]  # 40 people in every frame
+    fixed = ClipDataset([(seq, (40.0, 40.0))], miss_rate=0.5, seed=1)
+    uniform = ClipDataset([(seq, (40.0, 40.0))], miss_rate=0.5, seed=1, miss_uniform=True)
+    kept_fixed = [float(fixed[0][0][:8].sum() / fixed[0][1][:8].sum())]
+    kept = [float(o[:8].sum() / c[:8].sum()) for o, c in (uniform[0],)]
+    for ep in range(1, 30):
+        uniform.set_epoch(ep)
+        fixed.set_epoch(ep)
+        o, c = uniform[0]
+        kept.append(float(o[:8].sum() / c[:8].sum()))
+        o, c = fixed[0]
+        kept_fixed.append(float(o[:8].sum() / c[:8].sum()))
+    assert abs(np.mean(kept_fixed) - 0.5) < 0.05 and np.std(kept_fixed) < 0.05
+    assert np.std(kept) > 2 * np.std(kept_fixed) and min(kept) >= 0.4  # rates spread over [0, 0.5]

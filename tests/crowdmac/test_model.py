@@ -38,7 +38,9 @@ def test_shapes():
     past = np.random.rand(2, 8, 80, 80).astype(np.float32) * 0.01
     out = fc(past)
     assert out.shape == (2, 12, 80, 80) and out.dtype == np.float32 and (out >= 0).all()
-    assert fc.complete(past).shape == (2, 8, 80, 80)
+    done, raw = fc.complete(past), fc.complete(past, keep_observed=False)
+    assert done.shape == raw.shape == (2, 8, 80, 80)
+    np.testing.assert_array_equal(done, np.maximum(raw, past))  # imputation only adds density
     assert fc.t_obs == 8 and fc.t_pred == 12
 
 
@@ -180,3 +182,8 @@ def test_relu_st_is_nonnegative_but_passes_gradient_to_empty_pixels():
     m2.load_state_dict(m.state_dict())
     m2.forward_loss(x, target, mask).backward()
     assert float(m2.head.bias.grad.abs().sum()) == 0.0
+
+
+def test_unknown_output_activation_is_rejected():
+    with pytest.raises(ValueError, match="out_act"):
+        CrowdMACConfig(out_act="gelu")
