@@ -129,3 +129,18 @@ def test_paired_collision_test_matches_by_seed():
     assert (r["a_only"], r["b_only"], r["n"]) == (3, 0, 10) and r["collision_rate_a"] == 0.3
     with pytest.raises(ValueError, match="not paired"):
         paired_collision_test(a, b[:-1])
+
+
+def test_tune_grid_on_validation_seeds(tmp_path):
+    from agents.tune import main as tune_main, tune
+
+    out = tmp_path / "t.jsonl"
+    best, rows = tune("reactive", {"threshold": [0.15, 0.3]}, episodes=1, miss_rates=(0.0,), out=str(out))
+    assert len(rows) == 2 and len(out.read_text().splitlines()) == 2
+    assert best["threshold"] in (0.15, 0.3) and 0.0 <= best["mean_success"] <= 1.0
+    with pytest.raises(ValueError, match="no MPC parameters"):
+        tune("straight", {"threshold": [0.3]}, episodes=1)
+    with pytest.raises(SystemExit, match="JSON"):
+        tune_main(["--grid", "{not json"])
+    with pytest.raises(SystemExit, match="non-empty lists"):
+        tune_main(["--grid", '{"threshold": 0.3}'])
