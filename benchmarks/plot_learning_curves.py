@@ -15,7 +15,7 @@ from pathlib import Path
 
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--runs", nargs="+", default=["runs/queue", "runs/nomask", "runs/convlstm"])
+    p.add_argument("--runs", nargs="+", default=["runs/queue", "runs/convlstm"])
     p.add_argument("--curves", default="docs/curves")
     p.add_argument("--out", default="docs/crowdmac_learning_curves.png")
     args = p.parse_args(argv)
