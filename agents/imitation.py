@@ -29,7 +29,6 @@ from typing import Any
 import numpy as np
 
 from crowdnav_env.env import CrowdNavEnv
-from crowdnav_env.forecasters import is_oracle, resolve_forecaster
 
 from .observation import ObsConfig, adapt_single
 from .planners import make_planner
@@ -133,12 +132,7 @@ def dagger(model: Any, cfg: ObsConfig, forecaster: Any, env_kwargs: dict[str, An
     """
     import torch
 
-    fc = None
-    if cfg.mode == "forecast":
-        fc = "oracle" if forecaster == "oracle" else resolve_forecaster(forecaster)
-        if is_oracle(fc):
-            fc = "oracle"
-    env = CrowdNavEnv(forecaster=fc, **env_kwargs)
+    env = CrowdNavEnv(forecaster=forecaster if cfg.mode == "forecast" else None, **env_kwargs)
     teacher = make_planner(dc.teacher)
     rng = np.random.default_rng(seed)
     gen = torch.Generator().manual_seed(seed)

@@ -20,7 +20,7 @@ Switchable deviations (all off in the ``paper`` config; documented because the m
   12 -> 6 people from the first to the last future frame and their val AD_JS rose from 0.21 to
   0.31-0.33 within 10k samples, with or without the L1 term; with "none" val improved steadily
   (0.209 -> 0.2035 over 30k samples) but the inference clamp turned its negative ripples into a
-  positive haze (19-22 people). The straight-through ReLU keeps the forward pass non-negative,
+  positive haze (19-24 people). The straight-through ReLU keeps the forward pass non-negative,
   so haze is penalised, while every pixel still receives the gradient of its error.
 * ``residual``: predict on top of copy-last. Each masked token (t, r, c) gets as baseline the (r, c)
   patch of the nearest *visible* observation at that place, repeated over its 4 frames, x 100: the
@@ -253,9 +253,7 @@ class CrowdMAC(nn.Module):
             out = F.relu(out)
         elif self.cfg.out_act == "relu_st":  # ReLU forward, identity backward (straight-through)
             out = out + (F.relu(out) - out).detach()
-        elif self.cfg.out_act != "none":
-            raise ValueError(f"unknown out_act {self.cfg.out_act!r}")
-        return out
+        return out  # "none"; CrowdMACConfig rejects any other name
 
     def baseline(self, x: torch.Tensor, mask: torch.Tensor, mask_ids: torch.Tensor) -> torch.Tensor:
         """Nearest-visible copy baseline for the masked tokens (B, Nm, 256), x target_scale."""

@@ -42,10 +42,23 @@ ABLATION = {
 }
 
 
+def _common(config: str, threads: int) -> list[str]:
+    return ["--config", config, "--threads", str(threads), "--resume", "--l1-weight", "0"]
+
+
+def _finetune(common: list[str], run_dir: Path, scene: str, init: str, samples: int, minutes: float,
+              masking: list[str]) -> list[str]:
+    """train argv of one ETH-UCY fine-tune (the shipped splits and the ablation rows share it)."""
+    return common + ["--val-limit", "400", "--data", "eth_ucy", "--scene", scene, "--out", str(run_dir),
+                     "--init", init, "--lr", "2e-4", "--weight-decay", "1e-4",
+                     "--total-samples", str(samples), "--warmup-samples", "1000",
+                     "--eval-every", "2000", "--max-minutes", str(minutes), *masking]
+
+
 def stages(root: Path, sim_samples: int, ft_samples: int, sim_minutes: float,
            ft_minutes: float, config: str, threads: int) -> list[tuple[str, list[str]]]:
     """(run dir, train argv) of every stage, in order."""
-    common = ["--config", config, "--threads", str(threads), "--resume", "--l1-weight", "0"]
+    common = _common(config, threads)
     out = [(str(root / "sim_pre"), common + [
         "--data", "sim", "--out", str(root / "sim_pre"), "--out-act", "none",
         "--total-samples", str(2 * sim_samples), "--warmup-samples", "3000", "--eval-every", "5000",
@@ -57,27 +70,19 @@ def stages(root: Path, sim_samples: int, ft_samples: int, sim_minutes: float,
         "--max-minutes", str(sim_minutes), "--export", str(WEIGHTS_DIR / "sim.safetensors")])]
     for scene in FT_ORDER:
         d = root / f"ft_{scene}"
-        out.append((str(d), common + [
-            "--val-limit", "400", "--data", "eth_ucy", "--scene", scene, "--out", str(d), "--init",
-            str(root / "sim" / "best.pt"), "--tasks", "future", "--lr", "2e-4", "--weight-decay", "1e-4",
-            "--total-samples", str(ft_samples), "--warmup-samples", "1000",
-            "--eval-every", "2000", "--max-minutes", str(ft_minutes),
-            "--export", str(WEIGHTS_DIR / f"eth_ucy_{scene}.safetensors")]))
+        export = ["--export", str(WEIGHTS_DIR / f"eth_ucy_{scene}.safetensors")]
+        out.append((str(d), _finetune(common, d, scene, str(root / "sim" / "best.pt"), ft_samples,
+                                      ft_minutes, ABLATION["tdm"] + export)))
     return out
 
 
 def ablation_stages(root: Path, init: str, samples: int, minutes: float, config: str,
                     threads: int) -> list[tuple[str, list[str]]]:
     """(run dir, train argv) of each zara1 ablation row; nothing is exported (not shipped)."""
-    out = []
-    for name, flags in ABLATION.items():
-        d = root / f"ab_{name}"
-        out.append((str(d), ["--config", config, "--threads", str(threads), "--resume", "--val-limit", "400",
-                             "--data", "eth_ucy", "--scene", "zara1", "--out", str(d), "--init", init,
-                             "--l1-weight", "0", "--lr", "2e-4", "--weight-decay", "1e-4",
-                             "--total-samples", str(samples), "--warmup-samples", "1000",
-                             "--eval-every", "2000", "--max-minutes", str(minutes), *flags]))
-    return out
+    common = _common(config, threads)
+    return [(str(root / f"ab_{name}"),
+             _finetune(common, root / f"ab_{name}", "zara1", init, samples, minutes, flags))
+            for name, flags in ABLATION.items()]
 
 
 def main() -> None:

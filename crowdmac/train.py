@@ -109,7 +109,7 @@ class Args:
     l1_weight: float = -1.0
     """override the config's L1 loss weight (-1 = keep the config's)"""
     out_act: str = ""
-    """override the config's training output activation: none | relu | softplus ("" = keep the config's)"""
+    """override the config's training output activation: none | softplus | relu | relu_st ("" = keep the config's)"""
     threads: int = 2
     """torch intra-op threads per process"""
     max_minutes: float = 0.0
@@ -211,12 +211,10 @@ def main(argv: Sequence[str] | None = None) -> None:
         cfg = CONFIGS[args.config]
         torch.manual_seed(args.seed)
         master = CrowdMAC(copy.deepcopy(cfg))
-    if args.l1_weight >= 0 and ck is None:
-        cfg = copy.deepcopy(cfg)
-        cfg.l1_weight = args.l1_weight
-        master.cfg = cfg
-    if args.out_act and ck is None:
-        cfg = dataclasses.replace(cfg, out_act=args.out_act)  # validates the name
+    overrides = {**({"l1_weight": args.l1_weight} if args.l1_weight >= 0 else {}),
+                 **({"out_act": args.out_act} if args.out_act else {})}
+    if overrides and ck is None:  # a resumed run keeps the config it started with
+        cfg = dataclasses.replace(cfg, **overrides)  # __post_init__ validates the names
         master.cfg = cfg
     master.train()
     bf16 = args.precision == "bf16"
