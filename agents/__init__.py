@@ -27,6 +27,12 @@ def shipped() -> list[str]:
     return sorted(p.stem for p in TRAINED_DIR.glob("*.zip")) if TRAINED_DIR.exists() else []
 
 
+def _split_seed(stem: str) -> tuple[str, int | None]:
+    """``"ppo_past_s1"`` -> ``("ppo_past", 1)``; a name without a ``_s<digits>`` suffix -> ``(name, None)``."""
+    base, sep, seed = stem.rpartition("_s")
+    return (base, int(seed)) if sep and seed.isdigit() else (stem, None)
+
+
 def available(crowdmac: bool | None = None) -> list[str]:
     """Every loadable agent name: planners (``forecast_mpc*`` with the forecasters worth comparing)
     and shipped policies by base name (``ppo_past``, ...). ``crowdmac=None``: include the CrowdMAC
@@ -40,15 +46,14 @@ def available(crowdmac: bool | None = None) -> list[str]:
             crowdmac = False
     names = ["straight", "reactive", "forecast_mpc_persistence", "forecast_mpc_constant_velocity",
              "forecast_mpc_oracle"] + (["forecast_mpc"] if crowdmac else [])
-    bases = sorted({s.rsplit("_s", 1)[0] if s.rsplit("_s", 1)[-1].isdigit() else s for s in shipped()})
+    bases = sorted({_split_seed(s)[0] for s in shipped()})
     return names + [b for b in bases if crowdmac or "crowdmac" not in b]
 
 
 def seeds_of(name: str) -> list[str]:
     """Shipped files of agent ``name`` across training seeds: ``["ppo_past_s0", "ppo_past_s1"]``."""
-    if not TRAINED_DIR.exists():
-        return []
-    return sorted(p.stem for p in TRAINED_DIR.glob(f"{name}_s*.zip") if p.stem[len(name) + 2:].isdigit())
+    mine = [s for s in shipped() if _split_seed(s)[0] == name and _split_seed(s)[1] is not None]
+    return sorted(mine, key=lambda s: _split_seed(s)[1])  # numeric: s2 before s10
 
 
 def load(name: str) -> Any:

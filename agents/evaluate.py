@@ -211,9 +211,9 @@ def evaluate(agent_name_or_obj: Any, episodes: int = 500, miss_rate: float = 0.0
     ``threads``: torch intra-op threads to use (process-wide; None leaves them alone), see
     :func:`set_threads`.
     """
-    if threads is not None:
-        set_threads(threads)
     agent = resolve_agent(agent_name_or_obj)
+    if threads is not None:  # after loading: PolicyAgent.load sets 1 thread for itself
+        set_threads(threads)
     seeds = list(TEST_SEEDS if seeds is None else seeds)
     if episodes > len(seeds):
         raise ValueError(f"{episodes} episodes requested but only {len(seeds)} seeds given")

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 from pathlib import Path
 
 from . import TRAINED_DIR
@@ -33,12 +32,12 @@ def slim_copy(src: Path, dst: Path) -> None:
     file). The shipped file is for evaluation; resume training from the run's checkpoint instead."""
     from .policy_agent import PolicyAgent
 
+    from .train import save_agent
+
     model = PolicyAgent.load(src).model
     pol = model.policy
     pol.optimizer = pol.optimizer_class(pol.parameters(), lr=1e-4, **pol.optimizer_kwargs)
-    tmp = dst.with_name(dst.stem + ".tmp.zip")
-    model.save(str(tmp))
-    tmp.replace(dst)
+    save_agent(model, dst, json.loads(src.with_suffix(".json").read_text()))  # atomic, sidecar first
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -65,7 +64,6 @@ def main(argv: list[str] | None = None) -> None:
             TRAINED_DIR.mkdir(parents=True, exist_ok=True)
             dst = TRAINED_DIR / f"{name}_s{seed}.zip"
             slim_copy(src, dst)
-            shutil.copyfile(src.with_suffix(".json"), dst.with_suffix(".json"))
             print(f"shipped {dst} ({dst.stat().st_size // 1024} KiB)", flush=True)
 
 

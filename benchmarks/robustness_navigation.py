@@ -32,7 +32,8 @@ def navigation_records(args) -> list[dict]:
     records, per_episode = [], {}
     for name in tqdm(names, desc="navigation robustness", unit="agent"):
         for rate in rates:
-            rec, eps = evaluate(name, episodes=episodes, miss_rate=rate, progress=False, return_episodes=True)
+            rec, eps = evaluate(name, episodes=episodes, miss_rate=rate, progress=False, return_episodes=True,
+                                threads=args.threads)
             records.append(rec)
             per_episode[(name, rate)] = eps
     (out / "navigation.json").write_text(json.dumps(records, indent=1))

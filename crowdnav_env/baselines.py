@@ -133,8 +133,7 @@ class ConstantVelocityForecaster:
         """
         pos = np.asarray(frames[-1], dtype=np.float64).reshape(-1, 2)
         vel = np.zeros_like(pos)
-        last_pt = pos.copy()  # oldest matched point of each track
-        last_age = np.ones(len(pos))  # how many frames back that point is (1 = the last frame)
+        last_age = np.ones(len(pos))  # frames back to each track's oldest matched point (1 = the last frame)
         horizon = min(self.track_frames + self.max_gap, len(frames))
         for k in range(2, horizon + 1):
             cand = np.asarray(frames[-k], dtype=np.float64).reshape(-1, 2)
@@ -145,12 +144,12 @@ class ConstantVelocityForecaster:
                 gap = k - last_age[i]
                 if gap > self.max_gap + 1 or last_age[i] >= self.track_frames:
                     continue
-                d = np.hypot(*(cand - (last_pt[i] - vel[i] * gap)).T)
+                d = np.hypot(*(cand - (pos[i] - vel[i] * (k - 1))).T)  # constant-velocity guess
                 d[used] = np.inf
                 j = int(np.argmin(d))
                 if d[j] <= self.gate_px * gap:
                     used[j] = True
-                    last_pt[i], last_age[i] = cand[j], k
+                    last_age[i] = k
                     vel[i] = (pos[i] - cand[j]) / (k - 1)
         return vel
 

@@ -209,7 +209,9 @@ def substep_velocities(
 @njit(cache=True, fastmath=True)
 def rasterize_kernel(uv: np.ndarray, mass: np.ndarray, height: int, width: int, sigma_px: float,
                      out: np.ndarray) -> None:
-    """Add one Gaussian of ``mass[n]`` (over the map) per point of ``uv`` ``(N, 2)`` inside the map to ``out``."""
+    """Add one Gaussian of ``mass[n]`` (over the map) per point of ``uv`` ``(N, 2)`` to ``out``.
+
+    Callers pass only points inside the map (``density.rasterize_px`` filters them)."""
     gu = np.empty(width)
     gv = np.empty(height)
     inv = -0.5 / (sigma_px * sigma_px)

@@ -52,7 +52,8 @@ def make_vector_env(num_envs: int = 1, forecaster: str | Forecaster | None = Non
     from .env import CrowdNavEnv
 
     CrowdNavEnv(**env_kwargs)  # validate the arguments here, with a clear error, not in a subprocess
-    if max_episode_steps is not None and (not isinstance(max_episode_steps, int) or max_episode_steps < 1):
+    if max_episode_steps is not None and (isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, int)
+                                          or max_episode_steps < 1):
         raise ValueError(f"max_episode_steps={max_episode_steps!r}; valid: a positive integer or None")
 
     def make():
