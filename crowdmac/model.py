@@ -37,6 +37,14 @@ Switchable deviations (all off in the ``paper`` config; documented because the m
 * ``l1_weight``: adds ``l1_weight * mean|pred - target|`` (same x100 units) to the masked-token
   MSE. Off in the shipped weights: L1's optimum is the median, which is zero wherever a person's
   future position is uncertain, so forecasts lose mass over the horizon (see ``out_act``).
+* ``input_scale``, ``pos_embed="3d"``, ``attn_bias="local"`` (all three in ``small_local``, the
+  shipped CPU config): the paper's encoder input is the raw map (a person peaks at 0.018), so at
+  init a token's content is ~1% of its position embedding, and attention is content-free and
+  nearly uniform over 500 tokens. Measured: the forecast of the initialised model barely depended
+  on its input; ``small_res`` trained on ``crossing`` clips only, with clean inputs and future-only
+  masking, sat at copy-last's MSE (0.421) for 10k samples, and could not fit even 16 clips in 300
+  steps. Input x100 alone or an attention bias alone did not move it in a short run; with
+  all three the same run fell to 0.33 by 5.5k samples and val AD_JS from 0.290 to 0.248.
 * Inference always clamps predictions at 0: the JS metric normalises without clamping, so negative
   density is never useful (DESIGN §10). ``Forecaster(mass="last")`` additionally rescales each
   forecast frame to the last observed frame's total mass (off by default).
@@ -52,6 +60,8 @@ import torch.nn.functional as F
 
 
 OUT_ACTS = ("none", "softplus", "relu", "relu_st")
+POS_EMBEDS = ("1d", "3d")
+ATTN_BIASES = ("none", "local")
 
 
 @dataclass
@@ -74,10 +84,17 @@ class CrowdMACConfig:
     out_act: str = "none"
     residual: bool = False
     l1_weight: float = 0.0
+    pos_embed: str = "1d"  # "1d": VideoMAE's table over the flat token index (paper) | "3d": separable
+    input_scale: float = 1.0  # encoder input = raw map x this (paper 1: raw maps)
+    attn_bias: str = "none"  # "none" (paper) | "local": fixed per-head distance penalty (see local_bias)
 
     def __post_init__(self) -> None:
         if self.out_act not in OUT_ACTS:
             raise ValueError(f"CrowdMACConfig.out_act={self.out_act!r}; valid: {list(OUT_ACTS)}")
+        if self.pos_embed not in POS_EMBEDS:
+            raise ValueError(f"CrowdMACConfig.pos_embed={self.pos_embed!r}; valid: {list(POS_EMBEDS)}")
+        if self.attn_bias not in ATTN_BIASES:
+            raise ValueError(f"CrowdMACConfig.attn_bias={self.attn_bias!r}; valid: {list(ATTN_BIASES)}")
 
     @property
     def grid(self) -> tuple[int, int, int]:
@@ -120,9 +137,14 @@ CONFIGS: dict[str, CrowdMACConfig] = {
     # Chosen by measurement on the 2-core CPU (see crowdmac/bench_model.py and the report).
     "small": CrowdMACConfig(enc_dim=192, enc_depth=4, enc_heads=3, dec_dim=128, dec_depth=2,
                             dec_heads=4),
-    # The shipped CPU config: "small" + copy-last residual and a straight-through ReLU (see above).
+    # "small" + copy-last residual and a straight-through ReLU (the earlier shipped weights; see above).
     "small_res": CrowdMACConfig(enc_dim=192, enc_depth=4, enc_heads=3, dec_dim=128, dec_depth=2,
                                 dec_heads=4, residual=True, out_act="relu_st"),
+    # "small_res" + what lets it learn motion on a CPU budget (input x100, separable position
+    # table, local attention bias; see local_bias): the shipped CPU config.
+    "small_local": CrowdMACConfig(enc_dim=192, enc_depth=4, enc_heads=3, dec_dim=128, dec_depth=2,
+                                  dec_heads=4, residual=True, out_act="relu_st", input_scale=100.0,
+                                  pos_embed="3d", attn_bias="local"),
     # For tests only.
     "tiny": CrowdMACConfig(enc_dim=32, enc_depth=1, enc_heads=2, dec_dim=32, dec_depth=1,
                            dec_heads=2),
@@ -154,6 +176,51 @@ def sincos_table(n: int, d: int) -> torch.Tensor:
     return table.float()
 
 
+def position_table(cfg: CrowdMACConfig, d: int) -> torch.Tensor:
+    """(L, d) fixed position embedding of the token grid, in (time, row, col) order.
+
+    ``"1d"`` is the paper's table over the flat index. ``"3d"`` concatenates three 1-D tables of
+    the time, row and column index (d split into even parts), so two tokens' spatial offset is the
+    same feature whatever their time or row; why: the flat index puts a row neighbour 1 apart, a
+    column neighbour 10 and a time neighbour 100, which attention must untangle before it can
+    learn local motion.
+    """
+    if cfg.pos_embed == "1d":
+        return sincos_table(cfg.num_tokens, d)
+    t, h, w = cfg.grid
+    d_s = (d // 3) // 2 * 2
+    d_t = d - 2 * d_s
+    tt, rr, cc = torch.meshgrid(torch.arange(t), torch.arange(h), torch.arange(w), indexing="ij")
+    parts = [sincos_table(n, dim)[idx.reshape(-1)] for n, dim, idx in ((t, d_t, tt), (h, d_s, rr), (w, d_s, cc))]
+    return torch.cat(parts, dim=1)  # (L, d)
+
+
+def head_slopes(heads: int) -> torch.Tensor:
+    """Per-head distance penalties of ``attn_bias="local"``: 2, 0.5, 0.125, ... and 0 (global) last."""
+    s = 2.0 * 0.25 ** torch.arange(heads, dtype=torch.float32)
+    s[-1] = 0.0
+    return s
+
+
+def local_bias(cfg: CrowdMACConfig, ids: torch.Tensor, heads: int) -> torch.Tensor:
+    """Additive attention bias (B or 1, heads, N, N) = -slope_h x token-grid distance between ids (B, N).
+
+    Why (measured, see the module docstring): with the paper's content-free attention at init, a
+    mask token attends almost uniformly to all 500 tokens, so it receives nothing about the
+    people near its own place; the residual model then sits at copy-last (it could not overfit
+    even 16 clips in 150 steps). A fixed ALiBi-style penalty on the (time, row, col) distance,
+    strong in the first heads and zero in the last, lets local content through from step 0
+    while the last head stays global.
+    """
+    if ids.shape[0] > 1 and bool((ids == ids[:1]).all()):  # inference: one mask for the batch
+        ids = ids[:1]  # -> (1, h, N, N), broadcast by the attention
+    t, h, w = cfg.grid
+    tt, rr, cc = torch.meshgrid(torch.arange(t), torch.arange(h), torch.arange(w), indexing="ij")
+    coords = torch.stack([tt, rr, cc], dim=-1).reshape(-1, 3).float()[ids.cpu()].to(ids.device)  # (B, N, 3)
+    dist = torch.cdist(coords, coords)  # (B, N, N)
+    return -head_slopes(heads).to(ids.device)[None, :, None, None] * dist[:, None]  # (B, h, N, N)
+
+
 class Block(nn.Module):
     """Pre-norm transformer block using fused scaled-dot-product attention."""
 
@@ -168,11 +235,11 @@ class Block(nn.Module):
         self.fc1 = nn.Linear(dim, hidden)
         self.fc2 = nn.Linear(hidden, dim)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        b, n, d = x.shape  # (B, N, D)
+    def forward(self, x: torch.Tensor, bias: torch.Tensor | None = None) -> torch.Tensor:
+        b, n, d = x.shape  # (B, N, D); bias (B, h, N, N) added to the attention logits, or None
         qkv = self.qkv(self.norm1(x)).reshape(b, n, 3, self.heads, d // self.heads)
         q, k, v = qkv.permute(2, 0, 3, 1, 4).unbind(0)  # each (B, h, N, d_h)
-        a = F.scaled_dot_product_attention(q, k, v)  # (B, h, N, d_h)
+        a = F.scaled_dot_product_attention(q, k, v, attn_mask=None if bias is None else bias.to(q.dtype))
         x = x + self.proj(a.transpose(1, 2).reshape(b, n, d))
         return x + self.fc2(F.gelu(self.fc1(self.norm2(x))))
 
@@ -198,8 +265,8 @@ class CrowdMAC(nn.Module):
         super().__init__()
         self.cfg = cfg
         self.embed = nn.Linear(cfg.patch_dim, cfg.enc_dim)  # == Conv3d with stride = kernel
-        self.register_buffer("pos_enc", sincos_table(cfg.num_tokens, cfg.enc_dim), persistent=False)
-        self.register_buffer("pos_dec", sincos_table(cfg.num_tokens, cfg.dec_dim), persistent=False)
+        self.register_buffer("pos_enc", position_table(cfg, cfg.enc_dim), persistent=False)
+        self.register_buffer("pos_dec", position_table(cfg, cfg.dec_dim), persistent=False)
         self.enc_blocks = nn.ModuleList(Block(cfg.enc_dim, cfg.enc_heads, cfg.mlp_ratio)
                                         for _ in range(cfg.enc_depth))
         self.enc_norm = nn.LayerNorm(cfg.enc_dim)
@@ -224,11 +291,12 @@ class CrowdMAC(nn.Module):
 
     def forward_encoder(self, x: torch.Tensor, vis_ids: torch.Tensor) -> torch.Tensor:
         """x (B, 20, 80, 80) raw maps, vis_ids (B, Nv) -> latent (B, Nv, enc_dim)."""
-        tok = self.embed(patchify(x, self.cfg).to(self.embed.weight.dtype))  # (B, L, D)
+        tok = self.embed((patchify(x, self.cfg) * self.cfg.input_scale).to(self.embed.weight.dtype))  # (B, L, D)
         tok = tok + self.pos_enc.to(tok.dtype)
         h = _gather(tok, vis_ids)  # (B, Nv, D)
+        bias = local_bias(self.cfg, vis_ids, self.cfg.enc_heads) if self.cfg.attn_bias == "local" else None
         for blk in self.enc_blocks:
-            h = blk(h)
+            h = blk(h, bias)
         return self.enc_norm(h)
 
     def forward_decoder(self, latent: torch.Tensor, vis_ids: torch.Tensor, mask_ids: torch.Tensor,
@@ -242,8 +310,11 @@ class CrowdMAC(nn.Module):
         vis = vis + _gather(pos, vis_ids)
         msk = self.mask_token.to(vis.dtype) + _gather(pos, mask_ids)  # (B, Nm, Dd)
         h = torch.cat([vis, msk], dim=1)  # (B, L, Dd)
+        bias = None
+        if self.cfg.attn_bias == "local":
+            bias = local_bias(self.cfg, torch.cat([vis_ids, mask_ids], dim=1), self.cfg.dec_heads)
         for blk in self.dec_blocks:
-            h = blk(h)
+            h = blk(h, bias)
         out = self.head(self.dec_norm(h[:, vis.shape[1]:]))  # (B, Nm, 256)
         if baseline is not None:
             out = out + baseline.to(out.dtype)

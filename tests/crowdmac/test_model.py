@@ -6,7 +6,8 @@ import torch
 
 import crowdmac
 from crowdmac.forecaster import CrowdMACForecaster, load_weights, save_weights
-from crowdmac.model import CONFIGS, CrowdMAC, CrowdMACConfig, future_mask, patchify, unpatchify
+from crowdmac.model import (CONFIGS, CrowdMAC, CrowdMACConfig, future_mask, local_bias, patchify, position_table,
+                           unpatchify)
 
 
 def _model(name: str = "tiny", **kw) -> CrowdMAC:
@@ -187,3 +188,63 @@ def test_relu_st_is_nonnegative_but_passes_gradient_to_empty_pixels():
 def test_unknown_output_activation_is_rejected():
     with pytest.raises(ValueError, match="out_act"):
         CrowdMACConfig(out_act="gelu")
+
+
+def test_separable_position_table_encodes_offsets_independently_of_place():
+    cfg = CrowdMACConfig(**{**CONFIGS["small_res"].to_dict(), "pos_embed": "3d"})
+    table = position_table(cfg, cfg.dec_dim)  # (L, D)
+    assert table.shape == (cfg.num_tokens, cfg.dec_dim)
+    assert torch.unique(table, dim=0).shape[0] == cfg.num_tokens  # every token has its own code
+    t, h, w = cfg.grid
+    grid = table.reshape(t, h, w, -1)
+    d_s = (cfg.dec_dim // 3) // 2 * 2
+    col_part = grid[..., -d_s:]  # the column table: the same for every time and row
+    assert torch.equal(col_part[0, 0], col_part[t - 1, h - 1])
+    # the paper's flat table has no such structure
+    flat = position_table(CONFIGS["small_res"], cfg.dec_dim).reshape(t, h, w, -1)
+    assert not torch.equal(flat[0, 0], flat[1, 1])
+    with pytest.raises(ValueError, match="pos_embed"):
+        CrowdMACConfig(pos_embed="2d")
+
+
+def test_local_attention_bias_penalises_distance_per_head():
+    cfg = CONFIGS["small_local"]
+    ids = torch.tensor([[0, 1, 11, 100 + 0]])  # (t,r,c) = (0,0,0), (0,0,1), (0,1,1), (1,0,0)
+    bias = local_bias(cfg, ids, heads=4)  # (1, 4, 4, 4)
+    assert bias.shape == (1, 4, 4, 4)
+    assert torch.all(torch.diagonal(bias, dim1=-2, dim2=-1) == 0)
+    assert torch.allclose(bias[0, 0, 0, 1], torch.tensor(-2.0))  # one column apart, steepest head
+    assert torch.allclose(bias[0, 0, 0, 3], torch.tensor(-2.0))  # one time index apart
+    assert torch.allclose(bias[0, 0, 0, 2], torch.tensor(-2.0 * 2 ** 0.5))
+    assert torch.all(bias[0, -1] == 0)  # the last head stays global
+    with pytest.raises(ValueError, match="attn_bias"):
+        CrowdMACConfig(attn_bias="global")
+
+
+def test_small_local_forecast_depends_on_its_input():
+    # the failure local_bias fixes: the paper's init makes a forecast almost input-independent
+    torch.manual_seed(0)
+    x = torch.zeros(2, 20, 80, 80)
+    x[0, :, 20:26, 20:26] = 0.018  # a person-sized blob in one sample only
+    outs = {}
+    for name in ("small_res", "small_local"):
+        cfg = CrowdMACConfig(**{**CONFIGS[name].to_dict(), "residual": False, "out_act": "none"})
+        torch.manual_seed(0)
+        m = CrowdMAC(cfg)
+        with torch.no_grad():
+            pred, _ = m(x, future_mask(cfg, 2))
+        outs[name] = (pred[0] - pred[1]).abs().mean().item()
+    assert outs["small_local"] > 10 * outs["small_res"]
+
+
+def test_local_bias_batch_forecast_equals_one_by_one():
+    m = _model("tiny", attn_bias="local", pos_embed="3d", input_scale=100.0).eval()
+    x = torch.rand(3, 20, 80, 80) * 0.02
+    mask = future_mask(m.cfg, 3)
+    with torch.no_grad():
+        batch, _ = m(x, mask)
+        single = torch.cat([m(x[i:i + 1], mask[i:i + 1])[0] for i in range(3)])
+        mixed = mask.clone()
+        mixed[1] = torch.roll(mask[1], 7)  # rows differ -> the per-sample bias path
+        m(x, mixed)
+    assert torch.allclose(batch, single, atol=1e-5)
