@@ -31,13 +31,14 @@ def main(argv: list[str] | None = None) -> None:
 
     files = sorted(curves.glob("*.csv"))
     fig, ax = plt.subplots(figsize=(8, 4.5))
-    for f in files:
+    colours = plt.cm.tab20.colors  # 20 distinct colours: one per curve, not the default 10-cycle
+    for i, f in enumerate(files):
         rows = [r for r in csv.DictReader(f.open()) if r.get("val_ad_js")]
         if not rows:
             continue
         x = [int(r["samples_seen"]) for r in rows]
         y = [float(r["val_ad_js"]) for r in rows]
-        line, = ax.plot(x, y, marker="o", ms=3, label=f.stem)
+        line, = ax.plot(x, y, marker="o", ms=3, label=f.stem, color=colours[i % len(colours)])
         if rows[0].get("val_copy_last_ad"):
             ax.axhline(float(rows[0]["val_copy_last_ad"]), color=line.get_color(), ls=":", lw=1)
     ax.set_xlabel("training samples seen (this stage)")

@@ -40,7 +40,7 @@ def forecast_part(seconds: float) -> dict:
         base = crowdmac.load_pretrained("sim")
         model, source = base.model, "shipped sim weights"
     except (ValueError, FileNotFoundError, OSError):
-        model, source = CrowdMAC(CONFIGS["small_res"]), "random small_res weights (sim weights not shipped)"
+        model, source = CrowdMAC(CONFIGS["small_local"]), "random small_local weights (sim weights not shipped)"
     cfg = model.cfg
     flops = forecast_flops(cfg)
     rng = np.random.default_rng(0)

@@ -1,15 +1,15 @@
 """The training queue that produced the shipped weights, run sequentially and resumably (rerun the
 same command after a kill; finished stages are skipped):
 
-    nohup nice -n 10 python -m crowdmac.schedule --root runs/queue > runs/queue/log.txt 2>&1 &
+    nohup nice -n 10 python -m crowdmac.schedule --root runs/queue --ft-samples 8000 --ft-minutes 9 \
+        > runs/queue/log.txt 2>&1 &
     python -m crowdmac.schedule --root runs/queue --ablation     # the zara1 masking ablation
 
-Stage 1 ("sim_pre"): config ``small_res`` with ``--out-act none`` (paper), multi-task TDM masking,
-lr 5e-4 on simulated CrowdNav-v0 clips of six scenarios.
-Stage 2 ("sim"): from stage 1's best, future prediction with TDM on the observed tokens, ReLU with
-straight-through gradient, lr 2e-4, inputs with iid misses at a per-clip rate ~ U[0, 0.5] (targets
-clean) -> weights/sim.safetensors, the env's forecaster.
-Stage 3 (each ETH-UCY split): from stage 2's best, future prediction with TDM, clean inputs,
+Stage 1 ("sim"): config ``small_local`` from scratch, future prediction with TDM on the observed
+tokens, ReLU with straight-through gradient, lr 5e-4, on simulated CrowdNav-v0 clips of six
+scenarios whose inputs have iid misses at a per-clip rate ~ U[0, 0.5] (targets clean) ->
+weights/sim.safetensors, the env's forecaster.
+Stage 2 (each ETH-UCY split): from stage 1's best, future prediction with TDM, clean inputs,
 lr 2e-4, selection on the split's val windows (the starting point included) ->
 weights/eth_ucy_<scene>.safetensors.
 
@@ -17,7 +17,9 @@ Why these choices (measured, see crowdmac/model.py): the earlier ReLU output and
 forecast mass decay over the horizon (16.6 true people -> 6 by the last frame on sim validation),
 because a ReLU passes no gradient to an empty pixel that a person is about to walk into; the
 straight-through ReLU keeps outputs non-negative without that trap. Each stage has a wall-clock
-cap; a capped stage still exports its best validated checkpoint.
+cap; a capped stage still exports its best validated checkpoint. An earlier recipe pretrained
+``small_res`` with multi-task masking first; ``small_local`` learns motion from scratch faster
+than that model ever did (crowdmac/model.py), so the extra stage went.
 """
 
 from __future__ import annotations
@@ -59,14 +61,10 @@ def stages(root: Path, sim_samples: int, ft_samples: int, sim_minutes: float,
            ft_minutes: float, config: str, threads: int) -> list[tuple[str, list[str]]]:
     """(run dir, train argv) of every stage, in order."""
     common = _common(config, threads)
-    out = [(str(root / "sim_pre"), common + [
-        "--data", "sim", "--out", str(root / "sim_pre"), "--out-act", "none",
-        "--total-samples", str(2 * sim_samples), "--warmup-samples", "3000", "--eval-every", "5000",
-        "--max-minutes", str(sim_minutes)]),
-        (str(root / "sim"), common + [
-        "--data", "sim", "--out", str(root / "sim"), "--init", str(root / "sim_pre" / "best.pt"),
-        "--out-act", "relu_st", "--tasks", "future", "--lr", "2e-4", "--miss-rate", "0.5", "--miss-uniform",
-        "--total-samples", str(sim_samples), "--warmup-samples", "1000", "--eval-every", "5000",
+    out = [(str(root / "sim"), common + [
+        "--data", "sim", "--out", str(root / "sim"), "--out-act", "relu_st", "--tasks", "future",
+        "--lr", "5e-4", "--miss-rate", "0.5", "--miss-uniform", "--total-samples", str(sim_samples),
+        "--warmup-samples", "2000", "--eval-every", "5000", "--val-limit", "600",
         "--max-minutes", str(sim_minutes), "--export", str(WEIGHTS_DIR / "sim.safetensors")])]
     for scene in FT_ORDER:
         d = root / f"ft_{scene}"
@@ -88,11 +86,11 @@ def ablation_stages(root: Path, init: str, samples: int, minutes: float, config:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--root", default="runs/queue")
-    ap.add_argument("--sim-samples", type=int, default=40_000, help="stage 2 (stage 1 plans twice this)")
+    ap.add_argument("--sim-samples", type=int, default=70_000, help="the sim stage's planned samples")
     ap.add_argument("--ft-samples", type=int, default=25_000)
-    ap.add_argument("--sim-minutes", type=float, default=33.0)
+    ap.add_argument("--sim-minutes", type=float, default=36.0)
     ap.add_argument("--ft-minutes", type=float, default=16.0)
-    ap.add_argument("--config", default="small_res")
+    ap.add_argument("--config", default="small_local")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--ablation", action="store_true",
                     help="run the zara1 masking ablation (from ROOT/sim/best.pt, --ft-samples each) instead")

@@ -46,8 +46,8 @@ from crowdmac.model import CONFIGS, CrowdMAC, CrowdMACConfig, count_params
 class Args:
     out: str = "runs/crowdmac"
     """run directory (last.pt, best.pt, best.safetensors, log.csv)"""
-    config: str = "small_res"
-    """named model config: paper | small | small_res | tiny"""
+    config: str = "small_local"
+    """named model config: paper | small | small_res | small_local (shipped) | tiny"""
     data: str = "eth_ucy"
     """training data: eth_ucy (one leave-one-out split) or sim (CrowdNav-v0 clips)"""
     scene: str = "zara1"
