@@ -1,7 +1,9 @@
 """The zara1 masking ablation: each row's val-selected checkpoint on every zara1 test window.
 
-    python -m crowdmac.schedule --root runs/abl --ablation --ft-samples 8000   # train the rows
-    python benchmarks/ablation_zara1.py --root runs/abl                       # this table
+    python -m crowdmac.schedule --root runs/queue --ablation --ft-samples 8000   # train the rows
+    python benchmarks/ablation_zara1.py --root runs/queue                       # this table
+
+The rows start from ROOT/sim/best.pt, so ROOT is the schedule root whose sim stage has run.
 
 Rows (crowdmac/schedule.py ``ABLATION``): future-only masking (observed tokens never masked),
 + TM (temporal-aware ratio, uniform selection), + DM (density-aware selection, fixed ratio), TDM,
