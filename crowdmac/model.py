@@ -43,8 +43,10 @@ Switchable deviations (all off in the ``paper`` config; documented because the m
   nearly uniform over 500 tokens. Measured: the forecast of the initialised model barely depended
   on its input; ``small_res`` trained on ``crossing`` clips only, with clean inputs and future-only
   masking, sat at copy-last's MSE (0.421) for 10k samples, and could not fit even 16 clips in 300
-  steps. Input x100 alone or an attention bias alone did not move it in a short run; with
-  all three the same run fell to 0.33 by 5.5k samples and val AD_JS from 0.290 to 0.248.
+  steps. With all three the same run fell to 0.33 by 5.5k samples and val AD_JS from 0.290 to
+  0.248. Input x100 alone stayed at copy-last for 6k samples; the bias (with or without input
+  x100) was only tried in a 100-step fit of 16 clips, too short to tell. Which of the three is
+  needed was not isolated.
 * Inference always clamps predictions at 0: the JS metric normalises without clamping, so negative
   density is never useful (DESIGN §10). ``Forecaster(mass="last")`` additionally rescales each
   forecast frame to the last observed frame's total mass (off by default).
@@ -207,8 +209,8 @@ def local_bias(cfg: CrowdMACConfig, ids: torch.Tensor, heads: int) -> torch.Tens
 
     Why (measured, see the module docstring): with the paper's content-free attention at init, a
     mask token attends almost uniformly to all 500 tokens, so it receives nothing about the
-    people near its own place; the residual model then sits at copy-last (it could not overfit
-    even 16 clips in 150 steps). A fixed ALiBi-style penalty on the (time, row, col) distance,
+    people near its own place; the residual model then sits at copy-last (it could not fit
+    even 16 clips in 300 steps). A fixed ALiBi-style penalty on the (time, row, col) distance,
     strong in the first heads and zero in the last, lets local content through from step 0
     while the last head stays global.
     """
