@@ -195,8 +195,8 @@ class ClipDataset(Dataset):
     ``observed`` equals ``clean`` except that, with ``miss_rate > 0``, its first ``t_obs`` frames
     come from iid-thinned detections (at that rate, or with ``miss_uniform`` at a rate drawn per
     clip from U[0, miss_rate], so one model serves every rate). Without augmentation, per-frame
-    maps are rasterised once and cached (evaluation is then just slicing). Randomness is a function of (seed, epoch, index), so
-    a resumed run sees exactly the same samples.
+    maps are rasterised once and cached (evaluation is then just slicing). Randomness is a
+    function of (seed, epoch, index), so a resumed run sees exactly the same samples.
     """
 
     def __init__(self, sequences: list[tuple[FrameSeq, tuple[float, float]]],

@@ -189,12 +189,18 @@ def position_table(cfg: CrowdMACConfig, d: int) -> torch.Tensor:
     """
     if cfg.pos_embed == "1d":
         return sincos_table(cfg.num_tokens, d)
-    t, h, w = cfg.grid
     d_s = (d // 3) // 2 * 2
-    d_t = d - 2 * d_s
-    tt, rr, cc = torch.meshgrid(torch.arange(t), torch.arange(h), torch.arange(w), indexing="ij")
-    parts = [sincos_table(n, dim)[idx.reshape(-1)] for n, dim, idx in ((t, d_t, tt), (h, d_s, rr), (w, d_s, cc))]
+    coords = grid_coords(cfg).long()  # (L, 3)
+    parts = [sincos_table(n, dim)[coords[:, axis]]
+             for axis, (n, dim) in enumerate(zip(cfg.grid, (d - 2 * d_s, d_s, d_s)))]
     return torch.cat(parts, dim=1)  # (L, d)
+
+
+def grid_coords(cfg: CrowdMACConfig) -> torch.Tensor:
+    """(L, 3) float (time, row, col) index of every token, in token order."""
+    t, h, w = cfg.grid
+    tt, rr, cc = torch.meshgrid(torch.arange(t), torch.arange(h), torch.arange(w), indexing="ij")
+    return torch.stack([tt, rr, cc], dim=-1).reshape(-1, 3).float()
 
 
 def head_slopes(heads: int) -> torch.Tensor:
@@ -216,9 +222,7 @@ def local_bias(cfg: CrowdMACConfig, ids: torch.Tensor, heads: int) -> torch.Tens
     """
     if ids.shape[0] > 1 and bool((ids == ids[:1]).all()):  # inference: one mask for the batch
         ids = ids[:1]  # -> (1, h, N, N), broadcast by the attention
-    t, h, w = cfg.grid
-    tt, rr, cc = torch.meshgrid(torch.arange(t), torch.arange(h), torch.arange(w), indexing="ij")
-    coords = torch.stack([tt, rr, cc], dim=-1).reshape(-1, 3).float()[ids.cpu()].to(ids.device)  # (B, N, 3)
+    coords = grid_coords(cfg).to(ids.device)[ids]  # (B, N, 3)
     dist = torch.cdist(coords, coords)  # (B, N, N)
     return -head_slopes(heads).to(ids.device)[None, :, None, None] * dist[:, None]  # (B, h, N, N)
 
@@ -296,7 +300,9 @@ class CrowdMAC(nn.Module):
         tok = self.embed((patchify(x, self.cfg) * self.cfg.input_scale).to(self.embed.weight.dtype))  # (B, L, D)
         tok = tok + self.pos_enc.to(tok.dtype)
         h = _gather(tok, vis_ids)  # (B, Nv, D)
-        bias = local_bias(self.cfg, vis_ids, self.cfg.enc_heads) if self.cfg.attn_bias == "local" else None
+        bias = None
+        if self.cfg.attn_bias == "local":  # built once per forward, shared by the blocks
+            bias = local_bias(self.cfg, vis_ids, self.cfg.enc_heads)
         for blk in self.enc_blocks:
             h = blk(h, bias)
         return self.enc_norm(h)
