@@ -171,7 +171,8 @@ class CrowdMACForecaster:
 
     def forecast_tensor(self, past: torch.Tensor) -> torch.Tensor:
         """Torch in, torch out (no validation): (B, 8, H, W) -> (B, 12, H, W) float32."""
-        out = self._run(past, future_mask(self.cfg, past.shape[0]))[:, self.t_obs:]
+        with torch.inference_mode():
+            out = self.model.forecast(past.to(self.dtype))  # (B, 12, H, W) float32
         if self.mass == "last":
             want = past[:, -1:].float().sum((-2, -1), keepdim=True)  # (B, 1, 1, 1)
             have = out.sum((-2, -1), keepdim=True).clamp_min(1e-8)

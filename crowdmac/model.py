@@ -54,11 +54,13 @@ Switchable deviations (all off in the ``paper`` config; documented because the m
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
+
+from crowdmac.positions import grid_coords, head_slopes, local_bias, position_table, sincos_table  # noqa: F401
 
 
 OUT_ACTS = ("none", "softplus", "relu", "relu_st")
@@ -167,64 +169,6 @@ def unpatchify(tokens: torch.Tensor, cfg: CrowdMACConfig) -> torch.Tensor:
     t, h, w = cfg.grid
     x = tokens.reshape(b, t, h, w, cfg.tubelet, cfg.patch, cfg.patch)
     return x.permute(0, 1, 4, 2, 5, 3, 6).reshape(b, cfg.frames, cfg.img, cfg.img)
-
-
-def sincos_table(n: int, d: int) -> torch.Tensor:
-    """VideoMAE's fixed 1-D sinusoid table, (n, d)."""
-    pos = torch.arange(n, dtype=torch.float64)[:, None]
-    j = torch.arange(d, dtype=torch.float64)[None, :]
-    angle = pos / torch.pow(10000.0, 2 * torch.div(j, 2, rounding_mode="floor") / d)
-    table = torch.where(j.long() % 2 == 0, torch.sin(angle), torch.cos(angle))
-    return table.float()
-
-
-def position_table(cfg: CrowdMACConfig, d: int) -> torch.Tensor:
-    """(L, d) fixed position embedding of the token grid, in (time, row, col) order.
-
-    ``"1d"`` is the paper's table over the flat index. ``"3d"`` concatenates three 1-D tables of
-    the time, row and column index (d split into even parts), so two tokens' spatial offset is the
-    same feature whatever their time or row; why: the flat index puts a row neighbour 1 apart, a
-    column neighbour 10 and a time neighbour 100, which attention must untangle before it can
-    learn local motion.
-    """
-    if cfg.pos_embed == "1d":
-        return sincos_table(cfg.num_tokens, d)
-    d_s = (d // 3) // 2 * 2
-    coords = grid_coords(cfg).long()  # (L, 3)
-    parts = [sincos_table(n, dim)[coords[:, axis]]
-             for axis, (n, dim) in enumerate(zip(cfg.grid, (d - 2 * d_s, d_s, d_s)))]
-    return torch.cat(parts, dim=1)  # (L, d)
-
-
-def grid_coords(cfg: CrowdMACConfig) -> torch.Tensor:
-    """(L, 3) float (time, row, col) index of every token, in token order."""
-    t, h, w = cfg.grid
-    tt, rr, cc = torch.meshgrid(torch.arange(t), torch.arange(h), torch.arange(w), indexing="ij")
-    return torch.stack([tt, rr, cc], dim=-1).reshape(-1, 3).float()
-
-
-def head_slopes(heads: int) -> torch.Tensor:
-    """Per-head distance penalties of ``attn_bias="local"``: 2, 0.5, 0.125, ... and 0 (global) last."""
-    s = 2.0 * 0.25 ** torch.arange(heads, dtype=torch.float32)
-    s[-1] = 0.0
-    return s
-
-
-def local_bias(cfg: CrowdMACConfig, ids: torch.Tensor, heads: int) -> torch.Tensor:
-    """Additive attention bias (B or 1, heads, N, N) = -slope_h x token-grid distance between ids (B, N).
-
-    Why (measured, see the module docstring): with the paper's content-free attention at init, a
-    mask token attends almost uniformly to all 500 tokens, so it receives nothing about the
-    people near its own place; the residual model then sits at copy-last (it could not fit
-    even 16 clips in 300 steps). A fixed ALiBi-style penalty on the (time, row, col) distance,
-    strong in the first heads and zero in the last, lets local content through from step 0
-    while the last head stays global.
-    """
-    if ids.shape[0] > 1 and bool((ids == ids[:1]).all()):  # inference: one mask for the batch
-        ids = ids[:1]  # -> (1, h, N, N), broadcast by the attention
-    coords = grid_coords(cfg).to(ids.device)[ids]  # (B, N, 3)
-    dist = torch.cdist(coords, coords)  # (B, N, N)
-    return -head_slopes(heads).to(ids.device)[None, :, None, None] * dist[:, None]  # (B, h, N, N)
 
 
 class Block(nn.Module):
@@ -385,6 +329,53 @@ class CrowdMAC(nn.Module):
         tok = patchify(x.float(), self.cfg).clone()
         tok.scatter_(1, mask_ids[..., None].expand(-1, -1, tok.shape[-1]), pred)
         return unpatchify(tok, self.cfg)
+
+
+    @torch.no_grad()
+    def forecast(self, past: torch.Tensor) -> torch.Tensor:
+        """Inference fast path: raw past maps (B, t_obs, H, W) -> future (B, frames - t_obs, H, W), >= 0.
+
+        Equals ``reconstruct(x, future_mask(cfg, B))[:, t_obs:]`` (tested) at less cost: under the
+        inference mask the visible tokens are exactly the observed ones, in order, so nothing is
+        gathered, only the observed frames are cut into tokens, the copy-last baseline is the last
+        observed frame of each patch, and the two attention biases are built once per dtype.
+        """
+        cfg = self.cfg
+        b, n_vis, p2 = past.shape[0], cfg.obs_time_tokens * cfg.tokens_per_time, cfg.patch * cfg.patch
+        dtype = self.embed.weight.dtype
+        tok = patchify(past, replace(cfg, frames=cfg.t_obs))  # (B, Nv, 256)
+        h = self.embed((tok * cfg.input_scale).to(dtype)) + self.pos_enc[:n_vis].to(dtype)  # (B, Nv, D)
+        enc_bias, dec_bias = self._inference_biases(dtype, past.device)
+        for blk in self.enc_blocks:
+            h = blk(h, enc_bias)
+        vis = self.enc_to_dec(self.enc_norm(h)) + self.pos_dec[:n_vis].to(dtype)  # (B, Nv, Dd)
+        msk = (self.mask_token.to(dtype) + self.pos_dec[n_vis:].to(dtype)).expand(b, -1, -1)  # (B, Nm, Dd)
+        h = torch.cat([vis, msk], dim=1)  # (B, L, Dd)
+        for blk in self.dec_blocks:
+            h = blk(h, dec_bias)
+        out = self.head(self.dec_norm(h[:, n_vis:])).float()  # (B, Nm, 256)
+        n_fut_t = cfg.grid[0] - cfg.obs_time_tokens
+        if cfg.residual:  # last observed frame of each patch, repeated over every future frame
+            last = tok.reshape(b, cfg.obs_time_tokens, cfg.tokens_per_time, cfg.tubelet, p2)[:, -1, :, -1]
+            base = last[:, None, :, None].expand(-1, n_fut_t, -1, cfg.tubelet, -1)  # (B, T'f, HW, 4, 64)
+            out = out + base.reshape(out.shape).float() * cfg.target_scale
+        if cfg.out_act == "softplus":
+            out = F.softplus(out)
+        out = torch.clamp(out / cfg.target_scale, min=0.0)  # relu / relu_st / none: clamp at inference
+        return unpatchify(out, replace(cfg, frames=cfg.frames - cfg.t_obs))
+
+    def _inference_biases(self, dtype: torch.dtype, device: torch.device):
+        """(encoder, decoder) attention biases of the inference mask, cached per (dtype, device)."""
+        if self.cfg.attn_bias == "none":
+            return None, None
+        key = (dtype, device)
+        cache = self.__dict__.setdefault("_bias_cache", {})
+        if key not in cache:
+            n_vis = self.cfg.obs_time_tokens * self.cfg.tokens_per_time
+            ids = torch.arange(self.cfg.num_tokens, device=device)[None]  # visible first, in order
+            cache[key] = (local_bias(self.cfg, ids[:, :n_vis], self.cfg.enc_heads).to(dtype),
+                          local_bias(self.cfg, ids, self.cfg.dec_heads).to(dtype))
+        return cache[key]
 
 
 def future_mask(cfg: CrowdMACConfig, batch: int, device: torch.device | None = None) -> torch.Tensor:

@@ -248,3 +248,18 @@ def test_local_bias_batch_forecast_equals_one_by_one():
         mixed[1] = torch.roll(mask[1], 7)  # rows differ -> the per-sample bias path
         m(x, mixed)
     assert torch.allclose(batch, single, atol=1e-5)
+
+
+@pytest.mark.parametrize("name,changes", [("tiny", {}), ("tiny", {"residual": True, "out_act": "relu_st",
+                                           "attn_bias": "local", "pos_embed": "3d", "input_scale": 100.0}),
+                                          ("tiny", {"out_act": "softplus"})])
+def test_forecast_fast_path_equals_reconstruct_under_the_inference_mask(name, changes):
+    m = _model(name, **changes).eval()
+    past = torch.rand(3, 8, 80, 80) * 0.02
+    x = torch.zeros(3, 20, 80, 80)
+    x[:, :8] = past
+    ref = m.reconstruct(x, future_mask(m.cfg, 3))[:, 8:]
+    fast = m.forecast(past)
+    assert fast.shape == (3, 12, 80, 80)
+    assert torch.allclose(fast, ref, atol=1e-6), (fast - ref).abs().max()
+    assert torch.equal(m.forecast(past), fast)  # the cached biases give the same answer again
