@@ -30,21 +30,25 @@ def main(argv: list[str] | None = None) -> None:
     import matplotlib.pyplot as plt
 
     files = sorted(curves.glob("*.csv"))
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+    # two panels: the simulated-clip stages, and the ETH-UCY fine-tunes (+ crossing diagnostics)
+    fig, axes = plt.subplots(1, 2, figsize=(13, 4.8))
     colours = plt.cm.tab20.colors  # 20 distinct colours: one per curve, not the default 10-cycle
-    for i, f in enumerate(files):
-        rows = [r for r in csv.DictReader(f.open()) if r.get("val_ad_js")]
-        if not rows:
-            continue
-        x = [int(r["samples_seen"]) for r in rows]
-        y = [float(r["val_ad_js"]) for r in rows]
-        line, = ax.plot(x, y, marker="o", ms=3, label=f.stem, color=colours[i % len(colours)])
-        if rows[0].get("val_copy_last_ad"):
-            ax.axhline(float(rows[0]["val_copy_last_ad"]), color=line.get_color(), ls=":", lw=1)
-    ax.set_xlabel("training samples seen (this stage)")
-    ax.set_ylabel("validation AD_JS (dotted: copy-last)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, ncol=2)
+    for ax, title, pick in ((axes[0], "simulated CrowdNav-v0 clips", lambda n: "sim" in n),
+                            (axes[1], "ETH-UCY fine-tunes, crossing diagnostics", lambda n: "sim" not in n)):
+        for i, f in enumerate(x for x in files if pick(x.stem)):
+            rows = [r for r in csv.DictReader(f.open()) if r.get("val_ad_js")]
+            if not rows:
+                continue
+            x = [int(r["samples_seen"]) for r in rows]
+            y = [float(r["val_ad_js"]) for r in rows]
+            line, = ax.plot(x, y, marker="o", ms=3, label=f.stem, color=colours[i % len(colours)])
+            if rows[0].get("val_copy_last_ad"):
+                ax.axhline(float(rows[0]["val_copy_last_ad"]), color=line.get_color(), ls=":", lw=1)
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel("training samples seen (this stage)")
+        ax.set_ylabel("validation AD_JS (dotted: copy-last)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=6.5, ncol=2)
     fig.tight_layout()
     fig.savefig(args.out, dpi=110)
     print(f"wrote {args.out} from {len(files)} curves in {curves}")

@@ -1,6 +1,6 @@
 """Speed of the project's parts, measured on this machine, with ratios taken within one run.
 
-``python benchmarks/speed.py [--part env|forecast|all] [--seconds S] [--json OUT]``
+``python benchmarks/speed.py [--part env|forecast|ppo|all] [--seconds S] [--json OUT]``
 
 * env: steps/s of the default ``CrowdNav-v0`` without a forecaster; pedestrian-updates/s of the
   crowd at 60 and 200 pedestrians against JuPedSim 1.4 on the same agent count, the same 0.05 s
@@ -9,6 +9,8 @@
   model runs at every physics substep, so both counts are the same.
 * forecast: CrowdMAC forecasts/s at batch 1 and 16 and achieved FLOP/s against a plain matmul
   measured in the same run (needs torch; ``benchmarks/speed_forecast.py``).
+* ppo: PPO training env-steps/s with CrowdMAC ``forecast`` observations against ``past`` ones,
+  back to back in one process: the forecasting overhead (needs stable-baselines3; ~1-2 min).
 
 Numbers depend on what else the machine is doing: the JSON records the load average.
 """
@@ -137,7 +139,7 @@ def env_part(seconds: float) -> dict:
 
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--part", choices=["env", "forecast", "all"], default="all")
+    p.add_argument("--part", choices=["env", "forecast", "ppo", "all"], default="all")
     p.add_argument("--seconds", type=float, default=3.0, help="measuring time per figure")
     p.add_argument("--json", default=None, help="write the figures here")
     args = p.parse_args(argv)
@@ -151,6 +153,12 @@ def main(argv: list[str] | None = None) -> None:
             print(f"forecast part unavailable: {exc}")
         else:
             out["forecast"] = forecast_part(args.seconds)
+    if args.part in ("ppo", "all"):
+        try:
+            from benchmarks.speed_forecast import ppo_part
+            out["ppo"] = ppo_part()
+        except ImportError as exc:
+            print(f"ppo part unavailable: {exc}")
     print(f"(load average at start: {out['load_average_1min']:.2f} on {out['cpu_count']} cores)")
     if args.json:
         with open(args.json, "w") as f:

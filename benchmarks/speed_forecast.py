@@ -59,3 +59,17 @@ def forecast_part(seconds: float) -> dict:
             print(f"  {label} batch {batch:2d}: {per_s:7.1f} forecasts/s = {1000 / per_s:6.2f} ms/forecast; "
                   f"{per_s * flops / 1e9:6.1f} GFLOP/s = {frac:.0%} of a {label} matmul ({peak / 1e9:.0f} GFLOP/s)")
     return res
+
+
+def ppo_part(timesteps: int = 2048, n_envs: int = 2, forecaster: str = "crowdmac") -> dict:
+    """PPO training env-steps/s with ``forecast`` observations against ``past`` ones, back to back in
+    one process (``agents.train.throughput``), and the forecasting overhead = past / forecast - 1."""
+    from agents.train import throughput
+
+    steps = throughput(("past", "forecast"), forecaster=forecaster, timesteps=timesteps, n_envs=n_envs)
+    overhead = steps["past"] / steps["forecast"] - 1.0
+    print(f"PPO training, {n_envs} envs, {timesteps} steps after a warm-up rollout: past obs "
+          f"{steps['past']:.0f} env-steps/s, {forecaster} forecast obs {steps['forecast']:.0f} "
+          f"-> forecasting overhead {overhead:.0%} (goal <= 30%)")
+    return {"forecaster": forecaster, "n_envs": n_envs, "timesteps": timesteps,
+            "past_steps_per_s": steps["past"], "forecast_steps_per_s": steps["forecast"], "overhead": overhead}

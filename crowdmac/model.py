@@ -47,6 +47,13 @@ Switchable deviations (all off in the ``paper`` config; documented because the m
   0.248. Input x100 alone stayed at copy-last for 6k samples; the bias (with or without input
   x100) was only tried in a 100-step fit of 16 clips, too short to tell. Which of the three is
   needed was not isolated.
+* ``future_decay``: weights the masked-token MSE of future time index k (0, 1, 2: frames 1-4,
+  5-8, 9-12 ahead) by ``future_decay**k``. Why: the errors of the far future, which no model can
+  remove, dominate the uniform loss, so its gradient teaches blur and the first future frames stay
+  at copy-last (measured on ``crossing``: 0.4 s-ahead MSE 0.086 against copy-last's 0.085 after
+  the first ``sim`` stage). With future-only masking and decay 0.1 it fell to 0.066 in 45k
+  samples (held-out sim AD_JS 0.185 -> 0.157); with TDM kept, decay alone did not move it
+  (crowdmac/schedule.py). A robot planner needs the first seconds most.
 * Inference always clamps predictions at 0: the JS metric normalises without clamping, so negative
   density is never useful (DESIGN §10). ``Forecaster(mass="last")`` additionally rescales each
   forecast frame to the last observed frame's total mass (off by default).
@@ -91,6 +98,7 @@ class CrowdMACConfig:
     pos_embed: str = "1d"  # "1d": VideoMAE's table over the flat token index (paper) | "3d": separable
     input_scale: float = 1.0  # encoder input = raw map x this (paper 1: raw maps)
     attn_bias: str = "none"  # "none" (paper) | "local": fixed per-head distance penalty (see local_bias)
+    future_decay: float = 1.0  # loss weight of future time index k (0, 1, 2) is future_decay**k (paper 1)
 
     def __post_init__(self) -> None:
         if self.out_act not in OUT_ACTS:
@@ -99,6 +107,8 @@ class CrowdMACConfig:
             raise ValueError(f"CrowdMACConfig.pos_embed={self.pos_embed!r}; valid: {list(POS_EMBEDS)}")
         if self.attn_bias not in ATTN_BIASES:
             raise ValueError(f"CrowdMACConfig.attn_bias={self.attn_bias!r}; valid: {list(ATTN_BIASES)}")
+        if not 0.0 <= self.future_decay <= 1.0:
+            raise ValueError(f"CrowdMACConfig.future_decay={self.future_decay!r}; must lie in [0, 1]")
 
     @property
     def grid(self) -> tuple[int, int, int]:
@@ -316,7 +326,13 @@ class CrowdMAC(nn.Module):
         """
         pred, mask_ids = self(x_in, mask)  # (B, Nm, 256)
         target = _gather(patchify(x_target, self.cfg), mask_ids) * self.cfg.target_scale
-        loss = F.mse_loss(pred.float(), target.float())
+        if self.cfg.future_decay < 1.0:  # weighted mean over masked tokens; observed times weigh 1
+            k = (mask_ids // self.cfg.tokens_per_time - self.cfg.obs_time_tokens).clamp_min(0)  # (B, Nm)
+            w = (self.cfg.future_decay ** k.float())[..., None]  # (B, Nm, 1); 0**0 = 1
+            err = (pred.float() - target.float()) ** 2
+            loss = (err * w).sum() / (w.sum() * err.shape[-1])
+        else:
+            loss = F.mse_loss(pred.float(), target.float())
         if self.cfg.l1_weight > 0:
             loss = loss + self.cfg.l1_weight * F.l1_loss(pred.float(), target.float())
         return loss

@@ -1,17 +1,26 @@
 """The training queue that produced the shipped weights, run sequentially and resumably (rerun the
 same command after a kill; finished stages are skipped):
 
-    nohup nice -n 10 python -m crowdmac.schedule --root runs/queue --ft-samples 8000 --ft-minutes 9 \
+    nohup nice -n 10 python -m crowdmac.schedule --root runs/queue --ft-samples 8000 --ft-minutes 5 --threads 2 \
         > runs/queue/log.txt 2>&1 &
     python -m crowdmac.schedule --root runs/queue --ablation     # the zara1 masking ablation
 
 Stage 1 ("sim"): config ``small_local`` from scratch, future prediction with TDM on the observed
 tokens, ReLU with straight-through gradient, lr 5e-4, on simulated CrowdNav-v0 clips of six
 scenarios whose inputs have iid misses at a per-clip rate ~ U[0, 0.5] (targets clean) ->
-weights/sim.safetensors, the env's forecaster.
-Stage 2 (each ETH-UCY split): from stage 1's best, future prediction with TDM, clean inputs,
+ROOT/sim/best.pt.
+Stage 1b ("sim_near"): from stage 1's best, future-only masking (every observed token visible),
+the loss of future time index k weighted by 0.1**k (``future_decay``), same data and misses,
+lr 2e-4 -> weights/sim.safetensors, the env's forecaster. Why (measured on ``crossing``): after
+stage 1 the first forecast frames were no better than copy-last (0.4 s-ahead MSE 0.086 against
+0.085), because the uniform loss is dominated by the far future, and TDM hides the latest observed
+tokens in training that inference always shows; a fine-tune that kept TDM with decay 0.1 or 0.4
+left the 0.4 s-ahead error at copy-last's for 10-25k samples, future-only masking with the same
+decay moved it within 5k.
+Stage 2 (each ETH-UCY split): from stage 1b's best, the same near-future recipe on clean inputs,
 lr 2e-4, selection on the split's val windows (the starting point included) ->
-weights/eth_ucy_<scene>.safetensors.
+weights/eth_ucy_<scene>.safetensors. (Earlier shipped splits used TDM from stage 1; on every
+split the near-future fine-tune had the better val AD, see the README.)
 
 Why these choices (measured, see crowdmac/model.py): the earlier ReLU output and L1 term made the
 forecast mass decay over the horizon (16.6 true people -> 6 by the last frame on sim validation),
@@ -32,6 +41,10 @@ from pathlib import Path
 from crowdmac.forecaster import WEIGHTS_DIR
 
 FT_ORDER = ("zara1", "eth", "hotel", "univ", "zara2")
+NEAR_SAMPLES, NEAR_MINUTES = 45_000, 26.0  # stage 1b ("sim_near")
+# every observed token visible, future time index k weighted 0.1**k (stage 1b and the ETH splits)
+NEAR_FLAGS = ["--tasks", "future", "--no-temporal", "--no-density", "--fixed-ratio", "0",
+              "--future-decay", "0.1"]
 # The zara1 masking ablation (issue: future-only, + TM, + DM, TDM, TDM + multi-task), each a
 # fine-tune from the same sim checkpoint with the same budget. DM alone uses a fixed ratio of 0.76,
 # the mean of TDM's gamma over the two observed time indices for lambda ~ U[0, 9].
@@ -65,12 +78,17 @@ def stages(root: Path, sim_samples: int, ft_samples: int, sim_minutes: float,
         "--data", "sim", "--out", str(root / "sim"), "--out-act", "relu_st", "--tasks", "future",
         "--lr", "5e-4", "--miss-rate", "0.5", "--miss-uniform", "--total-samples", str(sim_samples),
         "--warmup-samples", "2000", "--eval-every", "5000", "--val-limit", "600",
-        "--max-minutes", str(sim_minutes), "--export", str(WEIGHTS_DIR / "sim.safetensors")])]
+        "--max-minutes", str(sim_minutes)]),
+        (str(root / "sim_near"), common + [
+            "--data", "sim", "--out", str(root / "sim_near"), "--init", str(root / "sim" / "best.pt"),
+            *NEAR_FLAGS, "--lr", "2e-4", "--miss-rate", "0.5", "--miss-uniform", "--total-samples", str(NEAR_SAMPLES),
+            "--warmup-samples", "1000", "--eval-every", "5000", "--val-limit", "600",
+            "--max-minutes", str(NEAR_MINUTES), "--export", str(WEIGHTS_DIR / "sim.safetensors")])]
     for scene in FT_ORDER:
         d = root / f"ft_{scene}"
         export = ["--export", str(WEIGHTS_DIR / f"eth_ucy_{scene}.safetensors")]
-        out.append((str(d), _finetune(common, d, scene, str(root / "sim" / "best.pt"), ft_samples,
-                                      ft_minutes, ABLATION["tdm"] + export)))
+        out.append((str(d), _finetune(common, d, scene, str(root / "sim_near" / "best.pt"), ft_samples,
+                                      ft_minutes, NEAR_FLAGS + export)))
     return out
 
 

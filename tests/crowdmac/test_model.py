@@ -263,3 +263,20 @@ def test_forecast_fast_path_equals_reconstruct_under_the_inference_mask(name, ch
     assert fast.shape == (3, 12, 80, 80)
     assert torch.allclose(fast, ref, atol=1e-6), (fast - ref).abs().max()
     assert torch.equal(m.forecast(past), fast)  # the cached biases give the same answer again
+
+
+def test_future_decay_weights_the_loss_by_future_time_index():
+    from crowdmac.model import _gather
+
+    x = torch.rand(2, 20, 80, 80) * 0.02
+    mask = future_mask(CONFIGS["tiny"], 2)
+    uniform, near = _model("tiny").eval(), _model("tiny", future_decay=0.0).eval()
+    with torch.no_grad():
+        pred, ids = uniform(x, mask)  # same weights: both built from seed 0
+        target = _gather(patchify(x, uniform.cfg), ids) * uniform.cfg.target_scale
+        first = slice(0, uniform.cfg.tokens_per_time)  # masked ids are sorted: first future time first
+        want = torch.nn.functional.mse_loss(pred[:, first], target[:, first])
+        assert torch.allclose(near.forward_loss(x, x, mask), want, rtol=1e-5)
+        assert torch.allclose(uniform.forward_loss(x, x, mask), torch.nn.functional.mse_loss(pred, target))
+    with pytest.raises(ValueError, match="future_decay"):
+        CrowdMACConfig(future_decay=1.5)

@@ -87,3 +87,9 @@ def test_ddp_two_processes(tmp_path):
     assert res.returncode == 0, res.stderr[-2000:]
     ck = torch.load(out / "last.pt", weights_only=True)
     assert ck["samples_seen"] == 32 and len(ck["gen_states"]) == 2
+
+
+def test_future_decay_override_is_saved_in_the_checkpoint(tmp_path):
+    out = tmp_path / "run"
+    main(TINY + ["--out", str(out), "--total-samples", "8", "--eval-every", "8", "--future-decay", "0.1"])
+    assert load_checkpoint_model(out / "last.pt").cfg.future_decay == pytest.approx(0.1)
