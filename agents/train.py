@@ -129,6 +129,14 @@ def build(args: Args, forecaster_obj: Any = None):
     return venv, cfg, fc
 
 
+NO_SCORE = (-1.0, -float("inf"))  # below every validation score
+
+
+def _score(rec: dict) -> tuple[float, float]:
+    """Validation ranking of a checkpoint: success rate, then fewer collisions."""
+    return rec["success_rate"], -rec["collision_rate"]
+
+
 def make_callbacks(args: Args, cfg: Any, fc: Any, meta: dict[str, Any], out: Path):
     """Checkpoint + validation callbacks (SB3 ``BaseCallback``)."""
     from stable_baselines3.common.callbacks import BaseCallback
@@ -150,16 +158,17 @@ def make_callbacks(args: Args, cfg: Any, fc: Any, meta: dict[str, Any], out: Pat
             return True
 
     class Validation(BaseCallback):
-        """Success rate on validation seeds 0..N-1 (``info["is_success"]``); keeps ``best.zip``."""
+        """Success rate on validation seeds 0..N-1 (``info["is_success"]``); keeps ``best.zip``
+        (highest success; ties, such as every point at 0 early in training, go to fewer collisions)."""
 
         def __init__(self) -> None:
             super().__init__()
             self.last = 0
-            self.best = -1.0
+            self.best = NO_SCORE
             log = out / "evaluations.jsonl"
             if log.exists():
                 for line in log.read_text().splitlines():
-                    self.best = max(self.best, json.loads(line)["success_rate"])
+                    self.best = max(self.best, _score(json.loads(line)))
                     self.last = json.loads(line)["timesteps"]
 
         def _on_step(self) -> bool:
@@ -169,7 +178,7 @@ def make_callbacks(args: Args, cfg: Any, fc: Any, meta: dict[str, Any], out: Pat
             self.best = validate(self.model, self.num_timesteps, self.best, self.logger)
             return True
 
-    def validate(model: Any, timesteps: int, best: float, logger: Any = None) -> float:
+    def validate(model: Any, timesteps: int, best: tuple[float, float], logger: Any = None) -> tuple[float, float]:
         """Validation episodes -> evaluations.jsonl; keeps best.zip. Returns the new best."""
         agent = PolicyAgent(model, cfg, fc, name="validation")
         rec = evaluate(agent, args.eval_episodes, args.miss_rate, args.miss_mode, args.scenario,
@@ -181,8 +190,8 @@ def make_callbacks(args: Args, cfg: Any, fc: Any, meta: dict[str, Any], out: Pat
                **{k: rec[k] for k in ("success_rate", "collision_rate", "timeout_rate", "nav_time_s")}}
         with open(out / "evaluations.jsonl", "a") as fh:
             fh.write(json.dumps(row) + "\n")
-        if rec["success_rate"] > best:
-            best = rec["success_rate"]
+        if _score(rec) > best:
+            best = _score(rec)
             save_agent(model, out / "best.zip", {**meta, "num_timesteps": timesteps, "validation": row})
         return best
 
@@ -241,7 +250,7 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
     if not ckpt.exists() and args.dagger_rounds > 0:
         imitate(args, model, cfg, fc, out, meta)
         if args.eval_freq > 0:  # the imitated policy is the first candidate for best.zip
-            make_callbacks(args, cfg, fc, meta, out)[1](model, 0, -1.0)
+            make_callbacks(args, cfg, fc, meta, out)[1](model, 0, NO_SCORE)
     callbacks, _ = make_callbacks(args, cfg, fc, meta, out)  # reads the validation log so far
     remaining = max(0, args.timesteps - model.num_timesteps)
     t0, s0 = time.time(), model.num_timesteps

@@ -51,7 +51,7 @@ Switchable deviations (all off in the ``paper`` config; documented because the m
   5-8, 9-12 ahead) by ``future_decay**k``. Why: the errors of the far future, which no model can
   remove, dominate the uniform loss, so its gradient teaches blur and the first future frames stay
   at copy-last (measured on ``crossing``: 0.4 s-ahead MSE 0.086 against copy-last's 0.085 after
-  the first ``sim`` stage). With future-only masking and decay 0.1 it fell to 0.066 in 45k
+  the first ``sim`` stage). With future-only masking and decay 0.1 it fell to 0.063 in 45k
   samples (held-out sim AD_JS 0.185 -> 0.157); with TDM kept, decay alone did not move it
   (crowdmac/schedule.py). A robot planner needs the first seconds most.
 * Inference always clamps predictions at 0: the JS metric normalises without clamping, so negative
