@@ -155,10 +155,12 @@ def main(argv: list[str] | None = None) -> None:
             out["forecast"] = forecast_part(args.seconds)
     if args.part in ("ppo", "all"):
         try:
-            from benchmarks.speed_forecast import ppo_part
-            out["ppo"] = ppo_part()
+            import stable_baselines3  # noqa: F401
         except ImportError as exc:
             print(f"ppo part unavailable: {exc}")
+        else:
+            from benchmarks.speed_forecast import ppo_part
+            out["ppo"] = ppo_part()
     print(f"(load average at start: {out['load_average_1min']:.2f} on {out['cpu_count']} cores)")
     if args.json:
         with open(args.json, "w") as f:

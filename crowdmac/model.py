@@ -262,18 +262,18 @@ class CrowdMAC(nn.Module):
         return self.enc_norm(h)
 
     def forward_decoder(self, latent: torch.Tensor, vis_ids: torch.Tensor, mask_ids: torch.Tensor,
-                        baseline: torch.Tensor | None = None) -> torch.Tensor:
+                        baseline: torch.Tensor | None = None, bias: torch.Tensor | None = None) -> torch.Tensor:
         """latent (B, Nv, enc_dim) -> predictions for the masked tokens (B, Nm, 256), scaled x100.
 
-        ``baseline`` (B, Nm, 256) is added before the output activation (``residual`` configs)."""
+        ``baseline`` (B, Nm, 256) is added before the output activation (``residual`` configs).
+        ``bias``: a precomputed attention bias for these ids (``forecast`` caches it), else built here."""
         b = latent.shape[0]
         vis = self.enc_to_dec(latent)  # (B, Nv, Dd)
         pos = self.pos_dec.to(vis.dtype).expand(b, -1, -1)  # (B, L, Dd)
         vis = vis + _gather(pos, vis_ids)
         msk = self.mask_token.to(vis.dtype) + _gather(pos, mask_ids)  # (B, Nm, Dd)
         h = torch.cat([vis, msk], dim=1)  # (B, L, Dd)
-        bias = None
-        if self.cfg.attn_bias == "local":
+        if bias is None and self.cfg.attn_bias == "local":
             bias = local_bias(self.cfg, torch.cat([vis_ids, mask_ids], dim=1), self.cfg.dec_heads)
         for blk in self.dec_blocks:
             h = blk(h, bias)
@@ -353,8 +353,9 @@ class CrowdMAC(nn.Module):
 
         Equals ``reconstruct(x, future_mask(cfg, B))[:, t_obs:]`` (tested) at less cost: under the
         inference mask the visible tokens are exactly the observed ones, in order, so nothing is
-        gathered, only the observed frames are cut into tokens, the copy-last baseline is the last
-        observed frame of each patch, and the two attention biases are built once per dtype.
+        gathered into the encoder, only the observed frames are cut into tokens, the copy-last
+        baseline is the last observed frame of each patch, and the two attention biases are built
+        once per dtype (the decoder is ``forward_decoder`` itself).
         """
         cfg = self.cfg
         b, n_vis, p2 = past.shape[0], cfg.obs_time_tokens * cfg.tokens_per_time, cfg.patch * cfg.patch
@@ -364,20 +365,15 @@ class CrowdMAC(nn.Module):
         enc_bias, dec_bias = self._inference_biases(dtype, past.device)
         for blk in self.enc_blocks:
             h = blk(h, enc_bias)
-        vis = self.enc_to_dec(self.enc_norm(h)) + self.pos_dec[:n_vis].to(dtype)  # (B, Nv, Dd)
-        msk = (self.mask_token.to(dtype) + self.pos_dec[n_vis:].to(dtype)).expand(b, -1, -1)  # (B, Nm, Dd)
-        h = torch.cat([vis, msk], dim=1)  # (B, L, Dd)
-        for blk in self.dec_blocks:
-            h = blk(h, dec_bias)
-        out = self.head(self.dec_norm(h[:, n_vis:])).float()  # (B, Nm, 256)
-        n_fut_t = cfg.grid[0] - cfg.obs_time_tokens
-        if cfg.residual:  # last observed frame of each patch, repeated over every future frame
+        ids = torch.arange(cfg.num_tokens, device=past.device).expand(b, -1)  # visible first, in order
+        base = None
+        if cfg.residual:  # copy-last: the last observed frame of each patch, over every future frame
             last = tok.reshape(b, cfg.obs_time_tokens, cfg.tokens_per_time, cfg.tubelet, p2)[:, -1, :, -1]
+            n_fut_t = cfg.grid[0] - cfg.obs_time_tokens
             base = last[:, None, :, None].expand(-1, n_fut_t, -1, cfg.tubelet, -1)  # (B, T'f, HW, 4, 64)
-            out = out + base.reshape(out.shape).float() * cfg.target_scale
-        if cfg.out_act == "softplus":
-            out = F.softplus(out)
-        out = torch.clamp(out / cfg.target_scale, min=0.0)  # relu / relu_st / none: clamp at inference
+            base = base.reshape(b, -1, cfg.patch_dim) * cfg.target_scale  # (B, Nm, 256)
+        out = self.forward_decoder(self.enc_norm(h), ids[:, :n_vis], ids[:, n_vis:], base, dec_bias)
+        out = torch.clamp(out.float() / cfg.target_scale, min=0.0)  # (B, Nm, 256), as reconstruct()
         return unpatchify(out, replace(cfg, frames=cfg.frames - cfg.t_obs))
 
     def _inference_biases(self, dtype: torch.dtype, device: torch.device):

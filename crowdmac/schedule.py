@@ -42,9 +42,6 @@ from crowdmac.forecaster import WEIGHTS_DIR
 
 FT_ORDER = ("zara1", "eth", "hotel", "univ", "zara2")
 NEAR_SAMPLES, NEAR_MINUTES = 45_000, 26.0  # stage 1b ("sim_near")
-# every observed token visible, future time index k weighted 0.1**k (stage 1b and the ETH splits)
-NEAR_FLAGS = ["--tasks", "future", "--no-temporal", "--no-density", "--fixed-ratio", "0",
-              "--future-decay", "0.1"]
 # The zara1 masking ablation (issue: future-only, + TM, + DM, TDM, TDM + multi-task), each a
 # fine-tune from the same sim checkpoint with the same budget. DM alone uses a fixed ratio of 0.76,
 # the mean of TDM's gamma over the two observed time indices for lambda ~ U[0, 9].
@@ -55,6 +52,8 @@ ABLATION = {
     "tdm": ["--tasks", "future", "--temporal", "--density"],
     "tdm_multitask": ["--tasks", "future,past,interp", "--temporal", "--density"],
 }
+# every observed token visible, future time index k weighted 0.1**k (stage 1b and the ETH splits)
+NEAR_FLAGS = ABLATION["future_only"] + ["--future-decay", "0.1"]
 
 
 def _common(config: str, threads: int) -> list[str]:
