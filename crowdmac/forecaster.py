@@ -188,7 +188,9 @@ class CrowdMACForecaster:
     def complete(self, past: np.ndarray, groups: int = 4, keep_observed: bool = True) -> np.ndarray:
         """The model's reconstruction of the 8 observed maps (imputation of missed detections).
 
-        Each observed token is predicted from the others: the past tokens are split into
+        A model trained with ``visible_weight`` > 0 (the shipped ``sim``) learnt to output the clean
+        maps at its visible tokens: one inference pass decodes them. Otherwise each observed token
+        is predicted from the others: the past tokens are split into
         ``groups`` interleaved spatial groups, and pass g masks group g at the first observed time
         index and group g+2 at the second (plus the whole future), so every token is predicted
         once while its spatial and temporal neighbours are visible.
@@ -201,24 +203,32 @@ class CrowdMACForecaster:
         Returns (B, 8, H, W) float32.
         """
         past = _check_past(past, self.t_obs, self.cfg.img)
-        n_o, n_s = self.cfg.obs_time_tokens, self.cfg.tokens_per_time
-        side = self.cfg.grid[1]
-        rc = torch.arange(n_s)
-        gid = ((rc // side) % 2) * 2 + (rc % side) % 2 if groups == 4 else rc % groups  # (N_s,)
         outs = []
         for chunk in self._chunks(past):
-            b = chunk.shape[0]
-            rec = torch.zeros(b, self.t_obs, self.cfg.img, self.cfg.img)
-            for g in range(groups):
-                m = future_mask(self.cfg, b).reshape(b, self.cfg.grid[0], n_s)
-                for t in range(n_o):  # time indices get different groups: a masked token's
-                    m[:, t] = (gid == (g + 2 * t) % groups)[None, :]  # temporal neighbour is seen
-                full = self._run(chunk, m.reshape(b, -1))[:, :self.t_obs]  # (B, 8, H, W)
-                pix = (m[:, :n_o].reshape(b, n_o, side, side)
-                       .repeat_interleave(self.cfg.tubelet, 1)
-                       .repeat_interleave(self.cfg.patch, 2).repeat_interleave(self.cfg.patch, 3))
-                rec = torch.where(pix, full, rec)
+            if self.cfg.visible_weight > 0:
+                with torch.inference_mode():
+                    rec = self.model.forecast(chunk.to(self.dtype), observed=True)[1]  # (B, 8, H, W)
+            else:
+                rec = self._complete_by_groups(chunk, groups)
             if keep_observed:
                 rec = torch.maximum(rec, torch.as_tensor(chunk, dtype=rec.dtype))
             outs.append(rec.numpy())
         return np.concatenate(outs)
+
+    def _complete_by_groups(self, chunk: torch.Tensor, groups: int) -> torch.Tensor:
+        """(B, 8, H, W) -> each observed token predicted with its group masked, (B, 8, H, W)."""
+        n_o, n_s, side = self.cfg.obs_time_tokens, self.cfg.tokens_per_time, self.cfg.grid[1]
+        rc = torch.arange(n_s)
+        gid = ((rc // side) % 2) * 2 + (rc % side) % 2 if groups == 4 else rc % groups  # (N_s,)
+        b = chunk.shape[0]
+        rec = torch.zeros(b, self.t_obs, self.cfg.img, self.cfg.img)
+        for g in range(groups):
+            m = future_mask(self.cfg, b).reshape(b, self.cfg.grid[0], n_s)
+            for t in range(n_o):  # time indices get different groups: a masked token's
+                m[:, t] = (gid == (g + 2 * t) % groups)[None, :]  # temporal neighbour is seen
+            full = self._run(chunk, m.reshape(b, -1))[:, :self.t_obs]  # (B, 8, H, W)
+            pix = (m[:, :n_o].reshape(b, n_o, side, side)
+                   .repeat_interleave(self.cfg.tubelet, 1)
+                   .repeat_interleave(self.cfg.patch, 2).repeat_interleave(self.cfg.patch, 3))
+            rec = torch.where(pix, full, rec)
+        return rec

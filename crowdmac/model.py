@@ -99,6 +99,7 @@ class CrowdMACConfig:
     input_scale: float = 1.0  # encoder input = raw map x this (paper 1: raw maps)
     attn_bias: str = "none"  # "none" (paper) | "local": fixed per-head distance penalty (see local_bias)
     future_decay: float = 1.0  # loss weight of future time index k (0, 1, 2) is future_decay**k (paper 1)
+    visible_weight: float = 0.0  # loss weight of the visible tokens' output against the clean maps (paper 0)
 
     def __post_init__(self) -> None:
         if self.out_act not in OUT_ACTS:
@@ -109,6 +110,8 @@ class CrowdMACConfig:
             raise ValueError(f"CrowdMACConfig.attn_bias={self.attn_bias!r}; valid: {list(ATTN_BIASES)}")
         if not 0.0 <= self.future_decay <= 1.0:
             raise ValueError(f"CrowdMACConfig.future_decay={self.future_decay!r}; must lie in [0, 1]")
+        if not self.visible_weight >= 0.0:
+            raise ValueError(f"CrowdMACConfig.visible_weight={self.visible_weight!r}; must be >= 0")
 
     @property
     def grid(self) -> tuple[int, int, int]:
@@ -262,11 +265,14 @@ class CrowdMAC(nn.Module):
         return self.enc_norm(h)
 
     def forward_decoder(self, latent: torch.Tensor, vis_ids: torch.Tensor, mask_ids: torch.Tensor,
-                        baseline: torch.Tensor | None = None, bias: torch.Tensor | None = None) -> torch.Tensor:
+                        baseline: torch.Tensor | None = None, bias: torch.Tensor | None = None,
+                        visible: bool = False) -> torch.Tensor:
         """latent (B, Nv, enc_dim) -> predictions for the masked tokens (B, Nm, 256), scaled x100.
 
         ``baseline`` (B, Nm, 256) is added before the output activation (``residual`` configs).
-        ``bias``: a precomputed attention bias for these ids (``forecast`` caches it), else built here."""
+        ``bias``: a precomputed attention bias for these ids (``forecast`` caches it), else built here.
+        ``visible``: also decode the visible tokens (their denoised content, see ``visible_weight``):
+        the output is then (B, Nv + Nm, 256), visible first, and ``baseline`` must cover both."""
         b = latent.shape[0]
         vis = self.enc_to_dec(latent)  # (B, Nv, Dd)
         pos = self.pos_dec.to(vis.dtype).expand(b, -1, -1)  # (B, L, Dd)
@@ -277,7 +283,7 @@ class CrowdMAC(nn.Module):
             bias = local_bias(self.cfg, torch.cat([vis_ids, mask_ids], dim=1), self.cfg.dec_heads)
         for blk in self.dec_blocks:
             h = blk(h, bias)
-        out = self.head(self.dec_norm(h[:, vis.shape[1]:]))  # (B, Nm, 256)
+        out = self.head(self.dec_norm(h if visible else h[:, vis.shape[1]:]))  # (B, [Nv +] Nm, 256)
         if baseline is not None:
             out = out + baseline.to(out.dtype)
         if self.cfg.out_act == "softplus":
@@ -310,22 +316,36 @@ class CrowdMAC(nn.Module):
         base = base.reshape(b, cfg.num_tokens, cfg.patch_dim) * cfg.target_scale
         return _gather(base, mask_ids)  # (B, Nm, 256)
 
-    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """x (B, 20, 80, 80), mask (B, 500) bool -> (pred (B, Nm, 256), masked ids (B, Nm))."""
+    def forward(self, x: torch.Tensor, mask: torch.Tensor,
+                visible: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        """x (B, 20, 80, 80), mask (B, 500) bool -> (pred (B, Nm, 256), masked ids (B, Nm)).
+
+        ``visible``: predictions and ids cover the visible tokens too, visible first (B, L, .)."""
         vis_ids, mask_ids = split_ids(mask)
         base = self.baseline(x, mask, mask_ids) if self.cfg.residual else None
+        if visible and base is not None:  # a visible token's baseline is its own (observed) content
+            base = torch.cat([_gather(patchify(x, self.cfg), vis_ids) * self.cfg.target_scale, base], dim=1)
         latent = self.forward_encoder(x, vis_ids)  # (B, Nv, D)
-        return self.forward_decoder(latent, vis_ids, mask_ids, base), mask_ids
+        ids = torch.cat([vis_ids, mask_ids], dim=1) if visible else mask_ids
+        return self.forward_decoder(latent, vis_ids, mask_ids, base, visible=visible), ids
 
     def forward_loss(self, x_in: torch.Tensor, x_target: torch.Tensor,
                      mask: torch.Tensor) -> torch.Tensor:
         """MSE on masked tokens only; target = raw target maps x target_scale.
 
         ``x_in`` is what the model sees (possibly with missed detections), ``x_target`` the clean
-        maps; both (B, 20, 80, 80).
+        maps; both (B, 20, 80, 80). With ``visible_weight`` > 0 the decoded visible tokens are also
+        pulled towards the clean maps (denoising: a missed person is absent from the input token
+        but present in its target), which is what ``complete()`` then reads out.
         """
-        pred, mask_ids = self(x_in, mask)  # (B, Nm, 256)
+        w_vis = self.cfg.visible_weight
+        pred, mask_ids = self(x_in, mask, visible=w_vis > 0)  # (B, [Nv +] Nm, 256)
         target = _gather(patchify(x_target, self.cfg), mask_ids) * self.cfg.target_scale
+        vis_loss = None
+        if w_vis > 0:
+            n_vis = int((~mask[0]).sum())
+            vis_loss = F.mse_loss(pred[:, :n_vis].float(), target[:, :n_vis].float())
+            pred, target, mask_ids = pred[:, n_vis:], target[:, n_vis:], mask_ids[:, n_vis:]
         if self.cfg.future_decay < 1.0:  # weighted mean over masked tokens; observed times weigh 1
             k = (mask_ids // self.cfg.tokens_per_time - self.cfg.obs_time_tokens).clamp_min(0)  # (B, Nm)
             w = (self.cfg.future_decay ** k.float())[..., None]  # (B, Nm, 1); 0**0 = 1
@@ -335,6 +355,8 @@ class CrowdMAC(nn.Module):
             loss = F.mse_loss(pred.float(), target.float())
         if self.cfg.l1_weight > 0:
             loss = loss + self.cfg.l1_weight * F.l1_loss(pred.float(), target.float())
+        if vis_loss is not None:
+            loss = loss + w_vis * vis_loss
         return loss
 
     @torch.no_grad()
@@ -348,8 +370,11 @@ class CrowdMAC(nn.Module):
 
 
     @torch.no_grad()
-    def forecast(self, past: torch.Tensor) -> torch.Tensor:
+    def forecast(self, past: torch.Tensor, observed: bool = False):
         """Inference fast path: raw past maps (B, t_obs, H, W) -> future (B, frames - t_obs, H, W), >= 0.
+
+        ``observed``: return (future, decoded observed maps (B, t_obs, H, W)), the latter being the
+        denoised past of a ``visible_weight`` > 0 model.
 
         Equals ``reconstruct(x, future_mask(cfg, B))[:, t_obs:]`` (tested) at less cost: under the
         inference mask the visible tokens are exactly the observed ones, in order, so nothing is
@@ -372,9 +397,15 @@ class CrowdMAC(nn.Module):
             n_fut_t = cfg.grid[0] - cfg.obs_time_tokens
             base = last[:, None, :, None].expand(-1, n_fut_t, -1, cfg.tubelet, -1)  # (B, T'f, HW, 4, 64)
             base = base.reshape(b, -1, cfg.patch_dim) * cfg.target_scale  # (B, Nm, 256)
-        out = self.forward_decoder(self.enc_norm(h), ids[:, :n_vis], ids[:, n_vis:], base, dec_bias)
-        out = torch.clamp(out.float() / cfg.target_scale, min=0.0)  # (B, Nm, 256), as reconstruct()
-        return unpatchify(out, replace(cfg, frames=cfg.frames - cfg.t_obs))
+            if observed:
+                base = torch.cat([tok * cfg.target_scale, base], dim=1)  # (B, L, 256)
+        out = self.forward_decoder(self.enc_norm(h), ids[:, :n_vis], ids[:, n_vis:], base, dec_bias,
+                                   visible=observed)
+        out = torch.clamp(out.float() / cfg.target_scale, min=0.0)  # (B, [Nv +] Nm, 256), as reconstruct()
+        future = unpatchify(out[:, -(cfg.num_tokens - n_vis):], replace(cfg, frames=cfg.frames - cfg.t_obs))
+        if not observed:
+            return future
+        return future, unpatchify(out[:, :n_vis], replace(cfg, frames=cfg.t_obs))
 
     def _inference_biases(self, dtype: torch.dtype, device: torch.device):
         """(encoder, decoder) attention biases of the inference mask, cached per (dtype, device)."""

@@ -11,12 +11,18 @@ scenarios whose inputs have iid misses at a per-clip rate ~ U[0, 0.5] (targets c
 ROOT/sim/best.pt.
 Stage 1b ("sim_near"): from stage 1's best, future-only masking (every observed token visible),
 the loss of future time index k weighted by 0.1**k (``future_decay``), same data and misses,
-lr 2e-4 -> weights/sim.safetensors, the env's forecaster. Why (measured on ``crossing``): after
+lr 2e-4 -> ROOT/sim_near/best.pt. Why (measured on ``crossing``): after
 stage 1 the first forecast frames were no better than copy-last (0.4 s-ahead MSE 0.086 against
 0.085), because the uniform loss is dominated by the far future, and TDM hides the latest observed
 tokens in training that inference always shows; a fine-tune that kept TDM with decay 0.1 or 0.4
 left the 0.4 s-ahead error at copy-last's for 10-25k samples, future-only masking with the same
 decay moved it within 5k.
+Stage 1c ("sim_denoise"): from stage 1b's best, the same recipe plus the denoising loss on the
+visible tokens (``visible_weight`` 0.5: the decoded observed tokens pulled towards the clean maps),
+15k samples -> weights/sim.safetensors, the env's forecaster. Why: ``complete()`` reads those
+decoded tokens; without this stage it made the observed maps worse (JS 0.116 against 0.082 at 30%
+misses), with it better (0.051). Val AD_JS also fell, 0.1602 -> 0.1539 (not separated from the
+effect of 15k more samples at a restarted learning rate).
 Stage 2 (each ETH-UCY split): from stage 1b's best, the same near-future recipe on clean inputs,
 lr 2e-4, selection on the split's val windows (the starting point included) ->
 weights/eth_ucy_<scene>.safetensors. (Earlier shipped splits used TDM from stage 1; on every
@@ -42,6 +48,7 @@ from crowdmac.forecaster import WEIGHTS_DIR
 
 FT_ORDER = ("zara1", "eth", "hotel", "univ", "zara2")
 NEAR_SAMPLES, NEAR_MINUTES = 45_000, 26.0  # stage 1b ("sim_near")
+DENOISE_SAMPLES, DENOISE_MINUTES = 15_000, 10.0  # stage 1c ("sim_denoise")
 # The zara1 masking ablation (issue: future-only, + TM, + DM, TDM, TDM + multi-task), each a
 # fine-tune from the same sim checkpoint with the same budget. DM alone uses a fixed ratio of 0.76,
 # the mean of TDM's gamma over the two observed time indices for lambda ~ U[0, 9].
@@ -82,7 +89,13 @@ def stages(root: Path, sim_samples: int, ft_samples: int, sim_minutes: float,
             "--data", "sim", "--out", str(root / "sim_near"), "--init", str(root / "sim" / "best.pt"),
             *NEAR_FLAGS, "--lr", "2e-4", "--miss-rate", "0.5", "--miss-uniform", "--total-samples", str(NEAR_SAMPLES),
             "--warmup-samples", "1000", "--eval-every", "5000", "--val-limit", "600",
-            "--max-minutes", str(NEAR_MINUTES), "--export", str(WEIGHTS_DIR / "sim.safetensors")])]
+            "--max-minutes", str(NEAR_MINUTES)]),
+        (str(root / "sim_denoise"), common + [
+            "--data", "sim", "--out", str(root / "sim_denoise"), "--init", str(root / "sim_near" / "best.pt"),
+            *NEAR_FLAGS, "--visible-weight", "0.5", "--lr", "2e-4", "--miss-rate", "0.5", "--miss-uniform",
+            "--total-samples", str(DENOISE_SAMPLES), "--warmup-samples", "1000", "--eval-every", "5000",
+            "--val-limit", "600", "--max-minutes", str(DENOISE_MINUTES),
+            "--export", str(WEIGHTS_DIR / "sim.safetensors")])]
     for scene in FT_ORDER:
         d = root / f"ft_{scene}"
         export = ["--export", str(WEIGHTS_DIR / f"eth_ucy_{scene}.safetensors")]

@@ -112,6 +112,8 @@ class Args:
     """override the config's training output activation: none | softplus | relu | relu_st ("" = keep the config's)"""
     future_decay: float = -1.0
     """override the config's loss weight decay over future time indices, in [0, 1] (-1 = keep the config's)"""
+    visible_weight: float = -1.0
+    """override the config's denoising loss weight on the visible tokens, >= 0 (-1 = keep the config's)"""
     threads: int = 2
     """torch intra-op threads per process"""
     max_minutes: float = 0.0
@@ -215,7 +217,8 @@ def main(argv: Sequence[str] | None = None) -> None:
         master = CrowdMAC(copy.deepcopy(cfg))
     overrides = {**({"l1_weight": args.l1_weight} if args.l1_weight >= 0 else {}),
                  **({"out_act": args.out_act} if args.out_act else {}),
-                 **({"future_decay": args.future_decay} if args.future_decay >= 0 else {})}
+                 **({"future_decay": args.future_decay} if args.future_decay >= 0 else {}),
+                 **({"visible_weight": args.visible_weight} if args.visible_weight >= 0 else {})}
     if overrides and ck is None:  # a resumed run keeps the config it started with
         cfg = dataclasses.replace(cfg, **overrides)  # __post_init__ validates the names
         master.cfg = cfg

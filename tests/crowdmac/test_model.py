@@ -45,6 +45,35 @@ def test_shapes():
     assert fc.t_obs == 8 and fc.t_pred == 12
 
 
+def test_visible_weight_adds_a_denoising_loss_on_the_visible_tokens():
+    from crowdmac.model import _gather, split_ids
+
+    x_in, x_clean = torch.rand(2, 20, 80, 80) * 0.01, torch.rand(2, 20, 80, 80) * 0.01
+    mask = future_mask(CONFIGS["tiny"], 2)
+    plain, denoise = _model("tiny").eval(), _model("tiny", visible_weight=0.5).eval()
+    vis_ids, _ = split_ids(mask)
+    with torch.no_grad():
+        pred_all, ids = denoise(x_in, mask, visible=True)  # visible first, then masked
+        assert torch.equal(ids[:, :vis_ids.shape[1]], vis_ids)
+        target = _gather(patchify(x_clean, denoise.cfg), ids) * denoise.cfg.target_scale
+        n_vis = vis_ids.shape[1]
+        want_vis = torch.nn.functional.mse_loss(pred_all[:, :n_vis], target[:, :n_vis])
+        want = plain.forward_loss(x_in, x_clean, mask) + 0.5 * want_vis
+        assert torch.allclose(denoise.forward_loss(x_in, x_clean, mask), want, rtol=1e-5)
+        # the masked predictions do not depend on whether the visible ones are decoded too
+        assert torch.allclose(pred_all[:, n_vis:], plain(x_in, mask)[0], atol=1e-6)
+        # forecast(observed=True): same future, and the decoded observed maps
+        fut, seen = denoise.forecast(x_in[:, :8], observed=True)
+        assert torch.allclose(fut, denoise.forecast(x_in[:, :8]), atol=1e-6)
+        want_seen = unpatchify(torch.clamp(pred_all[:, :n_vis] / 100, min=0), CrowdMACConfig(frames=8))
+        assert seen.shape == (2, 8, 80, 80) and torch.allclose(seen, want_seen, atol=1e-6)
+    fc = CrowdMACForecaster(denoise, dtype=torch.float32)
+    past = x_in[:, :8].numpy()
+    np.testing.assert_allclose(fc.complete(past, keep_observed=False), seen.numpy(), atol=1e-6)  # one pass
+    with pytest.raises(ValueError, match="visible_weight"):
+        CrowdMACConfig(visible_weight=-1.0)
+
+
 def test_loss_only_on_masked_tokens():
     m = _model()
     x = torch.rand(2, 20, 80, 80) * 0.01

@@ -89,7 +89,9 @@ def test_ddp_two_processes(tmp_path):
     assert ck["samples_seen"] == 32 and len(ck["gen_states"]) == 2
 
 
-def test_future_decay_override_is_saved_in_the_checkpoint(tmp_path):
+def test_loss_overrides_are_saved_in_the_checkpoint(tmp_path):
     out = tmp_path / "run"
-    main(TINY + ["--out", str(out), "--total-samples", "8", "--eval-every", "8", "--future-decay", "0.1"])
-    assert load_checkpoint_model(out / "last.pt").cfg.future_decay == pytest.approx(0.1)
+    main(TINY + ["--out", str(out), "--total-samples", "8", "--eval-every", "8", "--future-decay", "0.1",
+                 "--visible-weight", "0.5"])
+    cfg = load_checkpoint_model(out / "last.pt").cfg
+    assert cfg.future_decay == pytest.approx(0.1) and cfg.visible_weight == pytest.approx(0.5)
