@@ -65,6 +65,11 @@ class MPCParams:
     speeds: tuple[float, ...] = (0.35, 0.7, 1.0)
     switch_frames: tuple[int, ...] = (2, 6, 12)
     persistence: bool = False  # True: use only the current observed map (the reactive planner)
+    # Per forecast frame (0.4 s, 0.8 s, ...): multiplier on the normalised density, 1/(the
+    # forecaster's mean peak at true person centres), from calibrate_peak_gain on validation seeds.
+    # Why: a learned forecaster blurs a person more the further ahead, so a threshold tuned on sharp
+    # maps stops firing; () = no correction (sharp forecasts: oracle, constant velocity).
+    lead_gain: tuple[float, ...] = ()
 
 
 class SamplingMPC:
@@ -138,7 +143,12 @@ class SamplingMPC:
             val = ((1 - fu) * (1 - fv) * frames[f, v0, u0] + fu * (1 - fv) * frames[f, v0, u0 + 1]
                    + (1 - fu) * fv * frames[f, v0 + 1, u0] + fu * fv * frames[f, v0 + 1, u0 + 1])
             out = np.maximum(out, val)
-        return out / PEAK
+        out = out / PEAK
+        if self.params.lead_gain and frames.shape[0] > 1:  # gain of each sample's later frame
+            g = np.concatenate([[1.0], np.asarray(self.params.lead_gain, dtype=np.float64)])
+            later = np.minimum((half + 1) // 2, frames.shape[0] - 1)
+            out = out * g[np.minimum(later, len(g) - 1)][None, :]
+        return out
 
     def costs(self, obs: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """Cost of every candidate and its first velocity (for tests and visualisation)."""

@@ -53,6 +53,42 @@ def tune(planner: str, grid: dict[str, list], episodes: int = 100, miss_rates=(0
     return {"planner": planner, **best[2], "mean_success": best[0], "mean_collision": -best[1]}, rows
 
 
+def calibrate_peak_gain(forecaster: str = "crowdmac", episodes: int = 15, miss_rate: float = 0.3,
+                        steps: int = 40) -> tuple[float, ...]:
+    """Per forecast frame, 1 / (mean normalised forecast density at true person centres).
+
+    Drives ``forecast_mpc_oracle`` on validation seeds 0..episodes-1 (realistic robot paths), and
+    at every step compares ``forecaster``'s forecast with the true future maps: pixels where the
+    true map exceeds 0.8 of one person's peak are "person centres". Feed the result to
+    :class:`MPCParams` ``lead_gain``.
+    """
+    import gymnasium as gym
+
+    from crowdnav_env.forecasters import resolve_forecaster, run_forecast
+
+    from .planners import PEAK
+
+    env = gym.make("CrowdNav-v0", forecaster="oracle", miss_rate=miss_rate).unwrapped
+    model, driver = resolve_forecaster(forecaster), make_planner("forecast_mpc_oracle")
+    sums, counts = None, None
+    for seed in range(episodes):
+        obs, _ = env.reset(seed=seed)
+        driver.reset()
+        for _ in range(steps):
+            true = obs["forecast"]  # (12, H, W)
+            pred = run_forecast(model, obs["density"][None], None)[0]  # (12, H, W)
+            centre = true > 0.8 * PEAK
+            s = np.array([pred[k][centre[k]].sum() for k in range(len(true))]) / PEAK
+            n = centre.reshape(len(true), -1).sum(1)
+            sums, counts = (s, n) if sums is None else (sums + s, counts + n)
+            obs, _, term, trunc, _ = env.step(driver.predict(obs))
+            if term or trunc:
+                break
+    env.close()
+    peak = sums / np.maximum(counts, 1)
+    return tuple(float(round(1.0 / max(p, 0.05), 3)) for p in peak)
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--planner", default="forecast_mpc")

@@ -42,6 +42,23 @@ def test_density_sampling_normalised_to_one_person_peak():
     assert 0.9 < rho[0, 0] < 1.05 and np.isclose(PEAK, 1 / (2 * np.pi * 9))
 
 
+def test_lead_gain_scales_each_forecast_frame():
+    from crowdnav_env.density import WorldGrid
+
+    from agents.planners import MPCParams
+
+    m = WorldGrid().rasterize(np.array([[0.1, 0.1]]))
+    frames = np.stack([m] * 13)  # current map + 12 forecast frames, the same person everywhere
+    plans = np.full((1, 24, 2), 0.1)  # a plan standing on the person at every sample time
+    plain = SamplingMPC(forecaster="oracle")._sample(frames, plans)[0]
+    gain = tuple(float(k + 2) for k in range(12))  # frame k+1 (0.4 (k+1) s ahead) gets k+2
+    scaled = SamplingMPC(MPCParams(lead_gain=gain), forecaster="oracle")._sample(frames, plans)[0]
+    later = (np.arange(1, 25) + 1) // 2  # the later of the two frames each 0.2 s sample reads
+    np.testing.assert_allclose(scaled, plain * (later + 1))
+    ones = SamplingMPC(MPCParams(lead_gain=(1.0,) * 12), forecaster="oracle")._sample(frames, plans)[0]
+    np.testing.assert_allclose(ones, plain)
+
+
 @pytest.mark.parametrize("name", ["straight", "reactive", "forecast_mpc_persistence", "forecast_mpc_oracle"])
 def test_planners_run_an_episode(name):
     p = agents.load(name)
