@@ -194,16 +194,24 @@ REACTIVE_TUNED = MPCParams(horizon_frames=1, threshold=0.15, w_hard=2.0, w_densi
 # Grid on seeds 0-99 with oracle forecasts (the forecast-independent part of the cost: how
 # timid to be): discount 0.7-0.9 x threshold 0.25-0.6 x w_hard 0.5-6 x w_density 0-2.
 FORECAST_TUNED = MPCParams()
+# CrowdMAC's peak fade per forecast frame at miss 0.3, inverted: agents.tune.calibrate_peak_gain
+# ("crowdmac", 15 validation episodes, miss 0.3) with the shipped sim weights. It turns collisions
+# into timeouts (README, Navigation); it is not the default, because success does not improve.
+CROWDMAC_LEAD_GAIN = (1.433, 1.883, 2.239, 2.555, 2.937, 3.006, 3.015, 3.174, 3.315, 3.478, 3.458, 3.509)
 
 
 def make_planner(name: str) -> StraightPlanner | SamplingMPC:
-    """``straight``, ``reactive``, ``forecast_mpc`` (crowdmac) or ``forecast_mpc_<forecaster>``."""
+    """``straight``, ``reactive``, ``forecast_mpc`` (crowdmac), ``forecast_mpc_calibrated`` (crowdmac with
+    ``CROWDMAC_LEAD_GAIN``) or ``forecast_mpc_<forecaster>``."""
     if name == "straight":
         return StraightPlanner()
     if name == "reactive":
         return SamplingMPC(REACTIVE_TUNED, forecaster=None, name="reactive")
     if name == "forecast_mpc":
         return SamplingMPC(FORECAST_TUNED, forecaster="crowdmac", name="forecast_mpc")
+    if name == "forecast_mpc_calibrated":  # CrowdMAC with the per-lead-time margin correction
+        return SamplingMPC(replace(FORECAST_TUNED, lead_gain=CROWDMAC_LEAD_GAIN), forecaster="crowdmac",
+                           name=name)
     if name.startswith("forecast_mpc_"):
         fc = name[len("forecast_mpc_"):]
         from crowdnav_env.forecasters import FORECASTERS

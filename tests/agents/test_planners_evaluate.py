@@ -57,6 +57,8 @@ def test_lead_gain_scales_each_forecast_frame():
     np.testing.assert_allclose(scaled, plain * (later + 1))
     ones = SamplingMPC(MPCParams(lead_gain=(1.0,) * 12), forecaster="oracle")._sample(frames, plans)[0]
     np.testing.assert_allclose(ones, plain)
+    cal = agents.load("forecast_mpc_calibrated")
+    assert cal.forecaster == "crowdmac" and len(cal.params.lead_gain) == 12 and min(cal.params.lead_gain) > 1
 
 
 @pytest.mark.parametrize("name", ["straight", "reactive", "forecast_mpc_persistence", "forecast_mpc_oracle"])
