@@ -370,7 +370,8 @@ class CrowdMAC(nn.Module):
 
 
     @torch.no_grad()
-    def forecast(self, past: torch.Tensor, observed: bool = False):
+    def forecast(self, past: torch.Tensor,
+                 observed: bool = False) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
         """Inference fast path: raw past maps (B, t_obs, H, W) -> future (B, frames - t_obs, H, W), >= 0.
 
         ``observed``: return (future, decoded observed maps (B, t_obs, H, W)), the latter being the
