@@ -65,11 +65,17 @@ class MPCParams:
     speeds: tuple[float, ...] = (0.35, 0.7, 1.0)
     switch_frames: tuple[int, ...] = (2, 6, 12)
     persistence: bool = False  # True: use only the current observed map (the reactive planner)
-    # Per forecast frame (0.4 s, 0.8 s, ...): multiplier on the normalised density, 1/(the
-    # forecaster's mean peak at true person centres), from calibrate_peak_gain on validation seeds.
+    # Per forecast frame (0.4 s, 0.8 s, ...): multiplier on the normalised density, (true density)
+    # / (forecast density) at true person centres, from calibrate_peak_gain on validation seeds.
     # Why: a learned forecaster blurs a person more the further ahead, so a threshold tuned on sharp
     # maps stops firing; () = no correction (sharp forecasts: oracle, constant velocity).
     lead_gain: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        g = np.asarray(self.lead_gain, dtype=np.float64)
+        if g.size and (g.ndim != 1 or g.size != self.horizon_frames or not np.all(np.isfinite(g)) or np.any(g <= 0)):
+            raise ValueError(f"MPCParams.lead_gain must be {self.horizon_frames} finite values > 0 "
+                             f"(one per forecast frame), got {self.lead_gain!r}")
 
 
 class SamplingMPC:
@@ -128,7 +134,10 @@ class SamplingMPC:
         return plans, v1
 
     def _sample(self, frames: np.ndarray, plans: np.ndarray) -> np.ndarray:
-        """Normalised density ``(K, J)`` along the plans; ``frames`` ``(F, H, W)`` at t = 0, 0.4, ..."""
+        """Normalised density ``(K, J)`` along the plans; ``frames`` ``(F, H, W)`` at t = 0, 0.4, ...
+
+        With ``lead_gain``, each frame is scaled by its own gain before the max over the two frames a
+        0.2 s sample reads (frame 0, the current observed map, has gain 1)."""
         k, j, _ = plans.shape
         uv = self.grid.world_to_px(plans) - 0.5  # pixel-centre coordinates
         h, w = frames.shape[1:]
@@ -138,17 +147,15 @@ class SamplingMPC:
         fu, fv = u - u0, v - v0
         out = np.zeros((k, j))
         half = np.arange(1, j + 1)
+        gain = np.concatenate([[1.0], np.asarray(self.params.lead_gain, dtype=np.float64)])  # per frame
         for f_idx in (np.minimum(half // 2, frames.shape[0] - 1), np.minimum((half + 1) // 2, frames.shape[0] - 1)):
             f = np.broadcast_to(f_idx[None, :], (k, j))
             val = ((1 - fu) * (1 - fv) * frames[f, v0, u0] + fu * (1 - fv) * frames[f, v0, u0 + 1]
                    + (1 - fu) * fv * frames[f, v0 + 1, u0] + fu * fv * frames[f, v0 + 1, u0 + 1])
+            if len(gain) > 1:
+                val = val * gain[np.minimum(f_idx, len(gain) - 1)][None, :]
             out = np.maximum(out, val)
-        out = out / PEAK
-        if self.params.lead_gain and frames.shape[0] > 1:  # gain of each sample's later frame
-            g = np.concatenate([[1.0], np.asarray(self.params.lead_gain, dtype=np.float64)])
-            later = np.minimum((half + 1) // 2, frames.shape[0] - 1)
-            out = out * g[np.minimum(later, len(g) - 1)][None, :]
-        return out
+        return out / PEAK
 
     def costs(self, obs: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """Cost of every candidate and its first velocity (for tests and visualisation)."""
@@ -194,10 +201,10 @@ REACTIVE_TUNED = MPCParams(horizon_frames=1, threshold=0.15, w_hard=2.0, w_densi
 # Grid on seeds 0-99 with oracle forecasts (the forecast-independent part of the cost: how
 # timid to be): discount 0.7-0.9 x threshold 0.25-0.6 x w_hard 0.5-6 x w_density 0-2.
 FORECAST_TUNED = MPCParams()
-# CrowdMAC's peak fade per forecast frame at miss 0.3, inverted: agents.tune.calibrate_peak_gain
+# CrowdMAC's density deficit per forecast frame at miss 0.3: agents.tune.calibrate_peak_gain
 # ("crowdmac", 15 validation episodes, miss 0.3) with the shipped sim weights. It turns collisions
 # into timeouts (README, Navigation); it is not the default, because success does not improve.
-CROWDMAC_LEAD_GAIN = (1.433, 1.883, 2.239, 2.555, 2.937, 3.006, 3.015, 3.174, 3.315, 3.478, 3.458, 3.509)
+CROWDMAC_LEAD_GAIN = (1.516, 1.992, 2.37, 2.704, 3.108, 3.182, 3.191, 3.363, 3.515, 3.688, 3.669, 3.724)
 
 
 def make_planner(name: str) -> StraightPlanner | SamplingMPC:

@@ -55,38 +55,44 @@ def tune(planner: str, grid: dict[str, list], episodes: int = 100, miss_rates=(0
 
 def calibrate_peak_gain(forecaster: str = "crowdmac", episodes: int = 15, miss_rate: float = 0.3,
                         steps: int = 40) -> tuple[float, ...]:
-    """Per forecast frame, 1 / (mean normalised forecast density at true person centres).
+    """Per forecast frame, (true density) / (forecast density) summed over true person centres.
 
     Drives ``forecast_mpc_oracle`` on validation seeds 0..episodes-1 (realistic robot paths), and
     at every step compares ``forecaster``'s forecast with the true future maps: pixels where the
-    true map exceeds 0.8 of one person's peak are "person centres". Feed the result to
-    :class:`MPCParams` ``lead_gain``.
+    true map exceeds 0.8 of one person's peak are "person centres". A perfect forecaster gets 1
+    everywhere. Feed the result to :class:`MPCParams` ``lead_gain``. Map forecasters only (a
+    trajectory forecaster would need the env's detections).
     """
+    if episodes < 1 or steps < 1:
+        raise ValueError(f"calibrate_peak_gain needs episodes >= 1 and steps >= 1, got {episodes}, {steps}")
     import gymnasium as gym
 
-    from crowdnav_env.forecasters import resolve_forecaster, run_forecast
+    from crowdnav_env.forecasters import T_PRED, is_oracle, resolve_forecaster, run_forecast, uses_points
 
     from .planners import PEAK
 
     env = gym.make("CrowdNav-v0", forecaster="oracle", miss_rate=miss_rate).unwrapped
     model, driver = resolve_forecaster(forecaster), make_planner("forecast_mpc_oracle")
-    sums, counts = None, None
+    if uses_points(model):
+        raise ValueError(f"calibrate_peak_gain: {forecaster!r} forecasts from detections, not maps")
+    pred_sum, true_sum = np.zeros(T_PRED), np.zeros(T_PRED)
     for seed in range(episodes):
         obs, _ = env.reset(seed=seed)
         driver.reset()
         for _ in range(steps):
             true = obs["forecast"]  # (12, H, W)
-            pred = run_forecast(model, obs["density"][None], None)[0]  # (12, H, W)
-            centre = true > 0.8 * PEAK
-            s = np.array([pred[k][centre[k]].sum() for k in range(len(true))]) / PEAK
-            n = centre.reshape(len(true), -1).sum(1)
-            sums, counts = (s, n) if sums is None else (sums + s, counts + n)
+            pred = true if is_oracle(model) else run_forecast(model, obs["density"][None], None)[0]  # (12, H, W)
+            centre = true > 0.8 * PEAK  # (12, H, W)
+            pred_sum += np.where(centre, pred, 0.0).reshape(T_PRED, -1).sum(1)
+            true_sum += np.where(centre, true, 0.0).reshape(T_PRED, -1).sum(1)
             obs, _, term, trunc, _ = env.step(driver.predict(obs))
             if term or trunc:
                 break
     env.close()
-    peak = sums / np.maximum(counts, 1)
-    return tuple(float(round(1.0 / max(p, 0.05), 3)) for p in peak)
+    if not np.all(true_sum > 0):
+        raise ValueError("calibrate_peak_gain: some forecast frame never had a person centre; run more episodes")
+    ratio = pred_sum / true_sum  # the forecast's share of the true peak density, per frame
+    return tuple(float(round(1.0 / max(r, 0.05), 3)) for r in ratio)
 
 
 def main(argv=None) -> None:

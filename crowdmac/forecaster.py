@@ -203,6 +203,8 @@ class CrowdMACForecaster:
         Returns (B, 8, H, W) float32.
         """
         past = _check_past(past, self.t_obs, self.cfg.img)
+        if past.shape[0] == 0:
+            return np.zeros((0, self.t_obs, self.cfg.img, self.cfg.img), np.float32)
         outs = []
         for chunk in self._chunks(past):
             if self.cfg.visible_weight > 0:

@@ -54,6 +54,12 @@ Switchable deviations (all off in the ``paper`` config; documented because the m
   the first ``sim`` stage). With future-only masking and decay 0.1 it fell to 0.063 in 45k
   samples (held-out sim AD_JS 0.185 -> 0.157); with TDM kept, decay alone did not move it
   (crowdmac/schedule.py). A robot planner needs the first seconds most.
+* ``visible_weight``: also decodes the visible tokens (on top of their own content when
+  ``residual``) and adds ``visible_weight`` x their MSE against the *clean* maps. Why: a missed
+  person is absent from the input token but present in the target, so the model learns to impute
+  them, and ``complete()`` reads the result in one pass. Masking a token to predict it instead
+  throws away its own frames, the best evidence; that made completed maps worse than the observed
+  ones (JS 0.116 against 0.082 at 30% misses; 0.051 with this loss).
 * Inference always clamps predictions at 0: the JS metric normalises without clamping, so negative
   density is never useful (DESIGN §10). ``Forecaster(mass="last")`` additionally rescales each
   forecast frame to the last observed frame's total mass (off by default).
@@ -267,7 +273,8 @@ class CrowdMAC(nn.Module):
     def forward_decoder(self, latent: torch.Tensor, vis_ids: torch.Tensor, mask_ids: torch.Tensor,
                         baseline: torch.Tensor | None = None, bias: torch.Tensor | None = None,
                         visible: bool = False) -> torch.Tensor:
-        """latent (B, Nv, enc_dim) -> predictions for the masked tokens (B, Nm, 256), scaled x100.
+        """latent (B, Nv, enc_dim) -> predictions for the masked tokens (B, Nm, 256) [or all, see
+        ``visible``], scaled x100.
 
         ``baseline`` (B, Nm, 256) is added before the output activation (``residual`` configs).
         ``bias``: a precomputed attention bias for these ids (``forecast`` caches it), else built here.
@@ -318,7 +325,7 @@ class CrowdMAC(nn.Module):
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor,
                 visible: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
-        """x (B, 20, 80, 80), mask (B, 500) bool -> (pred (B, Nm, 256), masked ids (B, Nm)).
+        """x (B, 20, 80, 80), mask (B, 500) bool -> (pred (B, Nm, 256), masked ids (B, Nm)) [or all].
 
         ``visible``: predictions and ids cover the visible tokens too, visible first (B, L, .)."""
         vis_ids, mask_ids = split_ids(mask)

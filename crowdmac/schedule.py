@@ -21,8 +21,9 @@ Stage 1c ("sim_denoise"): from stage 1b's best, the same recipe plus the denoisi
 visible tokens (``visible_weight`` 0.5: the decoded observed tokens pulled towards the clean maps),
 15k samples -> weights/sim.safetensors, the env's forecaster. Why: ``complete()`` reads those
 decoded tokens; without this stage it made the observed maps worse (JS 0.116 against 0.082 at 30%
-misses), with it better (0.051). Val AD_JS also fell, 0.1602 -> 0.1539 (not separated from the
-effect of 15k more samples at a restarted learning rate).
+misses), with it better (0.051). Val AD_JS also fell, 0.1602 -> 0.1539, but a control with the same
+15k samples and no denoising loss reached 0.1538 (and completed maps at 0.118): the extra samples
+improved the forecast, the denoising loss made completion work at no cost to it.
 Stage 2 (each ETH-UCY split): from stage 1b's best, the same near-future recipe on clean inputs,
 lr 2e-4, selection on the split's val windows (the starting point included) ->
 weights/eth_ucy_<scene>.safetensors. (Earlier shipped splits used TDM from stage 1; on every

@@ -48,17 +48,32 @@ def test_lead_gain_scales_each_forecast_frame():
     from agents.planners import MPCParams
 
     m = WorldGrid().rasterize(np.array([[0.1, 0.1]]))
-    frames = np.stack([m] * 13)  # current map + 12 forecast frames, the same person everywhere
-    plans = np.full((1, 24, 2), 0.1)  # a plan standing on the person at every sample time
-    plain = SamplingMPC(forecaster="oracle")._sample(frames, plans)[0]
-    gain = tuple(float(k + 2) for k in range(12))  # frame k+1 (0.4 (k+1) s ahead) gets k+2
-    scaled = SamplingMPC(MPCParams(lead_gain=gain), forecaster="oracle")._sample(frames, plans)[0]
-    later = (np.arange(1, 25) + 1) // 2  # the later of the two frames each 0.2 s sample reads
-    np.testing.assert_allclose(scaled, plain * (later + 1))
-    ones = SamplingMPC(MPCParams(lead_gain=(1.0,) * 12), forecaster="oracle")._sample(frames, plans)[0]
-    np.testing.assert_allclose(ones, plain)
+    plans = np.full((1, 24, 2), 0.1)  # a plan standing on the spot at every 0.2 s sample
+    gain = tuple(float(k + 2) for k in range(12))  # forecast frame k+1 (0.4 (k+1) s ahead) gets k+2
+    plain, scaled = SamplingMPC(forecaster="oracle"), SamplingMPC(MPCParams(lead_gain=gain), forecaster="oracle")
+    for person_frame in (0, 1, 5, 12):  # the person is on the spot in this frame only
+        frames = np.zeros((13,) + m.shape, np.float32)
+        frames[person_frame] = m
+        base, got = plain._sample(frames, plans)[0], scaled._sample(frames, plans)[0]
+        # sample j (t = 0.2 j s) reads frames j // 2 and (j + 1) // 2; only those seeing the person are > 0
+        sees = [(j // 2 == person_frame) or ((j + 1) // 2 == person_frame) for j in range(1, 25)]
+        assert np.array_equal(base > 0.5, np.array(sees))
+        np.testing.assert_allclose(got, base * (1.0 if person_frame == 0 else gain[person_frame - 1]))
+    with pytest.raises(ValueError, match="lead_gain"):
+        MPCParams(lead_gain=(1.0, 2.0))  # not one per forecast frame
+    with pytest.raises(ValueError, match="lead_gain"):
+        MPCParams(lead_gain=(1.0,) * 11 + (float("nan"),))
     cal = agents.load("forecast_mpc_calibrated")
-    assert cal.forecaster == "crowdmac" and len(cal.params.lead_gain) == 12 and min(cal.params.lead_gain) > 1
+    assert cal.forecaster == "crowdmac" and len(cal.params.lead_gain) == 12 and min(cal.params.lead_gain) >= 1
+
+
+def test_calibrate_peak_gain_is_one_for_a_perfect_forecaster():
+    from agents.tune import calibrate_peak_gain
+
+    gain = calibrate_peak_gain("oracle", episodes=1, steps=2, miss_rate=0.0)
+    assert len(gain) == 12 and np.allclose(gain, 1.0, atol=1e-3)
+    with pytest.raises(ValueError, match="detections"):
+        calibrate_peak_gain("constant_velocity", episodes=1, steps=1)
 
 
 @pytest.mark.parametrize("name", ["straight", "reactive", "forecast_mpc_persistence", "forecast_mpc_oracle"])

@@ -45,12 +45,13 @@ def test_shapes():
     assert fc.t_obs == 8 and fc.t_pred == 12
 
 
-def test_visible_weight_adds_a_denoising_loss_on_the_visible_tokens():
+@pytest.mark.parametrize("kw", [{}, {"residual": True, "attn_bias": "local", "out_act": "relu_st"}])
+def test_visible_weight_adds_a_denoising_loss_on_the_visible_tokens(kw):
     from crowdmac.model import _gather, split_ids
 
     x_in, x_clean = torch.rand(2, 20, 80, 80) * 0.01, torch.rand(2, 20, 80, 80) * 0.01
     mask = future_mask(CONFIGS["tiny"], 2)
-    plain, denoise = _model("tiny").eval(), _model("tiny", visible_weight=0.5).eval()
+    plain, denoise = _model("tiny", **kw).eval(), _model("tiny", visible_weight=0.5, **kw).eval()
     vis_ids, _ = split_ids(mask)
     with torch.no_grad():
         pred_all, ids = denoise(x_in, mask, visible=True)  # visible first, then masked
@@ -70,6 +71,15 @@ def test_visible_weight_adds_a_denoising_loss_on_the_visible_tokens():
     fc = CrowdMACForecaster(denoise, dtype=torch.float32)
     past = x_in[:, :8].numpy()
     np.testing.assert_allclose(fc.complete(past, keep_observed=False), seen.numpy(), atol=1e-6)  # one pass
+    assert fc.complete(past[:0]).shape == (0, 8, 80, 80)
+    if kw:  # residual: a visible token's output is its own content plus a correction
+        tdm = torch.rand(2, 500) < 0.7  # an arbitrary mask with the same count per row
+        tdm[1] = tdm[0]
+        with torch.no_grad():
+            pred_v, ids_v = denoise(x_in, tdm, visible=True)
+            pred_m, ids_m = denoise(x_in, tdm)
+        assert torch.equal(ids_v[:, -ids_m.shape[1]:], ids_m)
+        assert torch.allclose(pred_v[:, -ids_m.shape[1]:], pred_m, atol=1e-5)
     with pytest.raises(ValueError, match="visible_weight"):
         CrowdMACConfig(visible_weight=-1.0)
 
