@@ -185,7 +185,8 @@ class CrowdMACForecaster:
             return np.zeros((0, self.t_pred, self.cfg.img, self.cfg.img), np.float32)
         return np.concatenate([self.forecast_tensor(c).numpy() for c in self._chunks(past)])
 
-    def complete(self, past: np.ndarray, groups: int = 4, keep_observed: bool = True) -> np.ndarray:
+    def complete(self, past: np.ndarray, groups: int = 4, keep_observed: bool = True,
+                 method: str = "auto") -> np.ndarray:
         """The model's reconstruction of the 8 observed maps (imputation of missed detections).
 
         A model trained with ``visible_weight`` > 0 (the shipped ``sim``) learnt to output the clean
@@ -200,14 +201,22 @@ class CrowdMACForecaster:
         is a lower bound of the true one, and imputation should add what is missing, not redraw
         (and blur) the people that were seen. Turn it off when the detector also invents people
         (``false_positive_rate > 0``) or to inspect the raw reconstruction.
+        ``method``: "auto" (decode if the model was trained for it, else groups), "decode" or "groups".
         Returns (B, 8, H, W) float32.
         """
+        if method not in ("auto", "decode", "groups"):
+            raise ValueError(f"complete(method={method!r}); valid: 'auto', 'decode', 'groups'")
+        if method == "decode" and self.cfg.visible_weight == 0:
+            raise ValueError("complete(method='decode') needs a model trained with visible_weight > 0")
+        if groups < 1:
+            raise ValueError(f"complete(groups={groups}) must be >= 1")
+        decode = method == "decode" or (method == "auto" and self.cfg.visible_weight > 0)
         past = _check_past(past, self.t_obs, self.cfg.img)
         if past.shape[0] == 0:
             return np.zeros((0, self.t_obs, self.cfg.img, self.cfg.img), np.float32)
         outs = []
         for chunk in self._chunks(past):
-            if self.cfg.visible_weight > 0:
+            if decode:
                 with torch.inference_mode():
                     rec = self.model.forecast(chunk.to(self.dtype), observed=True)[1]  # (B, 8, H, W)
             else:

@@ -72,6 +72,12 @@ def test_visible_weight_adds_a_denoising_loss_on_the_visible_tokens(kw):
     past = x_in[:, :8].numpy()
     np.testing.assert_allclose(fc.complete(past, keep_observed=False), seen.numpy(), atol=1e-6)  # one pass
     assert fc.complete(past[:0]).shape == (0, 8, 80, 80)
+    by_groups = fc.complete(past, keep_observed=False, method="groups")  # the masking route still runs
+    assert by_groups.shape == seen.shape and not np.allclose(by_groups, seen.numpy())
+    with pytest.raises(ValueError, match="visible_weight"):
+        CrowdMACForecaster(plain, dtype=torch.float32).complete(past, method="decode")
+    with pytest.raises(ValueError, match="method"):
+        fc.complete(past, method="magic")
     if kw:  # residual: a visible token's output is its own content plus a correction
         tdm = torch.rand(2, 500) < 0.7  # an arbitrary mask with the same count per row
         tdm[1] = tdm[0]
