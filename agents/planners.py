@@ -115,6 +115,8 @@ class SamplingMPC:
         self._t = 0.5 * FRAME_S * np.arange(1, n_half + 1)  # sample times (s)
         self._w = p.discount ** (self._t / FRAME_S)  # (J,)
         self._w /= self._w.sum()
+        # density multiplier per frame index (frame 0 = the current observed map, gain 1)
+        self._gain = np.concatenate([[1.0], np.asarray(p.lead_gain, dtype=np.float64)])
 
     def _plans(self, pos: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Positions ``(K, J, 2)`` of every candidate at the sample times, and first velocities ``(K, 2)``."""
@@ -147,13 +149,12 @@ class SamplingMPC:
         fu, fv = u - u0, v - v0
         out = np.zeros((k, j))
         half = np.arange(1, j + 1)
-        gain = np.concatenate([[1.0], np.asarray(self.params.lead_gain, dtype=np.float64)])  # per frame
         for f_idx in (np.minimum(half // 2, frames.shape[0] - 1), np.minimum((half + 1) // 2, frames.shape[0] - 1)):
             f = np.broadcast_to(f_idx[None, :], (k, j))
             val = ((1 - fu) * (1 - fv) * frames[f, v0, u0] + fu * (1 - fv) * frames[f, v0, u0 + 1]
                    + (1 - fu) * fv * frames[f, v0 + 1, u0] + fu * fv * frames[f, v0 + 1, u0 + 1])
-            if len(gain) > 1:
-                val = val * gain[np.minimum(f_idx, len(gain) - 1)][None, :]
+            if len(self._gain) > 1:
+                val = val * self._gain[np.minimum(f_idx, len(self._gain) - 1)][None, :]
             out = np.maximum(out, val)
         return out / PEAK
 

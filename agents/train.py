@@ -168,8 +168,8 @@ def make_callbacks(args: Args, cfg: Any, fc: Any, meta: dict[str, Any], out: Pat
             log = out / "evaluations.jsonl"
             if log.exists():
                 for line in log.read_text().splitlines():
-                    self.best = max(self.best, _score(json.loads(line)))
-                    self.last = json.loads(line)["timesteps"]
+                    rec = json.loads(line)
+                    self.best, self.last = max(self.best, _score(rec)), rec["timesteps"]
 
         def _on_step(self) -> bool:
             if args.eval_freq <= 0 or self.num_timesteps - self.last < args.eval_freq:

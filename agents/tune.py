@@ -65,13 +65,12 @@ def calibrate_peak_gain(forecaster: str = "crowdmac", episodes: int = 15, miss_r
     """
     if episodes < 1 or steps < 1:
         raise ValueError(f"calibrate_peak_gain needs episodes >= 1 and steps >= 1, got {episodes}, {steps}")
-    import gymnasium as gym
-
+    from crowdnav_env.env import CrowdNavEnv
     from crowdnav_env.forecasters import T_PRED, is_oracle, resolve_forecaster, run_forecast, uses_points
 
     from .planners import PEAK
 
-    env = gym.make("CrowdNav-v0", forecaster="oracle", miss_rate=miss_rate).unwrapped
+    env = CrowdNavEnv(forecaster="oracle", miss_rate=miss_rate)
     model, driver = resolve_forecaster(forecaster), make_planner("forecast_mpc_oracle")
     if uses_points(model):
         raise ValueError(f"calibrate_peak_gain: {forecaster!r} forecasts from detections, not maps")

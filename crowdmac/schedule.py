@@ -77,6 +77,15 @@ def _finetune(common: list[str], run_dir: Path, scene: str, init: str, samples: 
                      "--eval-every", "2000", "--max-minutes", str(minutes), *masking]
 
 
+def _sim_finetune(common: list[str], root: Path, name: str, init: str, samples: int, minutes: float,
+                  flags: list[str]) -> tuple[str, list[str]]:
+    """A stage that fine-tunes ROOT/<init>/best.pt on the simulated clips with stage 1's misses."""
+    return (str(root / name), common + [
+        "--data", "sim", "--out", str(root / name), "--init", str(root / init / "best.pt"), *flags,
+        "--lr", "2e-4", "--miss-rate", "0.5", "--miss-uniform", "--total-samples", str(samples),
+        "--warmup-samples", "1000", "--eval-every", "5000", "--val-limit", "600", "--max-minutes", str(minutes)])
+
+
 def stages(root: Path, sim_samples: int, ft_samples: int, sim_minutes: float,
            ft_minutes: float, config: str, threads: int) -> list[tuple[str, list[str]]]:
     """(run dir, train argv) of every stage, in order."""
@@ -86,17 +95,9 @@ def stages(root: Path, sim_samples: int, ft_samples: int, sim_minutes: float,
         "--lr", "5e-4", "--miss-rate", "0.5", "--miss-uniform", "--total-samples", str(sim_samples),
         "--warmup-samples", "2000", "--eval-every", "5000", "--val-limit", "600",
         "--max-minutes", str(sim_minutes)]),
-        (str(root / "sim_near"), common + [
-            "--data", "sim", "--out", str(root / "sim_near"), "--init", str(root / "sim" / "best.pt"),
-            *NEAR_FLAGS, "--lr", "2e-4", "--miss-rate", "0.5", "--miss-uniform", "--total-samples", str(NEAR_SAMPLES),
-            "--warmup-samples", "1000", "--eval-every", "5000", "--val-limit", "600",
-            "--max-minutes", str(NEAR_MINUTES)]),
-        (str(root / "sim_denoise"), common + [
-            "--data", "sim", "--out", str(root / "sim_denoise"), "--init", str(root / "sim_near" / "best.pt"),
-            *NEAR_FLAGS, "--visible-weight", "0.5", "--lr", "2e-4", "--miss-rate", "0.5", "--miss-uniform",
-            "--total-samples", str(DENOISE_SAMPLES), "--warmup-samples", "1000", "--eval-every", "5000",
-            "--val-limit", "600", "--max-minutes", str(DENOISE_MINUTES),
-            "--export", str(WEIGHTS_DIR / "sim.safetensors")])]
+        _sim_finetune(common, root, "sim_near", "sim", NEAR_SAMPLES, NEAR_MINUTES, NEAR_FLAGS),
+        _sim_finetune(common, root, "sim_denoise", "sim_near", DENOISE_SAMPLES, DENOISE_MINUTES,
+                      NEAR_FLAGS + ["--visible-weight", "0.5", "--export", str(WEIGHTS_DIR / "sim.safetensors")])]
     for scene in FT_ORDER:
         d = root / f"ft_{scene}"
         export = ["--export", str(WEIGHTS_DIR / f"eth_ucy_{scene}.safetensors")]
