@@ -10,6 +10,11 @@
   a detection-based pipeline loses them. From maps alone, people closer than about 2 sigma (1.2 m)
   merge into one peak, which is why the point route is stronger; ``CrowdNav-v0`` therefore feeds
   it the detector's points (``env.detections()``) rather than the maps.
+* :class:`CoastingCVForecaster` (``constant_velocity_coast``): the same tracks, but a person missed
+  in the last frame(s) is not dropped: their track coasts at its last velocity for up to
+  ``coast_frames`` frames, as a tracker's unmatched tracks do. Why: under missed detections most of
+  the planner's collisions come from people who vanish (DESIGN §11), and a few frames of memory is
+  the classical repair that a learned completion has to beat.
 
 Both follow the :class:`~crowdnav_env.forecasters.Forecaster` protocol (maps in, maps out).
 """
@@ -18,6 +23,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+from numba import njit
 
 from .density import SIGMA_PX, rasterize_px
 from .forecasters import T_OBS, T_PRED, check_past
@@ -40,6 +46,29 @@ def forward_splat(mass: np.ndarray, flow: np.ndarray) -> np.ndarray:
         ok = (uc >= 0) & (uc < w) & (vc >= 0) & (vc < h) & (m > 0)
         np.add.at(out, vc[ok] * w + uc[ok], (m * wgt)[ok])
     return out.reshape(h, w).astype(np.float32)
+
+
+@njit(cache=True)
+def _has_point_within(query: np.ndarray, pts: np.ndarray, radius: float) -> np.ndarray:
+    """For each query point ``(Q, 2)``, whether some point of ``pts`` ``(P, 2)`` is within ``radius``.
+
+    Compiled: a map of noise has hundreds of peaks, and the tracker asks this for every velocity
+    hypothesis (Q ~ 10^4-10^5), so a dense numpy distance matrix would take seconds."""
+    r2 = radius * radius
+    out = np.zeros(query.shape[0], dtype=np.bool_)
+    for q in range(query.shape[0]):
+        for j in range(pts.shape[0]):
+            dx = query[q, 0] - pts[j, 0]
+            dy = query[q, 1] - pts[j, 1]
+            if dx * dx + dy * dy <= r2:
+                out[q] = True
+                break
+    return out
+
+
+def _pairwise(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Euclidean distances ``(len(a), len(b))`` between two point sets ``(N, 2)``, ``(M, 2)``."""
+    return np.hypot(a[:, None, 0] - b[None, :, 0], a[:, None, 1] - b[None, :, 1])
 
 
 class FlowForecaster:
@@ -119,38 +148,64 @@ class ConstantVelocityForecaster:
     t_obs = T_OBS
     t_pred = T_PRED
 
-    def __init__(self, gate_px: float = 5.0, track_frames: int = 4, max_gap: int = 2):
+    def __init__(self, gate_px: float = 5.0, track_frames: int = 4, max_gap: int = 2, support_px: float = 2.0):
         self.gate_px = gate_px
         self.track_frames = track_frames
         self.max_gap = max_gap
+        self.support_px = support_px
 
     def velocities(self, frames: list[np.ndarray]) -> np.ndarray:
         """Velocity (px/frame) of each point of the last frame, from points ``(N_t, 2)`` per frame.
 
-        Tracks are grown backwards from the last frame by greedy nearest neighbour within
-        ``gate_px`` per frame of the constant-velocity guess; a track may bridge up to
-        ``max_gap`` frames in which its person was missed. A point without a match stands still.
+        For each point, every detection up to ``max_gap`` + 1 frames back within ``gate_px`` per
+        frame is a velocity hypothesis; it is scored by how many of the older frames (up to
+        ``track_frames`` + ``max_gap`` back) have a detection within ``support_px`` of where the
+        hypothesis puts the person then. The best-supported hypothesis wins (ties: the shorter
+        step, then the closer point), and the velocity is re-estimated from its oldest supporting
+        detection. Why not nearest neighbour: with ~20 people in view, a person missed in the frame
+        before is often "matched" to a neighbour, and a wrong velocity is worse than none. A point
+        without any hypothesis stands still.
         """
         pos = np.asarray(frames[-1], dtype=np.float64).reshape(-1, 2)
         vel = np.zeros_like(pos)
-        last_age = np.ones(len(pos))  # frames back to each track's oldest matched point (1 = the last frame)
         horizon = min(self.track_frames + self.max_gap, len(frames))
-        for k in range(2, horizon + 1):
-            cand = np.asarray(frames[-k], dtype=np.float64).reshape(-1, 2)
+        older = [np.asarray(frames[-k], dtype=np.float64).reshape(-1, 2) for k in range(2, horizon + 1)]
+        if not older or pos.shape[0] == 0:
+            return vel
+        # every hypothesis (last-frame point i, detection c of frame -k): velocity (p_i - c) / (k - 1)
+        hi, hv, hk, hd = [], [], [], []
+        for k in range(2, min(self.max_gap + 2, horizon) + 1):
+            cand = older[k - 2]
             if cand.shape[0] == 0:
                 continue
-            used = np.zeros(cand.shape[0], dtype=bool)
-            for i in range(len(pos)):
-                gap = k - last_age[i]
-                if gap > self.max_gap + 1 or last_age[i] >= self.track_frames:
-                    continue
-                d = np.hypot(*(cand - (pos[i] - vel[i] * (k - 1))).T)  # constant-velocity guess
-                d[used] = np.inf
-                j = int(np.argmin(d))
-                if d[j] <= self.gate_px * gap:
-                    used[j] = True
-                    last_age[i] = k
-                    vel[i] = (pos[i] - cand[j]) / (k - 1)
+            d = _pairwise(pos, cand)  # (N, C)
+            i_idx, c_idx = np.nonzero(d <= self.gate_px * (k - 1))
+            hi.append(i_idx)
+            hv.append((pos[i_idx] - cand[c_idx]) / (k - 1))
+            hk.append(np.full(i_idx.size, k))
+            hd.append(d[i_idx, c_idx])
+        if not hi or sum(a.size for a in hi) == 0:
+            return vel
+        hi, hv, hk, hd = (np.concatenate(a) for a in (hi, hv, hk, hd))
+        support = np.zeros(hi.size, dtype=np.int64)
+        oldest = hk.copy()  # oldest supporting frame within track_frames, for the refit
+        for kk in range(2, horizon + 1):
+            pts = older[kk - 2]
+            if pts.shape[0] == 0:
+                continue
+            hit = _has_point_within(pos[hi] - hv * (kk - 1), pts, float(self.support_px))  # (H,)
+            support += hit
+            if kk <= self.track_frames:
+                oldest = np.where(hit & (kk > oldest), kk, oldest)
+        order = np.lexsort((hd, hk, -support, hi))  # per point: most support, shorter step, closer
+        first = order[np.r_[True, hi[order][1:] != hi[order][:-1]]]
+        for h in first:  # refit on the longest baseline the chosen hypothesis explains
+            p, v, ko = pos[hi[h]], hv[h], int(oldest[h])
+            if ko > hk[h]:
+                pts = older[ko - 2]
+                q = pts[np.argmin(np.hypot(*(pts - (p - v * (ko - 1))).T))]
+                v = (p - q) / (ko - 1)
+            vel[hi[h]] = v
         return vel
 
     def from_points(self, frames: list[np.ndarray], height: int, width: int,
@@ -171,4 +226,71 @@ class ConstantVelocityForecaster:
         for i in range(b):
             found = [find_people(m) for m in past[i, -(self.track_frames + self.max_gap):]]
             out[i] = self.from_points([p for p, _ in found], h, w, masses=found[-1][1])
+        return out
+
+
+class CoastingCVForecaster(ConstantVelocityForecaster):
+    """Constant velocity that keeps a person missed in the last ``coast_frames`` frames.
+
+    For m = 1..``coast_frames``, the points of the frame m steps back get their velocity from the
+    frames before them (the parent's velocity hypotheses). Such a point becomes a coasting track,
+    placed at ``pos + m * vel`` now, unless a detection in one of the m later frames lies within
+    ``reseen_px`` of where the track would have been then: that person was seen again and is
+    already represented by a more recent track. ``reseen_px`` is tighter than the linking gate
+    because a 1-3 frame constant-velocity guess is good to ~0.1 m, while with ~20 people in view a
+    1 m gate often finds somebody else and would drop the missed person.
+    """
+
+    name = "constant_velocity_coast"
+
+    def __init__(self, gate_px: float = 5.0, track_frames: int = 4, max_gap: int = 2, support_px: float = 2.0,
+                 coast_frames: int = 3, reseen_px: float = 2.0):
+        super().__init__(gate_px, track_frames, max_gap, support_px)
+        if coast_frames < 0 or not reseen_px > 0:
+            raise ValueError(f"need coast_frames >= 0 and reseen_px > 0, got {coast_frames}, {reseen_px}")
+        self.coast_frames, self.reseen_px = coast_frames, reseen_px
+
+    def tracks(self, frames: list[np.ndarray], masses: list[np.ndarray] | None = None
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Current positions ``(N, 2)``, velocities ``(N, 2)`` (px/frame) and masses ``(N,)`` of every track."""
+        frames = [np.asarray(f, dtype=np.float64).reshape(-1, 2) for f in frames]
+        n_f = len(frames)
+        mass_of = (lambda k: np.ones(len(frames[k])) if masses is None else np.asarray(masses[k], np.float64))
+        pos, vel, wts = [frames[-1]], [self.velocities(frames)], [mass_of(n_f - 1)]
+        for m in range(1, min(self.coast_frames, n_f - 1) + 1):
+            p, v = frames[-1 - m], self.velocities(frames[:n_f - m])
+            if p.shape[0] == 0:
+                continue
+            seen_again = np.zeros(len(p), dtype=bool)
+            for j in range(m):  # the m later frames: frame -1-j is m-j steps after frame -1-m
+                later = frames[-1 - j]
+                if later.shape[0]:
+                    guess = p + (m - j) * v  # (P, 2)
+                    d = np.hypot(*(guess[:, None, :] - later[None, :, :]).transpose(2, 0, 1))  # (P, L)
+                    seen_again |= d.min(axis=1) <= self.reseen_px
+            keep = ~seen_again
+            pos.append(p[keep] + m * v[keep])
+            vel.append(v[keep])
+            wts.append(mass_of(n_f - 1 - m)[keep])
+        return np.concatenate(pos), np.concatenate(vel), np.concatenate(wts)
+
+    def from_points(self, frames: list[np.ndarray], height: int, width: int,
+                    masses: list[np.ndarray] | None = None) -> np.ndarray:
+        """Forecast ``(t_pred, H, W)`` from detections (points ``(N_t, 2)`` in pixel (u, v), per frame);
+        ``masses``: optional per-frame masses of those points (default 1 each)."""
+        pos, vel, wts = self.tracks(frames, masses)
+        out = np.zeros((self.t_pred, height, width), dtype=np.float32)
+        if pos.shape[0]:
+            for k in range(self.t_pred):
+                out[k] = rasterize_px(pos + (k + 1) * vel, height, width, weights=wts)
+        return out
+
+    def __call__(self, past: np.ndarray) -> np.ndarray:
+        past = check_past(past, self.t_obs)
+        b, _, h, w = past.shape
+        span = self.track_frames + self.max_gap + self.coast_frames
+        out = np.empty((b, self.t_pred, h, w), dtype=np.float32)
+        for i in range(b):
+            found = [find_people(m) for m in past[i, -span:]]
+            out[i] = self.from_points([p for p, _ in found], h, w, masses=[q for _, q in found])
         return out

@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from crowdnav_env.baselines import ConstantVelocityForecaster, FlowForecaster, find_people, forward_splat
+from crowdnav_env.baselines import (CoastingCVForecaster, ConstantVelocityForecaster, FlowForecaster, find_people,
+                                    forward_splat)
 from crowdnav_env.density import rasterize_px
 from crowdnav_env.forecasters import MeanForecaster, PersistenceForecaster, resolve_forecaster
 
@@ -52,7 +53,7 @@ def test_find_people_counts_two_people_standing_together():
     assert len(pos) == 2 and sorted(mass.tolist()) == [1.0, 2.0]
 
 
-@pytest.mark.parametrize("name", ["persistence", "mean", "flow", "constant_velocity"])
+@pytest.mark.parametrize("name", ["persistence", "mean", "flow", "constant_velocity", "constant_velocity_coast"])
 def test_baselines_follow_the_protocol_and_reject_bad_input(name):
     f = resolve_forecaster(name)
     past = np.random.default_rng(0).random((2, 8, 80, 80)).astype(np.float32) * 0.01
@@ -79,3 +80,44 @@ def test_constant_velocity_bridges_a_missed_frame():
     pts[-2] = np.zeros((0, 2))  # missed in the frame before the last
     vel = ConstantVelocityForecaster().velocities(pts)
     np.testing.assert_allclose(vel, [[1.0, 0.0]], atol=1e-9)
+
+
+def test_constant_velocity_is_not_fooled_by_a_neighbour_when_its_person_was_missed():
+    # The walker is missed in frame -2; a bystander stands 3.5 px (0.7 m) from the walker's last position.
+    # Nearest neighbour would link the walker to the bystander (velocity ~0); the hypothesis that
+    # explains the older frames wins instead.
+    pts, _ = _walker(v_px=(2.5, 0.0))
+    bystander = pts[-1][0] + np.array([-1.0, 3.4])
+    pts = [np.vstack([p, bystander]) for p in pts]
+    pts[-2] = bystander[None]
+    vel = ConstantVelocityForecaster().velocities(pts)
+    np.testing.assert_allclose(vel[0], [2.5, 0.0], atol=1e-9)
+    np.testing.assert_allclose(vel[1], [0.0, 0.0], atol=1e-9)
+
+
+def test_coasting_keeps_a_person_missed_in_the_last_frames_and_only_then():
+    pts, _ = _walker(v_px=(1.0, 0.5), second=(60.0, 60.0))
+    cc = CoastingCVForecaster(coast_frames=3)
+    full_pos, full_vel, _ = cc.tracks(pts)
+    assert len(full_pos) == 2  # nobody missed: nothing coasts, no duplicates
+    for missed_frames in (1, 3):
+        seen = [p.copy() for p in pts]
+        for k in range(1, missed_frames + 1):
+            seen[-k] = seen[-k][1:]  # the first walker vanishes from the last frames
+        pos, vel, _ = cc.tracks(seen)
+        assert len(pos) == 2
+        i = int(np.argmin(np.hypot(*(pos - full_pos[0]).T)))
+        np.testing.assert_allclose(pos[i], full_pos[0], atol=1e-9)  # coasted to where it is now
+        np.testing.assert_allclose(vel[i], [1.0, 0.5], atol=1e-9)
+        out = cc.from_points(seen, 80, 80)
+        np.testing.assert_allclose(out, cc.from_points(pts, 80, 80), atol=1e-5)
+    gone = [p.copy() for p in pts]
+    for k in range(1, 5):
+        gone[-k] = gone[-k][1:]  # missed for 4 frames: longer than coast_frames
+    assert len(cc.tracks(gone)[0]) == 1
+    assert len(ConstantVelocityForecaster().velocities([p.copy() for p in pts[:-1]] + [pts[-1][1:]])) == 1
+
+
+def test_coasting_rejects_bad_settings():
+    with pytest.raises(ValueError, match="coast_frames"):
+        CoastingCVForecaster(coast_frames=-1)
