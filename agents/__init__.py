@@ -4,7 +4,8 @@
 ``forecaster`` attribute (the forecaster name the env must be made with, or None):
 
 * planners: ``straight``, ``reactive``, ``forecast_mpc`` (CrowdMAC forecasts) and
-  ``forecast_mpc_<forecaster>`` (e.g. ``forecast_mpc_oracle``, ``forecast_mpc_constant_velocity``);
+  ``forecast_mpc_<forecaster>`` (e.g. ``forecast_mpc_oracle``, ``forecast_mpc_constant_velocity_coast``,
+  ``forecast_mpc_crowdmac_refined``);
 * shipped policies: ``agents/trained/<name>.zip`` (+ ``<name>.json`` with the training command);
   ``"ppo_past"`` loads ``ppo_past_s<lowest seed>``, :func:`seeds_of` lists every seed;
 * a path to any ``.zip`` saved by ``python -m agents.train``.
@@ -45,7 +46,9 @@ def available(crowdmac: bool | None = None) -> list[str]:
         except ImportError:
             crowdmac = False
     names = ["straight", "reactive", "forecast_mpc_persistence", "forecast_mpc_constant_velocity",
-             "forecast_mpc_oracle"] + (["forecast_mpc"] if crowdmac else [])
+             "forecast_mpc_constant_velocity_coast", "forecast_mpc_oracle"]
+    if crowdmac:
+        names += ["forecast_mpc", "forecast_mpc_crowdmac_refined"]
     bases = sorted({_split_seed(s)[0] for s in shipped()})
     return names + [b for b in bases if crowdmac or "crowdmac" not in b]
 

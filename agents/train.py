@@ -37,7 +37,7 @@ class Args:
     obs: str = "forecast"
     """what the policy sees: state (robot only) | past (past maps) | forecast (past + forecast maps)"""
     forecaster: str = "crowdmac"
-    """forecaster for --obs forecast: crowdmac | persistence | flow | constant_velocity | oracle"""
+    """forecaster for --obs forecast: crowdmac | persistence | flow | constant_velocity | constant_velocity_coast | oracle"""
     miss_rate: float = 0.3
     """probability a pedestrian is missed per frame during training"""
     miss_mode: str = "iid"

@@ -44,8 +44,8 @@ QUICK_RATES = (0.0, 0.3, 0.5)
 SIM_SCENES = ("crossing", "corridor", "bottleneck")
 ETH_SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
 SIM_MODES = ("iid", "track", "occlusion")
-LEARNED = ("crowdmac", "crowdmac_nomask", "convlstm")
-BASELINES = ("persistence", "mean", "flow", "constant_velocity")
+LEARNED = ("crowdmac", "crowdmac_refined", "crowdmac_nomask", "convlstm")
+BASELINES = ("persistence", "mean", "flow", "constant_velocity", "constant_velocity_coast")
 
 
 # --- window sets ---------------------------------------------------------------------------------
@@ -107,6 +107,10 @@ def load_learned(kind: str, weights: str):
             import crowdmac
 
             return crowdmac.load_pretrained(weights), None
+        if kind == "crowdmac_refined":  # the conv refinement head (crowdmac.refine): sim only
+            import crowdmac
+
+            return crowdmac.load_pretrained(weights, refined=True), None
         if kind == "crowdmac_nomask":
             import crowdmac
 

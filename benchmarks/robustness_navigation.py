@@ -38,12 +38,15 @@ def navigation_records(args) -> list[dict]:
             per_episode[(name, rate)] = eps
     (out / "navigation.json").write_text(json.dumps(records, indent=1))
     tests = []
-    if "forecast_mpc" in names:
-        for other in ("forecast_mpc_constant_velocity", "reactive", "forecast_mpc_persistence"):
+    for learned in ("forecast_mpc", "forecast_mpc_crowdmac_refined"):  # the CrowdMAC planners vs the rest
+        if learned not in names:
+            continue
+        for other in ("forecast_mpc_constant_velocity", "forecast_mpc_constant_velocity_coast", "reactive",
+                      "forecast_mpc_persistence"):
             if other in names:
                 for rate in rates:
-                    t = paired_collision_test(per_episode[("forecast_mpc", rate)], per_episode[(other, rate)])
-                    tests.append((other, rate, t))
+                    t = paired_collision_test(per_episode[(learned, rate)], per_episode[(other, rate)])
+                    tests.append((learned, other, rate, t))
     table = navigation_table(records, tests)
     (out / "navigation.md").write_text(f"# Navigation robustness ({episodes} paired episodes per cell)\n\n" + table)
     plot_navigation(records, out / "navigation_robustness.png")
@@ -62,10 +65,12 @@ def navigation_table(records: list[dict], tests=()) -> str:
                      f"{r['success_rate']:.2f} | {r['timeout_rate']:.2f} | {r['nav_time_s']:.1f} | "
                      f"{r['min_distance_m']:.2f} | {r['discomfort_freq']:.3f} |")
     if tests:
-        lines += ["", "Paired exact McNemar tests on per-seed collisions (forecast_mpc = CrowdMAC forecasts):", "",
-                  "| forecast_mpc vs | miss rate | result |", "|---|---|---|"]
-        for other, rate, t in tests:
-            lines.append(f"| {other} | {rate:.1f} | {json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in t.items()})} |")
+        lines += ["", "Paired exact McNemar tests on per-seed collisions (a = the CrowdMAC planner, b = the other; "
+                  "forecast_mpc = CrowdMAC forecasts):", "",
+                  "| a | b | miss rate | result |", "|---|---|---|---|"]
+        for learned, other, rate, t in tests:
+            res = json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in t.items()})
+            lines.append(f"| {learned} | {other} | {rate:.1f} | {res} |")
     return "\n".join(lines) + "\n"
 
 

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-ORDER = ("crowdmac", "crowdmac_nomask", "convlstm", "pdfn_st", "constant_velocity", "flow", "mean", "persistence")
+ORDER = ("crowdmac", "crowdmac_refined", "crowdmac_nomask", "convlstm", "pdfn_st", "constant_velocity",
+         "constant_velocity_coast", "flow", "mean", "persistence")
 
 
 def slope(rates, values) -> float:

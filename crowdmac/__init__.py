@@ -25,9 +25,23 @@ def weights_path(name: str):
     return WEIGHTS_DIR / (name.replace("/", "_") + ".safetensors")
 
 
-def load_pretrained(name: str = "sim", **kwargs) -> CrowdMACForecaster:
-    """A ready forecaster from shipped weights; kwargs go to :class:`CrowdMACForecaster`."""
-    return CrowdMACForecaster(load_weights(weights_path(name)), name=f"crowdmac/{name}", **kwargs)
+def load_pretrained(name: str = "sim", refined: bool = False, **kwargs) -> CrowdMACForecaster:
+    """A ready forecaster from shipped weights; kwargs go to :class:`CrowdMACForecaster`.
+
+    ``refined``: add the shipped convolutional refinement head (``crowdmac.refine``, an extension
+    of the paper's model; ``sim`` only)."""
+    refiner = None
+    if refined:
+        from crowdmac.refine import load_refiner  # noqa: PLC0415
+
+        path = WEIGHTS_DIR / (name.replace("/", "_") + "_refiner.safetensors")
+        if not path.exists():
+            raise ValueError(f"no refiner is shipped for CrowdMAC {name!r} (looked for {path.name})")
+        refiner, base = load_refiner(path)
+        if base != name:
+            raise ValueError(f"{path.name} refines {base!r}, not {name!r}")
+    return CrowdMACForecaster(load_weights(weights_path(name)), name=f"crowdmac/{name}" + ("+refiner" if refined else ""),
+                              refiner=refiner, **kwargs)
 
 
 __all__ = ["ABLATIONS", "CONFIGS", "PRETRAINED", "CrowdMAC", "CrowdMACConfig", "CrowdMACForecaster",

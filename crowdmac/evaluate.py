@@ -70,8 +70,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--miss-rate", type=float, default=0.0, help="iid miss-detection on the inputs")
     ap.add_argument("--mass", default="none", choices=("none", "last"))
     ap.add_argument("--fp32", action="store_true", help="run the model in fp32 instead of bf16")
+    ap.add_argument("--refined", action="store_true",
+                    help="add the shipped convolutional refinement head (crowdmac.refine; --sim only)")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
+    if args.refined and (not args.sim or args.weights is not None):
+        ap.error("--refined applies to the shipped 'sim' weights only (use it with --sim, without --weights)")
     torch.set_flush_denormal(True)
     import crowdmac  # noqa: PLC0415
     from crowdmac.forecaster import CrowdMACForecaster, load_checkpoint_model  # noqa: PLC0415
@@ -85,7 +89,8 @@ def main(argv: Sequence[str] | None = None) -> None:
             model = crowdmac.load_weights(crowdmac.weights_path(name))
         else:
             model = load_checkpoint_model(args.weights.format(scene=scene))
-        fc = CrowdMACForecaster(model, dtype=dtype, mass=args.mass)
+        fc = (crowdmac.load_pretrained("sim", refined=True, dtype=dtype, mass=args.mass) if args.refined
+              else CrowdMACForecaster(model, dtype=dtype, mass=args.mass))
         if args.sim:
             ds = sim_dataset(scene, miss_rate=args.miss_rate, seed=1000 + args.seed)
         else:

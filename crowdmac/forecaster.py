@@ -144,10 +144,12 @@ class CrowdMACForecaster:
         mass: "none" (paper) or "last": rescale each forecast frame to the last observed frame's
             mass (a switchable post-processing; the metric punishes wrong total mass).
         max_batch: chunk size for very large batches.
+        refiner: optional :class:`crowdmac.refine.ConvRefiner` trained on top of ``model`` (needs a
+            denoising model, ``visible_weight`` > 0): it redraws the forecast at full resolution.
     """
 
     def __init__(self, model: CrowdMAC, dtype: torch.dtype | None = None, mass: str = "none",
-                 max_batch: int = 64, name: str = "crowdmac") -> None:
+                 max_batch: int = 64, name: str = "crowdmac", refiner: torch.nn.Module | None = None) -> None:
         dtype = default_dtype() if dtype is None else dtype
         if mass not in ("none", "last"):
             raise ValueError(f"mass must be 'none' or 'last', got {mass!r}")
@@ -156,6 +158,9 @@ class CrowdMACForecaster:
         self.dtype, self.mass, self.max_batch, self.name = dtype, mass, max_batch, name
         self.t_obs = self.cfg.t_obs
         self.t_pred = self.cfg.frames - self.cfg.t_obs
+        if refiner is not None and self.cfg.visible_weight <= 0:
+            raise ValueError("a refiner needs a CrowdMAC trained with visible_weight > 0 (it reads the decoded past)")
+        self.refiner = None if refiner is None else refiner.eval().to(dtype)
 
     @torch.inference_mode()
     def _run(self, past: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -172,7 +177,12 @@ class CrowdMACForecaster:
     def forecast_tensor(self, past: torch.Tensor) -> torch.Tensor:
         """Torch in, torch out (no validation): (B, 8, H, W) -> (B, 12, H, W) float32."""
         with torch.inference_mode():
-            out = self.model.forecast(past.to(self.dtype))  # (B, 12, H, W) float32
+            x = past.to(self.dtype)
+            if self.refiner is None:
+                out = self.model.forecast(x)  # (B, 12, H, W) float32
+            else:
+                fut, dec = self.model.forecast(x, observed=True)  # (B, 12, H, W), (B, 8, H, W)
+                out = self.refiner(x, dec.to(self.dtype), fut.to(self.dtype)).float()  # (B, 12, H, W)
         if self.mass == "last":
             want = past[:, -1:].float().sum((-2, -1), keepdim=True)  # (B, 1, 1, 1)
             have = out.sum((-2, -1), keepdim=True).clamp_min(1e-8)

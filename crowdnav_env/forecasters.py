@@ -83,13 +83,14 @@ class OracleForecaster:
         raise RuntimeError("the oracle forecaster needs the simulator: use env.true_future(t_pred)")
 
 
-def _crowdmac() -> Forecaster:
+def _crowdmac(refined: bool = False) -> Forecaster:
+    name = "crowdmac_refined" if refined else "crowdmac"
     try:
         import crowdmac
     except ImportError as exc:  # pragma: no cover - depends on the install
-        raise ValueError("forecaster='crowdmac' needs torch and the crowdmac package "
+        raise ValueError(f"forecaster={name!r} needs torch and the crowdmac package "
                          "(pip install -e '.[forecast]')") from exc
-    return crowdmac.load_pretrained("sim")
+    return crowdmac.load_pretrained("sim", refined=refined)
 
 
 def _lazy(module: str, attr: str) -> Callable[[], Forecaster]:
@@ -106,8 +107,10 @@ FORECASTERS: dict[str, Callable[[], Forecaster]] = {
     "mean": MeanForecaster,
     "oracle": OracleForecaster,
     "crowdmac": _crowdmac,
+    "crowdmac_refined": lambda: _crowdmac(refined=True),  # + the conv refinement head (crowdmac.refine)
     "flow": _lazy("crowdnav_env.baselines", "FlowForecaster"),
     "constant_velocity": _lazy("crowdnav_env.baselines", "ConstantVelocityForecaster"),
+    "constant_velocity_coast": _lazy("crowdnav_env.baselines", "CoastingCVForecaster"),
 }
 
 
