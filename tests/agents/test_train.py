@@ -9,11 +9,11 @@ from agents.train import main as train_main, parse_args
 from crowdnav_env import CrowdNavEnv
 
 
-def _train(out, obs="forecast", forecaster="persistence", timesteps=256, extra=()):
+def _train(out, obs="forecast", forecaster="persistence", timesteps=256, extra=(), progress=False):
     train_main(["--obs", obs, "--forecaster", forecaster, "--miss-rate", "0.3", "--timesteps", str(timesteps),
                 "--n-envs", "2", "--seed", "0", "--out", str(out), "--n-steps", "64", "--batch-size", "64",
                 "--n-epochs", "1", "--eval-freq", "128", "--eval-episodes", "2", "--checkpoint-freq", "128",
-                "--no-progress", *extra])
+                *(() if progress else ("--no-progress",)), *extra])
 
 
 def test_train_cli_end_to_end_reload_and_resume(tmp_path):
@@ -50,7 +50,8 @@ def test_train_cli_end_to_end_reload_and_resume(tmp_path):
 
 
 def test_train_past_obs_dummy_vec(tmp_path):
-    _train(tmp_path / "past", obs="past", extra=("--no-subprocess",))
+    # with the default progress bar, which needs the agents extra's `rich` (a fresh install once lacked it)
+    _train(tmp_path / "past", obs="past", extra=("--no-subprocess",), progress=True)
     assert agents.load(str(tmp_path / "past" / "final.zip")).forecaster is None
 
 
