@@ -38,17 +38,17 @@ def available(crowdmac: bool | None = None) -> list[str]:
     """Every loadable agent name: planners (``forecast_mpc*`` with the forecasters worth comparing)
     and shipped policies by base name (``ppo_past``, ...). ``crowdmac=None``: include the CrowdMAC
     ones only when its weights load."""
+    refiner = crowdmac
     if crowdmac is None:
         try:
             import crowdmac as cm
 
-            crowdmac = cm.weights_path("sim").exists()
+            crowdmac, refiner = cm.weights_path("sim").exists(), cm.refiner_path("sim").exists()
         except ImportError:
-            crowdmac = False
+            crowdmac = refiner = False
     names = ["straight", "reactive", "forecast_mpc_persistence", "forecast_mpc_constant_velocity",
              "forecast_mpc_constant_velocity_coast", "forecast_mpc_oracle"]
-    if crowdmac:
-        names += ["forecast_mpc", "forecast_mpc_crowdmac_refined"]
+    names += (["forecast_mpc"] if crowdmac else []) + (["forecast_mpc_crowdmac_refined"] if crowdmac and refiner else [])
     bases = sorted({_split_seed(s)[0] for s in shipped()})
     return names + [b for b in bases if crowdmac or "crowdmac" not in b]
 

@@ -25,6 +25,12 @@ def weights_path(name: str):
     return WEIGHTS_DIR / (name.replace("/", "_") + ".safetensors")
 
 
+def refiner_path(name: str):
+    """File of the refinement head shipped for weights ``name`` ("sim" -> weights/sim_refiner.safetensors)."""
+    w = weights_path(name)
+    return w.with_name(w.stem + "_refiner.safetensors")
+
+
 def load_pretrained(name: str = "sim", refined: bool = False, **kwargs) -> CrowdMACForecaster:
     """A ready forecaster from shipped weights; kwargs go to :class:`CrowdMACForecaster`.
 
@@ -34,7 +40,7 @@ def load_pretrained(name: str = "sim", refined: bool = False, **kwargs) -> Crowd
     if refined:
         from crowdmac.refine import load_refiner  # noqa: PLC0415
 
-        path = WEIGHTS_DIR / (name.replace("/", "_") + "_refiner.safetensors")
+        path = refiner_path(name)
         if not path.exists():
             raise ValueError(f"no refiner is shipped for CrowdMAC {name!r} (looked for {path.name})")
         refiner, base = load_refiner(path)
@@ -45,4 +51,4 @@ def load_pretrained(name: str = "sim", refined: bool = False, **kwargs) -> Crowd
 
 
 __all__ = ["ABLATIONS", "CONFIGS", "PRETRAINED", "CrowdMAC", "CrowdMACConfig", "CrowdMACForecaster",
-           "load_pretrained", "load_weights", "save_weights", "weights_path"]
+           "load_pretrained", "load_weights", "refiner_path", "save_weights", "weights_path"]

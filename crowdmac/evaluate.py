@@ -86,11 +86,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     for scene in scenes:
         name = "sim" if args.sim else f"eth_ucy/{scene}"
         if args.weights is None:
-            model = crowdmac.load_weights(crowdmac.weights_path(name))
+            fc = crowdmac.load_pretrained(name, refined=args.refined, dtype=dtype, mass=args.mass)
         else:
-            model = load_checkpoint_model(args.weights.format(scene=scene))
-        fc = (crowdmac.load_pretrained("sim", refined=True, dtype=dtype, mass=args.mass) if args.refined
-              else CrowdMACForecaster(model, dtype=dtype, mass=args.mass))
+            fc = CrowdMACForecaster(load_checkpoint_model(args.weights.format(scene=scene)), dtype=dtype,
+                                    mass=args.mass)
         if args.sim:
             ds = sim_dataset(scene, miss_rate=args.miss_rate, seed=1000 + args.seed)
         else:

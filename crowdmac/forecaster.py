@@ -19,20 +19,36 @@ from crowdnav_env.forecasters import check_past
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 
 
-def save_weights(model: CrowdMAC, path: str | Path, dtype: torch.dtype = torch.float16,
-                 extra: dict | None = None) -> None:
-    """Write ``model`` as safetensors with its config (and ``extra`` info) in the metadata."""
+def write_safetensors(tensors: dict[str, torch.Tensor], path: str | Path, meta: dict[str, str]) -> None:
+    """Atomic safetensors write (temp file, then rename), creating the parent folder."""
     from safetensors.torch import save_file  # noqa: PLC0415
 
-    tensors = {k: v.detach().to(dtype).contiguous() for k, v in model.state_dict().items()}
-    meta = {"config": json.dumps(model.cfg.to_dict()), "format": "crowdmac-v1"}
-    if extra:
-        meta["info"] = json.dumps(extra)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
     save_file(tensors, str(tmp), metadata=meta)
     tmp.replace(path)
+
+
+def read_safetensors(path: str | Path) -> tuple[dict[str, str], dict[str, torch.Tensor]]:
+    """(metadata, tensors) of a safetensors file; ValueError naming the file if it is unreadable."""
+    from safetensors import safe_open  # noqa: PLC0415
+
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            return dict(f.metadata() or {}), {k: f.get_tensor(k) for k in f.keys()}
+    except Exception as exc:  # safetensors raises its own error types for corrupt headers
+        raise ValueError(f"{path}: not a readable safetensors file ({exc})") from None
+
+
+def save_weights(model: CrowdMAC, path: str | Path, dtype: torch.dtype = torch.float16,
+                 extra: dict | None = None) -> None:
+    """Write ``model`` as safetensors with its config (and ``extra`` info) in the metadata."""
+    tensors = {k: v.detach().to(dtype).contiguous() for k, v in model.state_dict().items()}
+    meta = {"config": json.dumps(model.cfg.to_dict()), "format": "crowdmac-v1"}
+    if extra:
+        meta["info"] = json.dumps(extra)
+    write_safetensors(tensors, path, meta)
 
 
 QUANT_SUFFIX = ".__scale"  # per-row fp16 scale of an int8-quantised tensor
@@ -44,12 +60,7 @@ def quantize_weights(src: str | Path, dst: str | Path) -> None:
     Why: the six shipped models plus the ablations must stay within the 30 MB budget; int8 with one
     scale per output row changes forecasts far below the metric's resolution (checked in tests).
     """
-    from safetensors import safe_open  # noqa: PLC0415
-    from safetensors.torch import save_file  # noqa: PLC0415
-
-    with safe_open(str(src), framework="pt") as f:
-        meta = dict(f.metadata() or {})
-        tensors = {k: f.get_tensor(k) for k in f.keys()}
+    meta, tensors = read_safetensors(src)
     out = {}
     for k, v in tensors.items():
         if v.ndim >= 2 and v.numel() >= 4096 and v.is_floating_point():
@@ -60,9 +71,7 @@ def quantize_weights(src: str | Path, dst: str | Path) -> None:
         else:
             out[k] = v
     meta["quant"] = "int8-rowwise"
-    tmp = Path(str(dst) + ".tmp")
-    save_file(out, str(tmp), metadata=meta)
-    tmp.replace(dst)
+    write_safetensors(out, dst, meta)
 
 
 def _dequantize(tensors: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
@@ -79,17 +88,10 @@ def _dequantize(tensors: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
 
 def load_weights(path: str | Path) -> CrowdMAC:
     """Load a CrowdMAC from a safetensors file written by :func:`save_weights` (fp32, eval mode)."""
-    from safetensors import safe_open  # noqa: PLC0415
-
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no CrowdMAC weights at {path}")
-    try:
-        with safe_open(str(path), framework="pt") as f:
-            meta = f.metadata() or {}
-            tensors = {k: f.get_tensor(k) for k in f.keys()}
-    except Exception as exc:  # safetensors raises its own error types for corrupt headers
-        raise ValueError(f"{path}: not a readable safetensors file ({exc})") from None
+    meta, tensors = read_safetensors(path)
     if "config" not in meta:
         raise ValueError(f"{path}: no CrowdMAC config in the metadata")
     try:

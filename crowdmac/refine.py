@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -31,6 +30,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from crowdmac.forecaster import read_safetensors, write_safetensors
 from crowdnav_env.cli import parse_dataclass
 
 
@@ -90,32 +90,20 @@ class ConvRefiner(nn.Module):
 
 def save_refiner(refiner: ConvRefiner, path: str | Path, base: str, extra: dict | None = None) -> None:
     """fp16 safetensors with the config and the name of the CrowdMAC weights it refines."""
-    from safetensors.torch import save_file  # noqa: PLC0415
-
     tensors = {k: v.detach().to(torch.float16).contiguous() for k, v in refiner.state_dict().items()}
     meta = {"format": "crowdmac-refiner-v1", "config": json.dumps(asdict(refiner.cfg)), "base": base}
     if extra:
         meta["info"] = json.dumps(extra)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    save_file(tensors, str(tmp), metadata=meta)
-    tmp.replace(path)
+    write_safetensors(tensors, path, meta)
 
 
 def load_refiner(path: str | Path) -> tuple[ConvRefiner, str]:
     """(refiner in fp32 eval mode, name of its base CrowdMAC weights); ValueError on a bad file."""
-    from safetensors import safe_open  # noqa: PLC0415
-
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no refiner weights at {path}")
-    try:
-        with safe_open(str(path), framework="pt") as f:
-            meta = f.metadata() or {}
-            tensors = {k: f.get_tensor(k).float() for k in f.keys()}
-    except Exception as exc:  # safetensors' own error types for corrupt headers
-        raise ValueError(f"{path}: not a readable safetensors file ({exc})") from None
+    meta, tensors = read_safetensors(path)
+    tensors = {k: v.float() for k, v in tensors.items()}
     if meta.get("format") != "crowdmac-refiner-v1" or "config" not in meta:
         raise ValueError(f"{path}: not a CrowdMAC refiner file (format {meta.get('format')!r})")
     try:
@@ -270,7 +258,6 @@ def main(argv: Sequence[str] | None = None) -> None:
                 break
     bar.close()
     if args.export and (out / "best.safetensors").exists():
-        os.makedirs(Path(args.export).parent, exist_ok=True)
         refiner_best, _ = load_refiner(out / "best.safetensors")
         save_refiner(refiner_best, args.export, args.base, extra={"val_ad_js": best[0], "samples_seen": best[1],
                                                                  "run": str(out)})

@@ -208,15 +208,28 @@ class ConstantVelocityForecaster:
             vel[hi[h]] = v
         return vel
 
-    def from_points(self, frames: list[np.ndarray], height: int, width: int,
-                    masses: np.ndarray | None = None) -> np.ndarray:
-        """Forecast ``(t_pred, H, W)`` from detections: points ``(N_t, 2)`` in pixel (u, v), per frame."""
+    @property
+    def span(self) -> int:
+        """How many of the latest frames the tracks read."""
+        return self.track_frames + self.max_gap
+
+    def tracks(self, frames: list[np.ndarray], masses: list[np.ndarray] | None = None
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Current positions ``(N, 2)``, velocities ``(N, 2)`` (px/frame) and masses ``(N,)``:
+        here the last frame's points (a person missed in it is lost)."""
         pos = np.asarray(frames[-1], dtype=np.float64).reshape(-1, 2)
-        vel = self.velocities(frames)
+        mass = np.ones(len(pos)) if masses is None else np.asarray(masses[-1], dtype=np.float64)
+        return pos, self.velocities(frames), mass
+
+    def from_points(self, frames: list[np.ndarray], height: int, width: int,
+                    masses: list[np.ndarray] | None = None) -> np.ndarray:
+        """Forecast ``(t_pred, H, W)`` from detections: points ``(N_t, 2)`` in pixel (u, v), per frame;
+        ``masses``: optional per-frame masses of those points (default 1 each)."""
+        pos, vel, wts = self.tracks(frames, masses)
         out = np.zeros((self.t_pred, height, width), dtype=np.float32)
         if pos.shape[0]:
             for k in range(self.t_pred):
-                out[k] = rasterize_px(pos + (k + 1) * vel, height, width, weights=masses)
+                out[k] = rasterize_px(pos + (k + 1) * vel, height, width, weights=wts)
         return out
 
     def __call__(self, past: np.ndarray) -> np.ndarray:
@@ -224,8 +237,8 @@ class ConstantVelocityForecaster:
         b, _, h, w = past.shape
         out = np.empty((b, self.t_pred, h, w), dtype=np.float32)
         for i in range(b):
-            found = [find_people(m) for m in past[i, -(self.track_frames + self.max_gap):]]
-            out[i] = self.from_points([p for p, _ in found], h, w, masses=found[-1][1])
+            found = [find_people(m) for m in past[i, -self.span:]]
+            out[i] = self.from_points([p for p, _ in found], h, w, masses=[q for _, q in found])
         return out
 
 
@@ -250,47 +263,27 @@ class CoastingCVForecaster(ConstantVelocityForecaster):
             raise ValueError(f"need coast_frames >= 0 and reseen_px > 0, got {coast_frames}, {reseen_px}")
         self.coast_frames, self.reseen_px = coast_frames, reseen_px
 
+    @property
+    def span(self) -> int:
+        return self.track_frames + self.max_gap + self.coast_frames
+
     def tracks(self, frames: list[np.ndarray], masses: list[np.ndarray] | None = None
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Current positions ``(N, 2)``, velocities ``(N, 2)`` (px/frame) and masses ``(N,)`` of every track."""
+        """The parent's tracks of the last frame plus the coasting ones (see the class docstring)."""
         frames = [np.asarray(f, dtype=np.float64).reshape(-1, 2) for f in frames]
         n_f = len(frames)
-        mass_of = (lambda k: np.ones(len(frames[k])) if masses is None else np.asarray(masses[k], np.float64))
-        pos, vel, wts = [frames[-1]], [self.velocities(frames)], [mass_of(n_f - 1)]
+        p0, v0, w0 = super().tracks(frames, masses)
+        pos, vel, wts = [p0], [v0], [w0]
         for m in range(1, min(self.coast_frames, n_f - 1) + 1):
             p, v = frames[-1 - m], self.velocities(frames[:n_f - m])
             if p.shape[0] == 0:
                 continue
             seen_again = np.zeros(len(p), dtype=bool)
             for j in range(m):  # the m later frames: frame -1-j is m-j steps after frame -1-m
-                later = frames[-1 - j]
-                if later.shape[0]:
-                    guess = p + (m - j) * v  # (P, 2)
-                    d = np.hypot(*(guess[:, None, :] - later[None, :, :]).transpose(2, 0, 1))  # (P, L)
-                    seen_again |= d.min(axis=1) <= self.reseen_px
+                if frames[-1 - j].shape[0]:
+                    seen_again |= _has_point_within(p + (m - j) * v, frames[-1 - j], float(self.reseen_px))
             keep = ~seen_again
             pos.append(p[keep] + m * v[keep])
             vel.append(v[keep])
-            wts.append(mass_of(n_f - 1 - m)[keep])
+            wts.append((np.ones(len(p)) if masses is None else np.asarray(masses[-1 - m], np.float64))[keep])
         return np.concatenate(pos), np.concatenate(vel), np.concatenate(wts)
-
-    def from_points(self, frames: list[np.ndarray], height: int, width: int,
-                    masses: list[np.ndarray] | None = None) -> np.ndarray:
-        """Forecast ``(t_pred, H, W)`` from detections (points ``(N_t, 2)`` in pixel (u, v), per frame);
-        ``masses``: optional per-frame masses of those points (default 1 each)."""
-        pos, vel, wts = self.tracks(frames, masses)
-        out = np.zeros((self.t_pred, height, width), dtype=np.float32)
-        if pos.shape[0]:
-            for k in range(self.t_pred):
-                out[k] = rasterize_px(pos + (k + 1) * vel, height, width, weights=wts)
-        return out
-
-    def __call__(self, past: np.ndarray) -> np.ndarray:
-        past = check_past(past, self.t_obs)
-        b, _, h, w = past.shape
-        span = self.track_frames + self.max_gap + self.coast_frames
-        out = np.empty((b, self.t_pred, h, w), dtype=np.float32)
-        for i in range(b):
-            found = [find_people(m) for m in past[i, -span:]]
-            out[i] = self.from_points([p for p, _ in found], h, w, masses=[q for _, q in found])
-        return out
