@@ -36,8 +36,9 @@ def _split_seed(stem: str) -> tuple[str, int | None]:
 
 def available(crowdmac: bool | None = None) -> list[str]:
     """Every loadable agent name: planners (``forecast_mpc*`` with the forecasters worth comparing)
-    and shipped policies by base name (``ppo_past``, ...). ``crowdmac=None``: include the CrowdMAC
-    ones only when its weights load."""
+    and shipped policies by base name (``ppo_past``, ...). ``crowdmac=None``: include what needs
+    CrowdMAC only when its weights (and, for ``crowdmac_refined``, the refiner's) exist; a shipped
+    policy needs the forecaster named in its sidecar."""
     refiner = crowdmac
     if crowdmac is None:
         try:
@@ -49,8 +50,19 @@ def available(crowdmac: bool | None = None) -> list[str]:
     names = ["straight", "reactive", "forecast_mpc_persistence", "forecast_mpc_constant_velocity",
              "forecast_mpc_constant_velocity_coast", "forecast_mpc_oracle"]
     names += (["forecast_mpc"] if crowdmac else []) + (["forecast_mpc_crowdmac_refined"] if crowdmac and refiner else [])
+    ready = {"crowdmac": crowdmac, "crowdmac_refined": crowdmac and refiner}
     bases = sorted({_split_seed(s)[0] for s in shipped()})
-    return names + [b for b in bases if crowdmac or "crowdmac" not in b]
+    return names + [b for b in bases if ready.get(_shipped_forecaster(b), True)]
+
+
+def _shipped_forecaster(name: str) -> str | None:
+    """The forecaster a shipped policy was trained with (from its lowest seed's sidecar), or None
+    for policies that see no forecast (their sidecar's obs mode is not ``forecast``)."""
+    import json
+
+    stem = (seeds_of(name) or [name])[0]
+    meta = json.loads((TRAINED_DIR / f"{stem}.json").read_text())
+    return meta.get("forecaster") if meta.get("obs", {}).get("mode") == "forecast" else None
 
 
 def seeds_of(name: str) -> list[str]:

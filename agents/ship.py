@@ -20,7 +20,7 @@ from . import TRAINED_DIR
 # name -> (obs mode, forecaster); all trained at miss_rate 0.3 (iid), the protocol
 SHIPPED = {
     "ppo_past": ("past", "persistence"),
-    "ppo_crowdmac": ("forecast", "crowdmac"),
+    "ppo_crowdmac": ("forecast", "crowdmac_refined"),  # CrowdMAC + its refinement head (crowdmac/refine.py)
     "ppo_oracle": ("forecast", "oracle"),
     "ppo_persistence": ("forecast", "persistence"),
     "ppo_state": ("state", "persistence"),
@@ -47,6 +47,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--timesteps", type=int, default=300_000)
     ap.add_argument("--n-envs", type=int, default=2)
     ap.add_argument("--miss-rate", type=float, default=0.3)
+    ap.add_argument("--eval-freq", type=int, default=10_000, help="validate every this many steps (best.zip)")
+    ap.add_argument("--eval-episodes", type=int, default=50, help="validation episodes (seeds 0..N-1)")
+    ap.add_argument("--checkpoint-freq", type=int, default=5_000)
     ap.add_argument("--runs", default="runs/agents")
     a = ap.parse_args(argv)
     from .train import main as train_main
@@ -59,7 +62,8 @@ def main(argv: list[str] | None = None) -> None:
             if not (final.exists() and json.loads(final.read_text())["num_timesteps"] >= a.timesteps):
                 train_main(["--obs", obs, "--forecaster", fc, "--miss-rate", str(a.miss_rate), "--timesteps",
                             str(a.timesteps), "--n-envs", str(a.n_envs), "--seed", str(seed), "--out", str(out),
-                            "--no-progress"])
+                            "--eval-freq", str(a.eval_freq), "--eval-episodes", str(a.eval_episodes),
+                            "--checkpoint-freq", str(a.checkpoint_freq), "--no-progress"])
             src = out / "best.zip" if (out / "best.zip").exists() else out / "final.zip"
             TRAINED_DIR.mkdir(parents=True, exist_ok=True)
             dst = TRAINED_DIR / f"{name}_s{seed}.zip"

@@ -11,8 +11,8 @@ Outputs in ``--out``: ``tb/`` (TensorBoard), ``checkpoint.zip`` (every ``--check
 steps, written atomically; a rerun with the same ``--out`` resumes from it), ``best.zip`` (best
 validation success on seeds 0..``--eval-episodes``-1), ``final.zip``, ``evaluations.jsonl`` (the
 learning curve), each ``.zip`` with a ``.json`` sidecar holding the obs config, forecaster and the
-command. Training episodes are seeded from ``2000 + 1000 * seed`` upwards (never a validation
-or test seed).
+command. Training episodes are seeded from ``2000 + 1000 * seed`` upwards, a resumed run from a seed
+of its own (:func:`training_seed`); never a validation or test seed.
 """
 
 from __future__ import annotations
@@ -123,13 +123,22 @@ def build(args: Args, forecaster_obj: Any = None):
     fc: Any = None
     if args.obs == "forecast":
         fc = "oracle" if args.forecaster == "oracle" else (forecaster_obj or resolve_forecaster(args.forecaster))
-    venv = make_vec_env(cfg, args.n_envs, 2000 + 1000 * args.seed, fc, subprocess=args.subprocess,
+    venv = make_vec_env(cfg, args.n_envs, training_seed(args.seed), fc, subprocess=args.subprocess,
                         scenario=args.scenario, miss_rate=args.miss_rate, miss_mode=args.miss_mode,
                         collision_penalty=args.collision_penalty)
     return venv, cfg, fc
 
 
 NO_SCORE = (-1.0, -float("inf"))  # below every validation score
+
+
+def training_seed(seed: int, resumed_at: int = 0) -> int:
+    """Seed of the first training env (env i gets this + i): ``2000 + 1000 * seed`` for a fresh run.
+    A run resumed at ``resumed_at`` steps gets a seed derived from (seed, resumed_at), >= 10000, so it
+    meets new crowds instead of replaying its first episodes; never a validation or test seed."""
+    if resumed_at <= 0:
+        return 2000 + 1000 * seed
+    return 10_000 + int(np.random.SeedSequence([seed, resumed_at]).generate_state(1)[0] % 2**30)
 
 
 def _score(rec: dict) -> tuple[float, float]:
@@ -235,6 +244,7 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
     ckpt = out / "checkpoint.zip"
     if ckpt.exists():
         model = algo.load(str(ckpt), env=venv, device="cpu", tensorboard_log=str(out / "tb"))
+        venv.seed(training_seed(args.seed, model.num_timesteps))  # applied at learn()'s first reset
         print(f"resuming from {ckpt} at {model.num_timesteps} steps", file=sys.stderr)
     else:
         policy_kwargs = dict(features_extractor_class=CrowdCNN, net_arch=dict(pi=[128], vf=[128]) if

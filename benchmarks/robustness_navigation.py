@@ -14,13 +14,14 @@ import numpy as np
 
 NAV_RATES = (0.0, 0.3, 0.5)
 QUICK_NAV_RATES = (0.0, 0.3)
+POLICY_SEEDS_COMPARED = ("ppo_past", "ppo_crowdmac", "ppo_oracle")  # every shipped seed is evaluated
 DEFAULT_EPISODES = 20  # per (agent, miss rate) in the 5-minute default run; --episodes 500 for the protocol
 
 
 def navigation_records(args) -> list[dict]:
     from tqdm import tqdm
 
-    from agents import available
+    from agents import available, seeds_of
     from agents.evaluate import evaluate, paired_collision_test
 
     rates = QUICK_NAV_RATES if args.quick else NAV_RATES
@@ -36,6 +37,16 @@ def navigation_records(args) -> list[dict]:
                                 threads=args.threads)
             records.append(rec)
             per_episode[(name, rate)] = eps
+    for name in POLICY_SEEDS_COMPARED if not args.quick else ():  # every training seed, for ppo_comparison
+        stems = seeds_of(name) if name in names else []
+        for rate in rates:
+            if stems:  # evaluate(name) ran the lowest seed
+                per_episode[(stems[0], rate)] = per_episode[(name, rate)]
+            for stem in stems[1:]:
+                rec, eps = evaluate(stem, episodes=episodes, miss_rate=rate, progress=False, return_episodes=True,
+                                    threads=args.threads)
+                records.append(rec)
+                per_episode[(stem, rate)] = eps
     (out / "navigation.json").write_text(json.dumps(records, indent=1))
     tests = []
     for learned in ("forecast_mpc", "forecast_mpc_crowdmac_refined"):  # the CrowdMAC planners vs the rest
@@ -47,7 +58,7 @@ def navigation_records(args) -> list[dict]:
                 for rate in rates:
                     t = paired_collision_test(per_episode[(learned, rate)], per_episode[(other, rate)])
                     tests.append((learned, other, rate, t))
-    table = navigation_table(records, tests)
+    table = navigation_table(records, tests) + ppo_comparison(per_episode, rates)
     (out / "navigation.md").write_text(f"# Navigation robustness ({episodes} paired episodes per cell)\n\n" + table)
     plot_navigation(records, out / "navigation_robustness.png")
     print(table)
@@ -74,14 +85,45 @@ def navigation_table(records: list[dict], tests=()) -> str:
     return "\n".join(lines) + "\n"
 
 
+def ppo_comparison(per_episode: dict, rates) -> str:
+    """Issue 5's check, seed for seed (k-th shipped seed of each): does ``ppo_crowdmac`` collide less
+    than ``ppo_past``? McNemar on the paired episodes, the relative reduction, and the share of the
+    gap to ``ppo_oracle`` that is closed: (past - crowdmac) / (past - oracle)."""
+    from agents import seeds_of
+    from agents.evaluate import paired_collision_test
+
+    def rate(stem, r):
+        return float(np.mean([e["outcome"] == "collision" for e in per_episode[(stem, r)]]))
+
+    lines = []
+    for cm, past, orc in zip(seeds_of("ppo_crowdmac"), seeds_of("ppo_past"), seeds_of("ppo_oracle")):
+        for r in rates:
+            if not all((stem, r) in per_episode for stem in (cm, past, orc)):
+                continue
+            t = paired_collision_test(per_episode[(cm, r)], per_episode[(past, r)])
+            c, p, o = rate(cm, r), rate(past, r), rate(orc, r)
+            rel = (p - c) / p if p > 0 else float("nan")
+            gap = (p - c) / (p - o) if p > o else float("nan")
+            lines.append(f"| {cm} / {past} / {orc} | {r:.1f} | {c:.3f} | {p:.3f} | {o:.3f} | "
+                         f"{t['a_only']} / {t['b_only']} | {t['p_value']:.3g} | {rel:+.1%} | {gap:+.1%} |")
+    if not lines:
+        return ""
+    return ("\nForecasts in a learned policy (issue 5): `ppo_crowdmac` against `ppo_past`, the same training seed, "
+            "paired episodes; reduction = (past - crowdmac) / past, gap closed = (past - crowdmac) / (past - oracle):\n\n"
+            "| crowdmac / past / oracle | miss rate | collision crowdmac | past | oracle | discordant (crowdmac only / past only) | p | "
+            "reduction | gap closed |\n|---|---|---|---|---|---|---|---|---|\n" + "\n".join(lines) + "\n")
+
+
 def plot_navigation(records: list[dict], path) -> None:
     import matplotlib
+
+    from agents import _split_seed
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
-    for name in sorted({r["agent"] for r in records}):
+    for name in sorted({r["agent"] for r in records if _split_seed(r["agent"])[1] is None}):  # seeds: table only
         rows = sorted((r["miss_rate"], r["collision_rate"], *r["collision_rate_ci"]) for r in records if r["agent"] == name)
         x, y, lo, hi = (np.array(v) for v in zip(*rows))
         style = dict(lw=2.5, marker="o") if name == "forecast_mpc" else dict(lw=1.3, marker=".")

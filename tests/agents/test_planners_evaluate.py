@@ -154,6 +154,16 @@ def test_available_lists_planners_and_hides_crowdmac_when_asked():
     assert "forecast_mpc" not in names and "forecast_mpc" in agents.available(crowdmac=True)
 
 
+def test_available_hides_policies_whose_forecaster_is_missing(monkeypatch):
+    if not agents.shipped():
+        pytest.skip("no shipped policies")
+    monkeypatch.setattr(agents, "_shipped_forecaster", lambda name: "crowdmac_refined" if "crowdmac" in name else None)
+    bases = {agents._split_seed(s)[0] for s in agents.shipped()}
+    assert bases <= set(agents.available(crowdmac=True))
+    without = set(agents.available(crowdmac=False))
+    assert {b for b in bases if "crowdmac" not in b} <= without and not {b for b in bases if "crowdmac" in b} & without
+
+
 def test_paired_collision_test_matches_by_seed():
     from agents.evaluate import paired_collision_test
 

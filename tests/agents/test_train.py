@@ -16,7 +16,7 @@ def _train(out, obs="forecast", forecaster="persistence", timesteps=256, extra=(
                 *(() if progress else ("--no-progress",)), *extra])
 
 
-def test_train_cli_end_to_end_reload_and_resume(tmp_path):
+def test_train_cli_end_to_end_reload_and_resume(tmp_path, monkeypatch):
     out = tmp_path / "run"
     _train(out)
     for f in ("final.zip", "final.json", "checkpoint.zip", "best.zip", "best.json", "evaluations.jsonl"):
@@ -45,8 +45,23 @@ def test_train_cli_end_to_end_reload_and_resume(tmp_path):
     rec = evaluate(str(out / "final.zip"), 2, 0.0, seeds=[1000, 1001], progress=False)
     assert rec["episodes"] == 2
 
-    _train(out, timesteps=384)  # resume from the checkpoint
+    import agents.train as train_mod
+
+    calls = []
+    seed_fn = train_mod.training_seed
+    monkeypatch.setattr(train_mod, "training_seed", lambda *a: calls.append(a) or seed_fn(*a))
+    _train(out, timesteps=384)  # resume from the checkpoint, on new training crowds
     assert json.loads((out / "final.json").read_text())["num_timesteps"] >= 384
+    assert calls == [(0,), (0, meta["num_timesteps"])]
+
+
+def test_training_seed_fresh_and_resumed():
+    from agents.train import training_seed
+
+    assert [training_seed(s) for s in (0, 1)] == [2000, 3000]
+    resumed = {training_seed(s, t) for s in (0, 1) for t in (5000, 10000, 15000)}
+    assert len(resumed) == 6 and min(resumed) >= 10_000  # distinct, and never a validation/test seed
+    assert training_seed(0, 5000) == training_seed(0, 5000)
 
 
 def test_train_past_obs_dummy_vec(tmp_path):

@@ -62,3 +62,21 @@ def test_slope_and_table():
     rec = [{"dataset": "sim", "scene": "a", "miss_mode": "iid", "miss_rate": r, "forecaster": "persistence",
             "ad_js": 0.1 + r, "fd_js": 0.2, "n_windows": 3} for r in (0.0, 0.5)]
     assert "+1.000" in forecast_table(rec)
+
+
+def test_ppo_comparison_reports_reduction_and_gap_closed():
+    pytest.importorskip("stable_baselines3")
+    from agents import seeds_of
+    from benchmarks.robustness_navigation import ppo_comparison
+
+    stems = {n: seeds_of(n) for n in ("ppo_crowdmac", "ppo_past", "ppo_oracle")}
+    if not all(stems.values()):
+        pytest.skip("needs shipped ppo_crowdmac, ppo_past and ppo_oracle")
+    collided = {"ppo_past": range(0, 8), "ppo_crowdmac": range(0, 5), "ppo_oracle": range(0, 2)}  # of 10 seeds
+    per_episode = {(s, 0.3): [{"seed": i, "outcome": "collision" if i in collided[n] else "success"} for i in range(10)]
+                   for n, ss in stems.items() for s in ss}
+    table = ppo_comparison(per_episode, [0.3])
+    rows = [line for line in table.splitlines() if line.startswith(f"| {stems['ppo_crowdmac'][0]} ")]
+    # 0.5 against 0.8: 3 discordant seeds, 37.5% fewer, half of the 0.8 - 0.2 gap closed
+    assert rows and "| 0 / 3 |" in rows[0] and "+37.5%" in rows[0] and "+50.0%" in rows[0]
+    assert ppo_comparison({}, [0.3]) == ""
