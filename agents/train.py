@@ -88,6 +88,11 @@ class Args:
     """show a progress bar"""
     subprocess: bool = True
     """run envs in subprocesses (SubprocVecEnv) rather than in-process (DummyVecEnv)"""
+    crowd_pool: int = 0
+    """train on this many fixed crowds (episode seeds 2000 + 1000 * seed + j, j < N <= 1000) in random order,
+    so a learned forecaster's answers are reused from memory; 0: a new crowd every episode"""
+    forecast_memo_gb: float = 4.0
+    """memory for remembered forecasts (validation seeds, crowd pool; crowdnav_env.forecasters.MemoForecaster); 0: off"""
 
 
 def parse_args(argv: Sequence[str] | None = None) -> Args:
@@ -97,6 +102,8 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
         raise SystemExit(f"--obs {args.obs!r}; valid: state, past, forecast")
     if args.algo not in ("ppo", "sac"):
         raise SystemExit(f"--algo {args.algo!r}; valid: ppo, sac")
+    if not 0 <= args.crowd_pool <= 1000:
+        raise SystemExit(f"--crowd-pool {args.crowd_pool}: need 0..1000 (a seed's training crowds are 1000 seeds wide)")
     return args
 
 
@@ -113,17 +120,27 @@ def save_agent(model: Any, path: Path, meta: dict[str, Any]) -> None:
 
 
 def build(args: Args, forecaster_obj: Any = None):
-    """(venv, obs config, resolved forecaster or its name) for ``args``."""
-    from crowdnav_env.forecasters import resolve_forecaster
+    """(venv, obs config, resolved forecaster or its name) for ``args``.
+
+    A learned or map forecaster is wrapped in a :class:`MemoForecaster` for validation, whose
+    seeds repeat at every check, and for training only with a crowd pool: fresh crowds never
+    repeat, and their answers would push the validation ones out."""
+    from crowdnav_env.forecasters import MemoForecaster, is_oracle, resolve_forecaster, uses_points
 
     from .observation import ObsConfig
     from .vec import make_vec_env
 
     cfg = ObsConfig(mode=args.obs, crop_px=args.crop_px, pool=args.pool)
     fc: Any = None
+    train_fc: Any = None
     if args.obs == "forecast":
         fc = "oracle" if args.forecaster == "oracle" else (forecaster_obj or resolve_forecaster(args.forecaster))
-    venv = make_vec_env(cfg, args.n_envs, training_seed(args.seed), fc, subprocess=args.subprocess,
+        train_fc = fc
+        if args.forecast_memo_gb > 0 and fc != "oracle" and not (is_oracle(fc) or uses_points(fc)):
+            fc = MemoForecaster(fc, max_bytes=int(args.forecast_memo_gb * 2**30))
+            train_fc = fc if args.crowd_pool else fc.inner
+    seed = training_seed(args.seed)  # also the first crowd of a pool, which a resumed run keeps
+    venv = make_vec_env(cfg, args.n_envs, seed, train_fc, subprocess=args.subprocess, pool=args.crowd_pool, pool_base=seed,
                         scenario=args.scenario, miss_rate=args.miss_rate, miss_mode=args.miss_mode,
                         collision_penalty=args.collision_penalty)
     return venv, cfg, fc
@@ -269,8 +286,9 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
                     tb_log_name=args.algo, progress_bar=args.progress)
     dt = time.time() - t0
     final = out / "final.zip"
+    memo = {"forecast_memo": {"hits": fc.hits, "misses": fc.misses, "gib": fc.bytes / 2**30}} if hasattr(fc, "hits") else {}
     save_agent(model, final, {**meta, "num_timesteps": model.num_timesteps,
-                              "env_steps_per_s": (model.num_timesteps - s0) / max(dt, 1e-9)})
+                              "env_steps_per_s": (model.num_timesteps - s0) / max(dt, 1e-9), **memo})
     save_agent(model, ckpt, {**meta, "num_timesteps": model.num_timesteps})
     venv.close()
     return final
@@ -278,12 +296,14 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
 
 def throughput(modes: Sequence[str] = ("past", "forecast"), forecaster: str = "persistence", timesteps: int = 2048,
                n_envs: int = 2, miss_rate: float = 0.3, out: str = "runs/agents/throughput",
-               forecaster_obj: Any = None) -> dict[str, float]:
+               forecaster_obj: Any = None, crowd_pool: int = 0) -> dict[str, float]:
     """PPO training env-steps/s per obs mode, measured back to back in one process (same load).
 
-    The first rollout+update of each run is a warm-up and not counted. ``forecaster_obj``: use
-    this forecaster object instead of resolving ``forecaster`` (e.g. a CrowdMAC checkpoint).
-    For ``benchmarks/speed.py``: ``overhead = steps_s["past"] / steps_s["forecast"] - 1``.
+    The first rollout+update of each run is a warm-up and not counted; the measured run starts
+    with an empty forecast memory, so with ``crowd_pool`` its cost of first visits is counted.
+    ``forecaster_obj``: use this forecaster object instead of resolving ``forecaster`` (e.g. a
+    CrowdMAC checkpoint). For ``benchmarks/speed.py``: ``overhead = steps_s["past"] /
+    steps_s["forecast"] - 1``.
     """
     import shutil
 
@@ -292,7 +312,7 @@ def throughput(modes: Sequence[str] = ("past", "forecast"), forecaster: str = "p
         d = Path(out) / mode
         shutil.rmtree(d, ignore_errors=True)
         base = Args(obs=mode, forecaster=forecaster, miss_rate=miss_rate, n_envs=n_envs, out=str(d),
-                    eval_freq=0, checkpoint_freq=10**9, progress=False, n_steps=256)
+                    eval_freq=0, checkpoint_freq=10**9, progress=False, n_steps=256, crowd_pool=crowd_pool)
         train(dataclasses.replace(base, timesteps=n_envs * 256), forecaster_obj)
         final = train(dataclasses.replace(base, timesteps=n_envs * 256 + timesteps), forecaster_obj)
         res[mode] = json.loads(final.with_suffix(".json").read_text())["env_steps_per_s"]

@@ -16,6 +16,11 @@ adapted exactly like every other observation.
 
 The result is identical to :func:`agents.observation.adapt_batch` on the env's raw obs (a test
 checks it), which is what :class:`agents.policy_agent.PolicyAgent` uses at evaluation.
+
+Crowd pool (``pool > 0``): every episode replays one of ``pool`` fixed crowds (episode seeds
+``pool_base + j``, picked by each env's own generator). With the robot invisible and ``iid`` or
+``track`` misses a crowd's maps do not depend on what the robot does, so a
+:class:`~crowdnav_env.forecasters.MemoForecaster` answers every revisit from memory.
 """
 
 from __future__ import annotations
@@ -37,9 +42,15 @@ class SubprocAdapter(gym.Wrapper):
     """Inside a subprocess: raw obs -> ``robot`` features, ``maps`` (past crops [+ oracle crops]),
     and, when ``send_density``, the full ``density`` and the robot's pixel position ``uv``."""
 
-    def __init__(self, env: CrowdNavEnv, cfg: ObsConfig, oracle: bool, send_density: bool):
+    def __init__(self, env: CrowdNavEnv, cfg: ObsConfig, oracle: bool, send_density: bool,
+                 pool: int = 0, pool_base: int = 0):
         super().__init__(env)
         self.cfg, self.oracle, self.send_density = cfg, oracle, send_density
+        if pool < 0:
+            raise ValueError(f"pool must be >= 0 crowds, got {pool}")
+        self.pool, self.pool_base = pool, pool_base
+        self._pick = np.random.default_rng(pool_base)  # which pool crowd each episode replays
+        self.episode_seed: int | None = None  # the seed of the current episode, when the adapter chose it
         s = cfg.map_px
         n_maps = 0 if cfg.mode == "state" else len(cfg.past_frames) + (len(cfg.forecast_frames) if oracle else 0)
         sp: dict[str, spaces.Space] = {"robot": spaces.Box(-np.inf, np.inf, (7,), dtype=np.float32)}
@@ -86,6 +97,11 @@ class SubprocAdapter(gym.Wrapper):
 
     def reset(self, **kwargs):
         self._cache: dict[int, np.ndarray] = {}
+        if self.pool:
+            if kwargs.get("seed") is not None:  # venv.seed(): reseeds the choice of crowds, not the pool
+                self._pick = np.random.default_rng(kwargs["seed"])
+            self.episode_seed = self.pool_base + int(self._pick.integers(self.pool))
+            kwargs = {**kwargs, "seed": self.episode_seed}
         obs, info = self.env.reset(**kwargs)
         return self._adapt(obs), info
 
@@ -144,28 +160,32 @@ class ForecastVecWrapper(VecEnvWrapper):
         return obs, rewards, dones, infos
 
 
-def env_factory(cfg: ObsConfig, oracle: bool, send_density: bool, env_kwargs: dict[str, Any]
-                ) -> Callable[[], gym.Env]:
+def env_factory(cfg: ObsConfig, oracle: bool, send_density: bool, env_kwargs: dict[str, Any],
+                pool: int = 0, pool_base: int = 0) -> Callable[[], gym.Env]:
     """A picklable constructor for a subprocess env (SubprocVecEnv seeds it via ``venv.seed``)."""
 
     def make() -> gym.Env:
-        return SubprocAdapter(CrowdNavEnv(**env_kwargs), cfg, oracle, send_density)
+        return SubprocAdapter(CrowdNavEnv(**env_kwargs), cfg, oracle, send_density, pool, pool_base)
 
     return make
 
 
 def make_vec_env(cfg: ObsConfig, n_envs: int, seed: int, forecaster: str | Forecaster | None = None,
-                 subprocess: bool = True, monitor: bool = True, **env_kwargs: Any) -> ForecastVecWrapper:
+                 subprocess: bool = True, monitor: bool = True, pool: int = 0, pool_base: int | None = None,
+                 **env_kwargs: Any) -> ForecastVecWrapper:
     """N CrowdNav-v0 envs -> VecMonitor -> ForecastVecWrapper (policy obs), seeded ``seed + i``.
 
-    Episode statistics are taken *below* the adapter so they are the env's own rewards/lengths.
+    ``pool`` > 0: episodes replay the crowds ``pool_base .. pool_base + pool - 1`` (``pool_base``
+    defaults to ``seed``; module docstring). Episode statistics are taken *below* the adapter so
+    they are the env's own rewards/lengths.
     """
     fc = forecaster if cfg.mode == "forecast" else None
     oracle = fc is not None and (fc == "oracle" if isinstance(fc, str) else is_oracle(fc))
     if oracle:
         fc = None
-    CrowdNavEnv(**env_kwargs)  # validate here, with a clear error, not inside a subprocess
-    fns = [env_factory(cfg, oracle, fc is not None, env_kwargs) for _ in range(n_envs)]
+    base = seed if pool_base is None else pool_base
+    SubprocAdapter(CrowdNavEnv(**env_kwargs), cfg, oracle, fc is not None, pool, base)  # errors here, not in a subprocess
+    fns = [env_factory(cfg, oracle, fc is not None, env_kwargs, pool, base) for _ in range(n_envs)]
     venv: VecEnv = SubprocVecEnv(fns, start_method="fork") if subprocess and n_envs > 1 else DummyVecEnv(fns)
     venv.seed(seed)
     if monitor:

@@ -9,8 +9,9 @@
   model runs at every physics substep, so both counts are the same.
 * forecast: CrowdMAC forecasts/s at batch 1 and 16 and achieved FLOP/s against a plain matmul
   measured in the same run (needs torch; ``benchmarks/speed_forecast.py``).
-* ppo: PPO training env-steps/s with CrowdMAC ``forecast`` observations against ``past`` ones,
-  back to back in one process: the forecasting overhead (needs stable-baselines3; ~1-2 min).
+* ppo: PPO training env-steps/s with CrowdMAC ``forecast`` observations (plain and refined, new
+  crowds every episode, then crowd pools whose forecasts are remembered) against ``past`` ones,
+  back to back in one process: the forecasting overhead (needs stable-baselines3; ~4 min).
 
 Numbers depend on what else the machine is doing: the JSON records the load average.
 """

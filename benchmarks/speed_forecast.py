@@ -61,15 +61,30 @@ def forecast_part(seconds: float) -> dict:
     return res
 
 
-def ppo_part(timesteps: int = 2048, n_envs: int = 2, forecaster: str = "crowdmac") -> dict:
+def ppo_part(timesteps: int = 4096, n_envs: int = 2, forecasters: tuple[str, ...] = ("crowdmac", "crowdmac_refined"),
+             pools: tuple[int, ...] = (2, 8)) -> dict:
     """PPO training env-steps/s with ``forecast`` observations against ``past`` ones, back to back in
-    one process (``agents.train.throughput``), and the forecasting overhead = past / forecast - 1."""
+    one process (``agents.train.throughput``); forecasting overhead = past / forecast - 1.
+
+    Each forecaster on a new crowd every episode, then the last one (``crowdmac_refined``, what the
+    shipped ``ppo_crowdmac`` trains on) on crowd pools, whose first visits are paid inside the
+    measured steps: the overhead of a pool scales with pool size / steps, so the figure for
+    ``timesteps / pool`` steps per crowd holds for any run with that ratio."""
+    import crowdmac
     from agents.train import throughput
 
-    steps = throughput(("past", "forecast"), forecaster=forecaster, timesteps=timesteps, n_envs=n_envs)
-    overhead = steps["past"] / steps["forecast"] - 1.0
-    print(f"PPO training, {n_envs} envs, {timesteps} steps after a warm-up rollout: past obs "
-          f"{steps['past']:.0f} env-steps/s, {forecaster} forecast obs {steps['forecast']:.0f} "
-          f"-> forecasting overhead {overhead:.0%} (goal <= 30%)")
-    return {"forecaster": forecaster, "n_envs": n_envs, "timesteps": timesteps,
-            "past_steps_per_s": steps["past"], "forecast_steps_per_s": steps["forecast"], "overhead": overhead}
+    if not crowdmac.refiner_path("sim").exists():
+        forecasters = tuple(f for f in forecasters if f != "crowdmac_refined")
+    res: dict = {"n_envs": n_envs, "timesteps": timesteps}
+    res["past_steps_per_s"] = past = throughput(("past",), timesteps=timesteps, n_envs=n_envs)["past"]
+    print(f"PPO training, {n_envs} envs, {timesteps} steps after a warm-up rollout; past obs {past:.0f} env-steps/s")
+    runs = [(fc, 0) for fc in forecasters] + [(forecasters[-1], n) for n in pools]
+    for fc, pool in runs:
+        steps = throughput(("forecast",), forecaster=fc, timesteps=timesteps, n_envs=n_envs, crowd_pool=pool)["forecast"]
+        overhead = past / steps - 1.0
+        where = f"crowd pool of {pool} ({timesteps // pool} steps per crowd)" if pool else "new crowd every episode"
+        print(f"  {fc} forecast obs, {where}: {steps:.0f} env-steps/s -> forecasting overhead {overhead:.0%} "
+              "(goal <= 30%)")
+        res[f"{fc}_pool{pool}" if pool else fc] = {"forecast_steps_per_s": steps, "overhead": overhead,
+                                                    "crowd_pool": pool}
+    return res

@@ -8,6 +8,8 @@ from ``true_future`` instead of calling it on maps.
 
 from __future__ import annotations
 
+import hashlib
+from collections import OrderedDict
 from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
@@ -81,6 +83,55 @@ class OracleForecaster:
 
     def __call__(self, past: np.ndarray) -> np.ndarray:
         raise RuntimeError("the oracle forecaster needs the simulator: use env.true_future(t_pred)")
+
+
+class MemoForecaster:
+    """A map forecaster that remembers its answers, keyed by a digest of each sample's past maps.
+
+    Why: with the robot invisible (the default) and ``iid``/``track`` misses, a seed's maps do not
+    depend on what the robot does. So validation (the same seeds at every check) and training on a
+    crowd pool (``agents.train --crowd-pool``) ask for the same forecasts again and again. A learned
+    forecaster costs 10-20 ms per sample on a 2-core CPU; a blake2b digest of the 200 kB input
+    costs well under 1 ms. It is exact whatever the robot does: a map sequence seen before gets
+    the answer computed for it then. Beyond ``max_bytes`` the oldest answers are dropped.
+    """
+
+    def __init__(self, inner: Forecaster, max_bytes: int = 4 << 30):
+        if is_oracle(inner) or uses_points(inner):
+            raise ValueError(f"MemoForecaster wraps map forecasters; {getattr(inner, 'name', inner)!r} "
+                             "needs the simulator or the detector's points")
+        if max_bytes <= 0:
+            raise ValueError(f"max_bytes must be > 0, got {max_bytes}")
+        self.inner, self.max_bytes = inner, int(max_bytes)
+        self.name = getattr(inner, "name", type(inner).__name__)
+        self.t_obs, self.t_pred = inner.t_obs, inner.t_pred
+        self._memo: OrderedDict[bytes, np.ndarray] = OrderedDict()
+        self.bytes = self.hits = self.misses = 0
+
+    @staticmethod
+    def _key(sample: np.ndarray) -> bytes:
+        h = hashlib.blake2b(str(sample.shape).encode(), digest_size=16)
+        h.update(np.ascontiguousarray(sample).tobytes())
+        return h.digest()
+
+    def __call__(self, past: np.ndarray) -> np.ndarray:
+        past = check_past(past, self.t_obs)
+        keys = [self._key(p) for p in past]
+        new: dict[bytes, int] = {}  # unseen key -> its first row in this batch
+        for i, k in enumerate(keys):
+            if k not in self._memo and k not in new:
+                new[k] = i
+        self.hits += len(keys) - len(new)
+        self.misses += len(new)
+        if new:
+            fresh = np.asarray(self.inner(past[list(new.values())]), dtype=np.float32)
+            for k, answer in zip(new, fresh):
+                self._memo[k] = answer
+                self.bytes += answer.nbytes
+        out = np.stack([self._memo[k] for k in keys])  # before eviction: this batch's answers stay
+        while self.bytes > self.max_bytes and len(self._memo) > 1:
+            self.bytes -= self._memo.popitem(last=False)[1].nbytes
+        return out
 
 
 def _crowdmac(refined: bool = False) -> Forecaster:

@@ -55,6 +55,15 @@ def test_train_cli_end_to_end_reload_and_resume(tmp_path, monkeypatch):
     assert calls == [(0,), (0, meta["num_timesteps"])]
 
 
+def test_crowd_pool_training_remembers_forecasts(tmp_path):
+    _train(tmp_path / "pool", timesteps=512, extra=("--crowd-pool", "2", "--no-subprocess"))
+    memo = json.loads((tmp_path / "pool" / "final.json").read_text())["forecast_memo"]
+    # 2 crowds x <= 76 steps, plus the 2 validation episodes (repeated at every check)
+    assert memo["hits"] > memo["misses"] > 0
+    with pytest.raises(SystemExit, match="crowd-pool"):
+        parse_args(["--crowd-pool", "1001"])
+
+
 def test_training_seed_fresh_and_resumed():
     from agents.train import training_seed
 

@@ -72,3 +72,27 @@ def test_training_seeds_are_distinct_from_test_seeds():
     b = robot_features(env.reset(seed=2000)[0]["robot"])
     np.testing.assert_allclose(a[0], b[0], atol=1e-6)  # env i is seeded 2000 + i
     venv.close()
+
+
+def test_crowd_pool_replays_its_crowds_and_memo_answers_revisits_exactly():
+    from crowdnav_env.forecasters import MemoForecaster, PersistenceForecaster
+
+    cfg = ObsConfig(mode="forecast")
+    memo = MemoForecaster(PersistenceForecaster())
+    kw = dict(subprocess=False, pool=2, pool_base=5000, miss_rate=0.3)
+    pooled = make_vec_env(cfg, 2, seed=2000, forecaster=memo, **kw)
+    reference = make_vec_env(cfg, 2, seed=2000, forecaster="persistence", **kw)
+    adapters = pooled.venv.venv.envs
+    a, b = pooled.reset(), reference.reset()
+    seeds = {e.episode_seed for e in adapters}
+    for _ in range(120):  # straight at the goal: episodes end and restart from the pool
+        for k in a:
+            np.testing.assert_array_equal(a[k], b[k])
+        act = np.tile([[-1.0, 1.0]], (2, 1))
+        (a, _, done, _), (b, *_) = pooled.step(act), reference.step(act)
+        seeds |= {e.episode_seed for e in adapters}
+    assert seeds == {5000, 5001}
+    assert memo.hits > 0 and memo.misses <= 2 * 76  # two crowds: one forecast per (crowd, step) at most
+    pooled.close(), reference.close()
+    with pytest.raises(ValueError, match="pool"):
+        make_vec_env(cfg, 1, seed=2000, subprocess=False, pool=-1)

@@ -51,6 +51,25 @@ def test_same_seed_same_episode(scenario, mode):
     assert not np.array_equal(a[1][0]["density"], c[1][0]["density"])
 
 
+@pytest.mark.parametrize("mode", MISS_MODES)
+def test_maps_do_not_depend_on_the_invisible_robot(mode):
+    """What paired evaluation and remembered forecasts (MemoForecaster, crowd pools) rely on; occlusion
+    is the exception, because what is occluded depends on where the robot stands."""
+    runs = []
+    for actions in (np.zeros((30, 2)), np.random.default_rng(1).uniform(-1, 1, (30, 2))):
+        env = CrowdNavEnv(miss_rate=0.3, miss_mode=mode, position_noise=0.05, false_positive_rate=0.5)
+        obs, _ = env.reset(seed=7)
+        maps = [obs["density"][-1]]
+        for a in actions:
+            obs, _, term, trunc, _ = env.step(a.astype(np.float32))
+            maps.append(obs["density"][-1])
+            if term or trunc:
+                break
+        runs.append(maps)
+    same = all(np.array_equal(a, b) for a, b in zip(*runs))
+    assert same == (mode != "occlusion") and min(map(len, runs)) > 10
+
+
 def test_empirical_miss_rate_and_map_mass():
     env = CrowdNavEnv(miss_rate=0.3)
     env.reset(seed=0)

@@ -1,0 +1,58 @@
+import numpy as np
+import pytest
+
+from crowdnav_env.forecasters import MemoForecaster, OracleForecaster, PersistenceForecaster, resolve_forecaster
+
+
+class Counting(PersistenceForecaster):
+    """Persistence plus a little of the batch's mean (so a wrong batch split would show) that counts rows."""
+
+    def __init__(self):
+        self.rows = 0
+
+    def __call__(self, past):
+        self.rows += len(past)
+        return super().__call__(past) + 0.001 * np.arange(self.t_pred, dtype=np.float32)[None, :, None, None]
+
+
+def _past(n, seed=0):
+    return np.random.default_rng(seed).random((n, 8, 16, 16)).astype(np.float32)
+
+
+def test_memo_answers_like_the_forecaster_and_computes_each_input_once():
+    inner, memo = Counting(), MemoForecaster(Counting())
+    x = _past(3)
+    batch = np.concatenate([x, x[:1]])  # a repeat inside one batch
+    np.testing.assert_array_equal(memo(batch), inner(batch))
+    assert (memo.misses, memo.hits, memo.inner.rows) == (3, 1, 3)
+    again = memo(x[::-1])
+    np.testing.assert_array_equal(again, inner(x[::-1]))
+    assert (memo.misses, memo.hits, memo.inner.rows) == (3, 4, 3)
+    again[:] = -1  # callers get copies: the memory is not theirs to change
+    np.testing.assert_array_equal(memo(x), inner(x))
+    assert resolve_forecaster(memo) is memo  # follows the Forecaster protocol
+
+
+def test_memo_drops_the_oldest_answers_beyond_its_budget():
+    one = 12 * 16 * 16 * 4  # bytes of one answer
+    memo = MemoForecaster(Counting(), max_bytes=2 * one)
+    x = _past(3)
+    memo(x)
+    assert memo.bytes == 2 * one
+    memo(x[1:])  # the two newest are still there
+    assert memo.misses == 3 and memo.hits == 2
+    memo(x[:1])  # the oldest was dropped
+    assert memo.misses == 4
+
+
+def test_memo_refuses_what_it_cannot_remember_and_bad_input():
+    from crowdnav_env.baselines import ConstantVelocityForecaster
+
+    with pytest.raises(ValueError, match="map forecasters"):
+        MemoForecaster(OracleForecaster())
+    with pytest.raises(ValueError, match="map forecasters"):
+        MemoForecaster(ConstantVelocityForecaster())
+    with pytest.raises(ValueError, match="max_bytes"):
+        MemoForecaster(Counting(), max_bytes=0)
+    with pytest.raises(ValueError, match="shape"):
+        MemoForecaster(Counting())(np.zeros((2, 7, 16, 16), np.float32))
