@@ -50,6 +50,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--eval-freq", type=int, default=10_000, help="validate every this many steps (best.zip)")
     ap.add_argument("--eval-episodes", type=int, default=50, help="validation episodes (seeds 0..N-1)")
     ap.add_argument("--checkpoint-freq", type=int, default=5_000)
+    ap.add_argument("--crowd-pool", type=int, default=0, help="train on this many fixed crowds (agents.train)")
     ap.add_argument("--runs", default="runs/agents")
     a = ap.parse_args(argv)
     from .train import main as train_main
@@ -63,7 +64,8 @@ def main(argv: list[str] | None = None) -> None:
                 train_main(["--obs", obs, "--forecaster", fc, "--miss-rate", str(a.miss_rate), "--timesteps",
                             str(a.timesteps), "--n-envs", str(a.n_envs), "--seed", str(seed), "--out", str(out),
                             "--eval-freq", str(a.eval_freq), "--eval-episodes", str(a.eval_episodes),
-                            "--checkpoint-freq", str(a.checkpoint_freq), "--no-progress"])
+                            "--checkpoint-freq", str(a.checkpoint_freq), "--crowd-pool", str(a.crowd_pool),
+                            "--no-progress"])
             src = out / "best.zip" if (out / "best.zip").exists() else out / "final.zip"
             TRAINED_DIR.mkdir(parents=True, exist_ok=True)
             dst = TRAINED_DIR / f"{name}_s{seed}.zip"

@@ -126,7 +126,7 @@ class MemoForecaster:
         if new:
             fresh = np.asarray(self.inner(past[list(new.values())]), dtype=np.float32)
             for k, answer in zip(new, fresh):
-                self._memo[k] = answer
+                self._memo[k] = answer = answer.copy()  # its own buffer, so that dropping it frees it
                 self.bytes += answer.nbytes
         out = np.stack([self._memo[k] for k in keys])  # before eviction: this batch's answers stay
         while self.bytes > self.max_bytes and len(self._memo) > 1:
