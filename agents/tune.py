@@ -25,18 +25,29 @@ from .planners import SamplingMPC, make_planner, with_params
 
 
 def tune(planner: str, grid: dict[str, list], episodes: int = 100, miss_rates=(0.0, 0.3),
-         out: str | None = None) -> tuple[dict, list[dict]]:
-    """Every setting of ``grid`` x miss rate on seeds 0..episodes-1 -> (best setting, all rows)."""
+         out: str | None = None, memo_gb: float = 8.0) -> tuple[dict, list[dict]]:
+    """Every setting of ``grid`` x miss rate on seeds 0..episodes-1 -> (best setting, all rows).
+
+    A map forecaster is loaded once and remembered (:class:`MemoForecaster`, up to ``memo_gb``):
+    the maps of a seed do not depend on the robot, so every setting after the first reuses the
+    forecasts of the seeds' steps that an earlier setting reached."""
+    from crowdnav_env.forecasters import MemoForecaster, is_oracle, resolve_forecaster, uses_points
+
     base = make_planner(planner)
     if not isinstance(base, SamplingMPC):
         raise ValueError(f"{planner!r} has no MPC parameters to tune")
+    fc = None
+    if base.forecaster is not None and base.forecaster != "oracle":
+        fc = resolve_forecaster(base.forecaster)
+        if memo_gb > 0 and not (is_oracle(fc) or uses_points(fc)):
+            fc = MemoForecaster(fc, max_bytes=int(memo_gb * 2**30))
     rows, scores = [], []
     for values in itertools.product(*grid.values()):
         change = dict(zip(grid, values))
         p = with_params(base, **change)
         per_rate = []
         for rate in miss_rates:
-            r = evaluate(p, episodes, rate, seeds=range(episodes), progress=False)
+            r = evaluate(p, episodes, rate, seeds=range(episodes), forecaster=fc, progress=False)
             row = {"planner": planner, "miss_rate": rate, **change, "success_rate": r["success_rate"],
                    "collision_rate": r["collision_rate"], "timeout_rate": r["timeout_rate"],
                    "nav_time_s": r["nav_time_s"]}

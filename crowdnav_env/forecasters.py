@@ -9,7 +9,6 @@ from ``true_future`` instead of calling it on maps.
 from __future__ import annotations
 
 import hashlib
-from collections import OrderedDict
 from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
@@ -93,7 +92,9 @@ class MemoForecaster:
     crowd pool (``agents.train --crowd-pool``) ask for the same forecasts again and again. A learned
     forecaster costs 10-20 ms per sample on a 2-core CPU; a blake2b digest of the 200 kB input
     costs well under 1 ms. It is exact whatever the robot does: a map sequence seen before gets
-    the answer computed for it then. Beyond ``max_bytes`` the oldest answers are dropped.
+    the answer computed for it then. Once ``max_bytes`` are stored, new answers are computed but
+    not kept: sweeps and validation revisit the same seeds in the same order, and dropping the
+    oldest answers would drop exactly the ones asked for next.
     """
 
     def __init__(self, inner: Forecaster, max_bytes: int = 4 << 30):
@@ -105,7 +106,7 @@ class MemoForecaster:
         self.inner, self.max_bytes = inner, int(max_bytes)
         self.name = getattr(inner, "name", type(inner).__name__)
         self.t_obs, self.t_pred = inner.t_obs, inner.t_pred
-        self._memo: OrderedDict[bytes, np.ndarray] = OrderedDict()
+        self._memo: dict[bytes, np.ndarray] = {}
         self.bytes = self.hits = self.misses = 0
 
     @staticmethod
@@ -123,15 +124,15 @@ class MemoForecaster:
                 new[k] = i
         self.hits += len(keys) - len(new)
         self.misses += len(new)
+        fresh: dict[bytes, np.ndarray] = {}
         if new:
-            fresh = np.asarray(self.inner(past[list(new.values())]), dtype=np.float32)
-            for k, answer in zip(new, fresh):
-                self._memo[k] = answer = answer.copy()  # its own buffer, so that dropping it frees it
-                self.bytes += answer.nbytes
-        out = np.stack([self._memo[k] for k in keys])  # before eviction: this batch's answers stay
-        while self.bytes > self.max_bytes and len(self._memo) > 1:
-            self.bytes -= self._memo.popitem(last=False)[1].nbytes
-        return out
+            answers = np.asarray(self.inner(past[list(new.values())]), dtype=np.float32)
+            for k, answer in zip(new, answers):
+                fresh[k] = answer
+                if self.bytes + answer.nbytes <= self.max_bytes:
+                    self._memo[k] = answer.copy()  # its own buffer, not a view that keeps the batch alive
+                    self.bytes += answer.nbytes
+        return np.stack([fresh[k] if k in fresh else self._memo[k] for k in keys])
 
 
 def _crowdmac(refined: bool = False) -> Forecaster:

@@ -184,6 +184,15 @@ def test_tune_grid_on_validation_seeds(tmp_path):
     assert best["threshold"] in (0.15, 0.3) and 0.0 <= best["mean_success"] <= 1.0
     with pytest.raises(ValueError, match="no MPC parameters"):
         tune("straight", {"threshold": [0.3]}, episodes=1)
+    # a forecast planner's forecasts are remembered across settings; the results are those without
+    from agents.planners import make_planner, with_params
+
+    _, rows = tune("forecast_mpc_persistence", {"threshold": [0.5, 0.3]}, episodes=2, miss_rates=(0.3,))
+    for row in rows:
+        plain = evaluate(with_params(make_planner("forecast_mpc_persistence"), threshold=row["threshold"]), 2, 0.3,
+                         seeds=range(2), progress=False)
+        assert [row[k] for k in ("success_rate", "collision_rate", "nav_time_s")] == pytest.approx(
+            [plain[k] for k in ("success_rate", "collision_rate", "nav_time_s")], nan_ok=True)
     with pytest.raises(SystemExit, match="JSON"):
         tune_main(["--grid", "{not json"])
     with pytest.raises(SystemExit, match="non-empty lists"):

@@ -33,16 +33,14 @@ def test_memo_answers_like_the_forecaster_and_computes_each_input_once():
     assert resolve_forecaster(memo) is memo  # follows the Forecaster protocol
 
 
-def test_memo_drops_the_oldest_answers_beyond_its_budget():
+def test_memo_keeps_what_fits_its_budget():
     one = 12 * 16 * 16 * 4  # bytes of one answer
-    memo = MemoForecaster(Counting(), max_bytes=2 * one)
+    inner, memo = Counting(), MemoForecaster(Counting(), max_bytes=2 * one)
     x = _past(3)
-    memo(x)
+    np.testing.assert_array_equal(memo(x), inner(x))  # the third answer is returned but not kept
     assert memo.bytes == 2 * one
-    memo(x[1:])  # the two newest are still there
-    assert memo.misses == 3 and memo.hits == 2
-    memo(x[:1])  # the oldest was dropped
-    assert memo.misses == 4
+    np.testing.assert_array_equal(memo(x[::-1]), inner(x[::-1]))
+    assert (memo.misses, memo.hits) == (4, 2)
 
 
 def test_memo_refuses_what_it_cannot_remember_and_bad_input():
