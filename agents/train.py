@@ -122,10 +122,10 @@ def save_agent(model: Any, path: Path, meta: dict[str, Any]) -> None:
 def build(args: Args, forecaster_obj: Any = None):
     """(venv, obs config, resolved forecaster or its name) for ``args``.
 
-    A learned or map forecaster is wrapped in a :class:`MemoForecaster` for validation, whose
+    A map forecaster is wrapped in a :class:`MemoForecaster` for validation, whose
     seeds repeat at every check, and for training only with a crowd pool: fresh crowds never
     repeat, and their answers would push the validation ones out."""
-    from crowdnav_env.forecasters import MemoForecaster, is_oracle, resolve_forecaster, uses_points
+    from crowdnav_env.forecasters import remembered, resolve_forecaster
 
     from .observation import ObsConfig
     from .vec import make_vec_env
@@ -136,9 +136,9 @@ def build(args: Args, forecaster_obj: Any = None):
     if args.obs == "forecast":
         fc = "oracle" if args.forecaster == "oracle" else (forecaster_obj or resolve_forecaster(args.forecaster))
         train_fc = fc
-        if args.forecast_memo_gb > 0 and fc != "oracle" and not (is_oracle(fc) or uses_points(fc)):
-            fc = MemoForecaster(fc, max_bytes=int(args.forecast_memo_gb * 2**30))
-            train_fc = fc if args.crowd_pool else fc.inner
+        if fc != "oracle":
+            fc = remembered(fc, args.forecast_memo_gb)
+            train_fc = fc if args.crowd_pool else train_fc
     seed = training_seed(args.seed)  # also the first crowd of a pool, which a resumed run keeps
     venv = make_vec_env(cfg, args.n_envs, seed, train_fc, subprocess=args.subprocess, pool=args.crowd_pool, pool_base=seed,
                         scenario=args.scenario, miss_rate=args.miss_rate, miss_mode=args.miss_mode,

@@ -31,16 +31,14 @@ def tune(planner: str, grid: dict[str, list], episodes: int = 100, miss_rates=(0
     A map forecaster is loaded once and remembered (:class:`MemoForecaster`, up to ``memo_gb``):
     the maps of a seed do not depend on the robot, so every setting after the first reuses the
     forecasts of the seeds' steps that an earlier setting reached."""
-    from crowdnav_env.forecasters import MemoForecaster, is_oracle, resolve_forecaster, uses_points
+    from crowdnav_env.forecasters import remembered, resolve_forecaster
 
     base = make_planner(planner)
     if not isinstance(base, SamplingMPC):
         raise ValueError(f"{planner!r} has no MPC parameters to tune")
     fc = None
     if base.forecaster is not None and base.forecaster != "oracle":
-        fc = resolve_forecaster(base.forecaster)
-        if memo_gb > 0 and not (is_oracle(fc) or uses_points(fc)):
-            fc = MemoForecaster(fc, max_bytes=int(memo_gb * 2**30))
+        fc = remembered(resolve_forecaster(base.forecaster), memo_gb)
     rows, scores = [], []
     for values in itertools.product(*grid.values()):
         change = dict(zip(grid, values))

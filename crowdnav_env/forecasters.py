@@ -135,6 +135,14 @@ class MemoForecaster:
         return np.stack([fresh[k] if k in fresh else self._memo[k] for k in keys])
 
 
+def remembered(f: Forecaster, max_gb: float) -> Forecaster:
+    """``f`` behind a :class:`MemoForecaster` of ``max_gb`` GiB when it forecasts from maps alone;
+    otherwise (oracle, detector points, ``max_gb`` <= 0) ``f`` itself."""
+    if max_gb <= 0 or is_oracle(f) or uses_points(f):
+        return f
+    return MemoForecaster(f, max_bytes=int(max_gb * 2**30))
+
+
 def _crowdmac(refined: bool = False) -> Forecaster:
     name = "crowdmac_refined" if refined else "crowdmac"
     try:

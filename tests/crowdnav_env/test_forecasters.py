@@ -54,3 +54,14 @@ def test_memo_refuses_what_it_cannot_remember_and_bad_input():
         MemoForecaster(Counting(), max_bytes=0)
     with pytest.raises(ValueError, match="shape"):
         MemoForecaster(Counting())(np.zeros((2, 7, 16, 16), np.float32))
+
+
+def test_remembered_wraps_only_map_forecasters():
+    from crowdnav_env.baselines import ConstantVelocityForecaster
+    from crowdnav_env.forecasters import remembered
+
+    f = Counting()
+    assert isinstance(remembered(f, 1.0), MemoForecaster) and remembered(f, 1.0).max_bytes == 2**30
+    assert remembered(f, 0) is f
+    for other in (OracleForecaster(), ConstantVelocityForecaster()):
+        assert remembered(other, 1.0) is other
