@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+import time
 from pathlib import Path
 
 import numpy as np
@@ -45,10 +46,11 @@ def tune(planner: str, grid: dict[str, list], episodes: int = 100, miss_rates=(0
         p = with_params(base, **change)
         per_rate = []
         for rate in miss_rates:
+            t0 = time.perf_counter()
             r = evaluate(p, episodes, rate, seeds=range(episodes), forecaster=fc, progress=False)
             row = {"planner": planner, "miss_rate": rate, **change, "success_rate": r["success_rate"],
                    "collision_rate": r["collision_rate"], "timeout_rate": r["timeout_rate"],
-                   "nav_time_s": r["nav_time_s"]}
+                   "nav_time_s": r["nav_time_s"], "wall_s": round(time.perf_counter() - t0, 2)}
             rows.append(row)
             per_rate.append(row)
             print(json.dumps(row), flush=True)
@@ -110,6 +112,7 @@ def main(argv=None) -> None:
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--miss-rates", default="0,0.3")
     ap.add_argument("--out", default=None, help="append one JSON line per (setting, miss rate)")
+    ap.add_argument("--memo-gb", type=float, default=8.0, help="memory for remembered forecasts (0: off)")
     a = ap.parse_args(argv)
     try:
         grid = json.loads(a.grid)
@@ -117,7 +120,7 @@ def main(argv=None) -> None:
         raise SystemExit(f"--grid is not valid JSON: {e}") from None
     if not isinstance(grid, dict) or not all(isinstance(v, list) and v for v in grid.values()):
         raise SystemExit('--grid must be a JSON object of non-empty lists, e.g. {"threshold": [0.3, 0.5]}')
-    best, _ = tune(a.planner, grid, a.episodes, tuple(float(x) for x in a.miss_rates.split(",")), a.out)
+    best, _ = tune(a.planner, grid, a.episodes, tuple(float(x) for x in a.miss_rates.split(",")), a.out, a.memo_gb)
     print("best", json.dumps(best))
 
 
