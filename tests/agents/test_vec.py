@@ -89,10 +89,11 @@ def test_crowd_pool_replays_its_crowds_and_memo_answers_revisits_exactly():
         for k in a:
             np.testing.assert_array_equal(a[k], b[k])
         act = np.tile([[-1.0, 1.0]], (2, 1))
-        (a, _, done, _), (b, *_) = pooled.step(act), reference.step(act)
+        (a, *_), (b, *_) = pooled.step(act), reference.step(act)
         seeds |= {e.episode_seed for e in adapters}
     assert seeds == {5000, 5001}
     assert memo.hits > 0 and memo.misses <= 2 * 76  # two crowds: one forecast per (crowd, step) at most
-    pooled.close(), reference.close()
+    pooled.close()
+    reference.close()
     with pytest.raises(ValueError, match="pool"):
         make_vec_env(cfg, 1, seed=2000, subprocess=False, pool=-1)
