@@ -245,6 +245,8 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
     import torch
     from stable_baselines3 import PPO, SAC
 
+    from crowdnav_env.forecasters import MemoForecaster
+
     from .policies import CrowdCNN
 
     torch.set_num_threads(args.threads)
@@ -286,7 +288,8 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
                     tb_log_name=args.algo, progress_bar=args.progress)
     dt = time.time() - t0
     final = out / "final.zip"
-    memo = {"forecast_memo": {"hits": fc.hits, "misses": fc.misses, "gib": fc.bytes / 2**30}} if hasattr(fc, "hits") else {}
+    memo = ({"forecast_memo": {"hits": fc.hits, "misses": fc.misses, "gib": fc.bytes / 2**30}}
+            if isinstance(fc, MemoForecaster) else {})
     save_agent(model, final, {**meta, "num_timesteps": model.num_timesteps,
                               "env_steps_per_s": (model.num_timesteps - s0) / max(dt, 1e-9), **memo})
     save_agent(model, ckpt, {**meta, "num_timesteps": model.num_timesteps})
