@@ -288,7 +288,8 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
                     tb_log_name=args.algo, progress_bar=args.progress)
     dt = time.time() - t0
     final = out / "final.zip"
-    memo = ({"forecast_memo": {"hits": fc.hits, "misses": fc.misses, "gib": fc.bytes / 2**30}}
+    memo = ({"forecast_memo": {"hits": fc.hits, "misses": fc.misses, "gib": fc.bytes / 2**30,
+                               "maps_fetched": venv.maps_fetched}}  # map stacks sent by the envs on request
             if isinstance(fc, MemoForecaster) else {})
     save_agent(model, final, {**meta, "num_timesteps": model.num_timesteps,
                               "env_steps_per_s": (model.num_timesteps - s0) / max(dt, 1e-9), **memo})

@@ -21,6 +21,13 @@ Crowd pool (``pool > 0``): every episode replays one of ``pool`` fixed crowds (e
 ``pool_base + j``, picked by each env's own generator). With the robot invisible and ``iid`` or
 ``track`` misses a crowd's maps do not depend on what the robot does, so a
 :class:`~crowdnav_env.forecasters.MemoForecaster` answers every revisit from memory.
+
+Maps on request (the forecaster is a ``MemoForecaster``): each subprocess sends a 16-byte
+:func:`~crowdnav_env.forecasters.map_digest` of its past maps instead of the 200 kB maps, and
+keeps its last two map stacks (the current obs and a terminal one); the main process fetches
+the maps (``past_maps``, one ``env_method`` call per vector step) only for digests the memo has
+not seen. Why: on a pool the memo answers ~95% of the samples, so shipping and digesting every
+sample's maps in the main process was most of what remained of the forecasting overhead.
 """
 
 from __future__ import annotations
@@ -33,19 +40,25 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecEnvWrapper, VecMonitor
 
 from crowdnav_env.env import CrowdNavEnv
-from crowdnav_env.forecasters import T_OBS, Forecaster, is_oracle, resolve_forecaster, run_forecast
+from crowdnav_env.forecasters import (T_OBS, Forecaster, MemoForecaster, is_oracle, map_digest, resolve_forecaster,
+                                      run_forecast)
 
 from .observation import ObsConfig, ego_maps, robot_features
 
 
 class SubprocAdapter(gym.Wrapper):
     """Inside a subprocess: raw obs -> ``robot`` features, ``maps`` (past crops [+ oracle crops]),
-    and, when ``send_density``, the full ``density`` and the robot's pixel position ``uv``."""
+    and, when ``send_density``, the robot's pixel position ``uv`` and the full ``density``, or
+    with ``maps_on_request`` its ``digest`` (the maps then come from :meth:`past_maps`)."""
+
+    RECENT = 2  # map stacks kept for past_maps: the current obs and a terminal one
 
     def __init__(self, env: CrowdNavEnv, cfg: ObsConfig, oracle: bool, send_density: bool,
-                 pool: int = 0, pool_base: int = 0):
+                 pool: int = 0, pool_base: int = 0, maps_on_request: bool = False):
         super().__init__(env)
         self.cfg, self.oracle, self.send_density = cfg, oracle, send_density
+        self.maps_on_request = send_density and maps_on_request
+        self._recent: dict[bytes, np.ndarray] = {}  # digest -> past maps, the last RECENT obs
         if pool < 0:
             raise ValueError(f"pool must be >= 0 crowds, got {pool}")
         self.pool, self.pool_base = pool, pool_base
@@ -58,7 +71,10 @@ class SubprocAdapter(gym.Wrapper):
             sp["maps"] = spaces.Box(0.0, np.inf, (n_maps, s, s), dtype=np.float32)
         if send_density:
             m = env.unwrapped.grid.size_px
-            sp["density"] = spaces.Box(0.0, np.inf, (T_OBS, m, m), dtype=np.float32)
+            if self.maps_on_request:
+                sp["digest"] = spaces.Box(0, 255, (16,), dtype=np.uint8)
+            else:
+                sp["density"] = spaces.Box(0.0, np.inf, (T_OBS, m, m), dtype=np.float32)
             sp["uv"] = spaces.Box(-np.inf, np.inf, (2,), dtype=np.float64)  # float64: floor() must match
         self.observation_space = spaces.Dict(sp)
 
@@ -73,9 +89,21 @@ class SubprocAdapter(gym.Wrapper):
             maps = np.concatenate([maps, self._oracle_maps(env)])
         out["maps"] = ego_maps(maps[None], uv, cfg)[0]
         if self.send_density:
-            out["density"] = obs["density"]
             out["uv"] = uv[0]
+            if self.maps_on_request:
+                key = map_digest(obs["density"])
+                self._recent.pop(key, None)
+                self._recent[key] = obs["density"]
+                while len(self._recent) > self.RECENT:
+                    del self._recent[next(iter(self._recent))]
+                out["digest"] = np.frombuffer(key, dtype=np.uint8).copy()
+            else:
+                out["density"] = obs["density"]
         return out
+
+    def past_maps(self, keys: list[bytes]) -> dict[bytes, np.ndarray]:
+        """The past maps of those ``keys`` this env sent last (``maps_on_request``)."""
+        return {k: self._recent[k] for k in keys if k in self._recent}
 
     def _oracle_maps(self, env: CrowdNavEnv) -> np.ndarray:
         """The true future frames the policy uses. With the robot invisible the future does not
@@ -125,11 +153,36 @@ class ForecastVecWrapper(VecEnvWrapper):
         self.forecaster = resolve_forecaster(forecaster) if cfg.mode == "forecast" else None
         if is_oracle(self.forecaster):
             raise ValueError("the oracle is filled inside the envs (SubprocAdapter(oracle=True)); pass forecaster=None")
-        if self.forecaster is not None and "density" not in venv.observation_space.spaces:
+        sent = venv.observation_space.spaces
+        if self.forecaster is not None and "density" not in sent and "digest" not in sent:
             raise ValueError("a forecaster needs envs adapted with send_density=True")
+        if "digest" in sent and not isinstance(self.forecaster, MemoForecaster):
+            raise ValueError("envs that send map digests (maps_on_request) need a MemoForecaster, "
+                             f"got {type(self.forecaster).__name__}")
         self.forecast_calls = 0  # one per reset/step: tests check the batching
+        self.maps_fetched = 0  # map stacks fetched from the envs (maps_on_request)
 
-    def _adapt(self, obs: dict[str, np.ndarray], extra: list[dict[str, np.ndarray]]
+    def _forecast(self, batch: dict[str, np.ndarray], owners: list[int]) -> np.ndarray:
+        """Forecasts for the batch; ``owners[i]``: the env that sent row i."""
+        if "density" in batch:
+            return run_forecast(self.forecaster, batch["density"])  # maps only: points stay in the subprocesses
+        keys = [d.tobytes() for d in batch["digest"]]
+
+        def fetch(missing: list[bytes]) -> np.ndarray:
+            want = set(missing)
+            envs = sorted({i for i, k in zip(owners, keys) if k in want})
+            got: dict[bytes, np.ndarray] = {}
+            for part in self.venv.env_method("past_maps", missing, indices=envs):
+                got.update(part)
+            lost = [k.hex() for k in missing if k not in got]
+            if lost:
+                raise RuntimeError(f"envs {envs} no longer hold the maps of digests {lost}")
+            self.maps_fetched += len(missing)
+            return np.stack([got[k] for k in missing])
+
+        return self.forecaster.forecast_keys(keys, fetch)
+
+    def _adapt(self, obs: dict[str, np.ndarray], extra: list[dict[str, np.ndarray]], extra_env: list[int] = ()
                ) -> tuple[dict[str, np.ndarray], list[dict[str, np.ndarray]]]:
         n = obs["robot"].shape[0]
         batch = {k: np.asarray(v) for k, v in obs.items()}
@@ -139,7 +192,7 @@ class ForecastVecWrapper(VecEnvWrapper):
         if "maps" in batch:
             out["maps"] = batch["maps"]
         if self.forecaster is not None:
-            fc = run_forecast(self.forecaster, batch["density"])  # maps only: points stay in the subprocesses
+            fc = self._forecast(batch, list(range(n)) + list(extra_env))
             self.forecast_calls += 1
             crops = ego_maps(fc[:, list(self.cfg.forecast_frames)], batch["uv"].astype(np.float64), self.cfg)
             out["maps"] = np.concatenate([out["maps"], crops], axis=1)
@@ -154,18 +207,18 @@ class ForecastVecWrapper(VecEnvWrapper):
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()
         term_idx = [i for i, info in enumerate(infos) if "terminal_observation" in info]
-        obs, terms = self._adapt(obs, [infos[i]["terminal_observation"] for i in term_idx])
+        obs, terms = self._adapt(obs, [infos[i]["terminal_observation"] for i in term_idx], term_idx)
         for i, t in zip(term_idx, terms):
             infos[i]["terminal_observation"] = t
         return obs, rewards, dones, infos
 
 
 def env_factory(cfg: ObsConfig, oracle: bool, send_density: bool, env_kwargs: dict[str, Any],
-                pool: int = 0, pool_base: int = 0) -> Callable[[], gym.Env]:
+                pool: int = 0, pool_base: int = 0, maps_on_request: bool = False) -> Callable[[], gym.Env]:
     """A picklable constructor for a subprocess env (SubprocVecEnv seeds it via ``venv.seed``)."""
 
     def make() -> gym.Env:
-        return SubprocAdapter(CrowdNavEnv(**env_kwargs), cfg, oracle, send_density, pool, pool_base)
+        return SubprocAdapter(CrowdNavEnv(**env_kwargs), cfg, oracle, send_density, pool, pool_base, maps_on_request)
 
     return make
 
@@ -176,16 +229,18 @@ def make_vec_env(cfg: ObsConfig, n_envs: int, seed: int, forecaster: str | Forec
     """N CrowdNav-v0 envs -> VecMonitor -> ForecastVecWrapper (policy obs), seeded ``seed + i``.
 
     ``pool`` > 0: episodes replay the crowds ``pool_base .. pool_base + pool - 1`` (``pool_base``
-    defaults to ``seed``; module docstring). Episode statistics are taken *below* the adapter so
-    they are the env's own rewards/lengths.
+    defaults to ``seed``; module docstring). A :class:`MemoForecaster` gets its maps on request
+    (module docstring). Episode statistics are taken *below* the adapter so they are the env's own
+    rewards/lengths.
     """
     fc = forecaster if cfg.mode == "forecast" else None
     oracle = fc is not None and (fc == "oracle" if isinstance(fc, str) else is_oracle(fc))
     if oracle:
         fc = None
     base = seed if pool_base is None else pool_base
+    on_request = isinstance(fc, MemoForecaster)
     SubprocAdapter(CrowdNavEnv(**env_kwargs), cfg, oracle, fc is not None, pool, base)  # errors here, not in a subprocess
-    fns = [env_factory(cfg, oracle, fc is not None, env_kwargs, pool, base) for _ in range(n_envs)]
+    fns = [env_factory(cfg, oracle, fc is not None, env_kwargs, pool, base, on_request) for _ in range(n_envs)]
     venv: VecEnv = SubprocVecEnv(fns, start_method="fork") if subprocess and n_envs > 1 else DummyVecEnv(fns)
     venv.seed(seed)
     if monitor:

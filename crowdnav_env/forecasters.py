@@ -109,31 +109,44 @@ class MemoForecaster:
         self._memo: dict[bytes, np.ndarray] = {}
         self.bytes = self.hits = self.misses = 0
 
-    @staticmethod
-    def _key(sample: np.ndarray) -> bytes:
-        # sha256 over the array's own buffer (no bytes copy): measured twice blake2b's speed on this CPU
-        h = hashlib.sha256(str(sample.shape).encode())
-        h.update(np.ascontiguousarray(sample))
-        return h.digest()[:16]
-
     def __call__(self, past: np.ndarray) -> np.ndarray:
         past = check_past(past, self.t_obs)
-        keys = [self._key(p) for p in past]
-        new: dict[bytes, int] = {}  # unseen key -> its first row in this batch
-        for i, k in enumerate(keys):
-            if k not in self._memo and k not in new:
-                new[k] = i
+        keys = [map_digest(p) for p in past]
+        first = {k: i for i, k in reversed(list(enumerate(keys)))}  # key -> its first row
+        return self.forecast_keys(keys, lambda missing: past[[first[k] for k in missing]])
+
+    def forecast_keys(self, keys: list[bytes], fetch: Callable[[list[bytes]], np.ndarray]) -> np.ndarray:
+        """Answers ``(B, t_pred, H, W)`` for samples known by their :func:`map_digest` alone.
+
+        ``fetch(missing)`` must return the past maps ``(M, t_obs, H, W)`` of the keys not in
+        memory, in that order; it is called at most once, and not at all when every key is known.
+        Why: the crowd-pool vector env digests the maps inside its subprocesses and sends the
+        200 kB of maps only when they are asked for (``agents.vec``)."""
+        new = list(dict.fromkeys(k for k in keys if k not in self._memo))  # unseen, first-seen order
         self.hits += len(keys) - len(new)
         self.misses += len(new)
         fresh: dict[bytes, np.ndarray] = {}
         if new:
-            answers = np.asarray(self.inner(past[list(new.values())]), dtype=np.float32)
+            past = check_past(fetch(new), self.t_obs)
+            if past.shape[0] != len(new):
+                raise ValueError(f"fetch returned {past.shape[0]} samples for {len(new)} keys")
+            answers = np.asarray(self.inner(past), dtype=np.float32)
             for k, answer in zip(new, answers):
                 fresh[k] = answer
                 if self.bytes + answer.nbytes <= self.max_bytes:
                     self._memo[k] = answer.copy()  # its own buffer, not a view that keeps the batch alive
                     self.bytes += answer.nbytes
         return np.stack([fresh[k] if k in fresh else self._memo[k] for k in keys])
+
+
+def map_digest(sample: np.ndarray) -> bytes:
+    """16-byte digest of one sample's past maps (float32 ``(t_obs, H, W)``): the memo's key.
+
+    sha256 over the array's own buffer (no bytes copy): measured twice blake2b's speed on this CPU."""
+    sample = np.ascontiguousarray(sample, dtype=np.float32)
+    h = hashlib.sha256(str(sample.shape).encode())
+    h.update(sample)
+    return h.digest()[:16]
 
 
 def remembered(f: Forecaster, max_gb: float) -> Forecaster:

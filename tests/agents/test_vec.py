@@ -74,25 +74,35 @@ def test_training_seeds_are_distinct_from_test_seeds():
     venv.close()
 
 
-def test_crowd_pool_replays_its_crowds_and_memo_answers_revisits_exactly():
+@pytest.mark.parametrize("subprocess", [False, True])
+def test_crowd_pool_replays_its_crowds_and_memo_answers_revisits_exactly(subprocess):
+    """The memo path (digests from the envs, maps fetched only on a miss) gives exactly the
+    observations of a plain forecaster fed every sample's maps, terminal obs included."""
     from crowdnav_env.forecasters import MemoForecaster, PersistenceForecaster
 
     cfg = ObsConfig(mode="forecast")
     memo = MemoForecaster(PersistenceForecaster())
-    kw = dict(subprocess=False, pool=2, pool_base=5000, miss_rate=0.3)
-    pooled = make_vec_env(cfg, 2, seed=2000, forecaster=memo, **kw)
-    reference = make_vec_env(cfg, 2, seed=2000, forecaster="persistence", **kw)
-    adapters = pooled.venv.venv.envs
+    kw = dict(pool=2, pool_base=5000, miss_rate=0.3)
+    pooled = make_vec_env(cfg, 2, seed=2000, forecaster=memo, subprocess=subprocess, **kw)
+    reference = make_vec_env(cfg, 2, seed=2000, forecaster="persistence", subprocess=False, **kw)
+    assert "digest" in pooled.venv.observation_space.spaces and "density" not in pooled.venv.observation_space.spaces
     a, b = pooled.reset(), reference.reset()
-    seeds = {e.episode_seed for e in adapters}
+    seeds = set(pooled.get_attr("episode_seed"))
+    ends = 0
     for _ in range(120):  # straight at the goal: episodes end and restart from the pool
         for k in a:
             np.testing.assert_array_equal(a[k], b[k])
         act = np.tile([[-1.0, 1.0]], (2, 1))
-        (a, *_), (b, *_) = pooled.step(act), reference.step(act)
-        seeds |= {e.episode_seed for e in adapters}
-    assert seeds == {5000, 5001}
+        (a, _, dones, infos), (b, _, _, ref_infos) = pooled.step(act), reference.step(act)
+        for d, info, ref in zip(dones, infos, ref_infos):
+            if d:
+                ends += 1
+                for k in info["terminal_observation"]:
+                    np.testing.assert_array_equal(info["terminal_observation"][k], ref["terminal_observation"][k])
+        seeds |= set(pooled.get_attr("episode_seed"))
+    assert ends > 0 and seeds == {5000, 5001}
     assert memo.hits > 0 and memo.misses <= 2 * 76  # two crowds: one forecast per (crowd, step) at most
+    assert pooled.maps_fetched == memo.misses  # maps crossed the pipes for the misses only
     pooled.close()
     reference.close()
     with pytest.raises(ValueError, match="pool"):

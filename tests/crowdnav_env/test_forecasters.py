@@ -43,6 +43,29 @@ def test_memo_keeps_what_fits_its_budget():
     assert (memo.misses, memo.hits) == (4, 2)
 
 
+def test_memo_by_digest_fetches_only_the_unseen_maps():
+    from crowdnav_env.forecasters import map_digest
+
+    inner, memo = Counting(), MemoForecaster(Counting())
+    x = _past(3)
+    keys = [map_digest(p) for p in x]
+    asked = []
+
+    def fetch(missing):
+        asked.append(missing)
+        return x[[keys.index(k) for k in missing]]
+
+    memo(x[:1])  # seen through the array interface
+    out = memo.forecast_keys([keys[2], keys[0], keys[2], keys[1]], fetch)
+    np.testing.assert_array_equal(out, inner(x[[2, 0, 2, 1]]))
+    assert asked == [[keys[2], keys[1]]]  # once, unseen keys only, first-seen order, no repeats
+    memo.forecast_keys(keys, fetch)
+    assert len(asked) == 1 and (memo.misses, memo.hits) == (3, 5)
+    assert map_digest(x[0]) != map_digest(x[0] + 1e-7) and map_digest(x[0]) == map_digest(x[0].copy())
+    with pytest.raises(ValueError, match="fetch returned 1 samples for 2 keys"):
+        MemoForecaster(Counting()).forecast_keys(keys[:2], lambda missing: x[:1])
+
+
 def test_memo_refuses_what_it_cannot_remember_and_bad_input():
     from crowdnav_env.baselines import ConstantVelocityForecaster
 
