@@ -93,6 +93,10 @@ class Args:
     so a learned forecaster's answers are reused from memory; 0: a new crowd every episode"""
     forecast_memo_gb: float = 4.0
     """memory for remembered forecasts (validation seeds, crowd pool; crowdnav_env.forecasters.MemoForecaster); 0: off"""
+    prefill_pool: bool = True
+    """with --crowd-pool, forecast every step of the pool's crowds up front in batches (agents.vec.prefill_pool)"""
+    prefill_threads: int = 1
+    """torch threads while prefilling (the training envs wait then; more helps only on an otherwise idle machine)"""
 
 
 def parse_args(argv: Sequence[str] | None = None) -> Args:
@@ -141,9 +145,34 @@ def build(args: Args, forecaster_obj: Any = None):
             train_fc = fc if args.crowd_pool else train_fc
     seed = training_seed(args.seed)  # also the first crowd of a pool, which a resumed run keeps
     venv = make_vec_env(cfg, args.n_envs, seed, train_fc, subprocess=args.subprocess, pool=args.crowd_pool, pool_base=seed,
-                        scenario=args.scenario, miss_rate=args.miss_rate, miss_mode=args.miss_mode,
-                        collision_penalty=args.collision_penalty)
+                        **env_kwargs(args))
     return venv, cfg, fc
+
+
+def env_kwargs(args: Args) -> dict[str, Any]:
+    """The CrowdNav-v0 arguments of the training envs."""
+    return dict(scenario=args.scenario, miss_rate=args.miss_rate, miss_mode=args.miss_mode,
+                collision_penalty=args.collision_penalty)
+
+
+def prefill(args: Args, venv: Any) -> dict[str, Any] | None:
+    """Forecast the crowd pool's steps up front (:func:`agents.vec.prefill_pool`) when training on a
+    pool with a remembered forecaster; None otherwise."""
+    import torch
+
+    from crowdnav_env.forecasters import MemoForecaster
+
+    from .vec import prefill_pool
+
+    if not (args.crowd_pool and args.prefill_pool and isinstance(venv.forecaster, MemoForecaster)):
+        return None
+    base = training_seed(args.seed)
+    torch.set_num_threads(args.prefill_threads)
+    try:
+        return prefill_pool(venv.forecaster, range(base, base + args.crowd_pool), env_kwargs(args),
+                            progress=args.progress)
+    finally:
+        torch.set_num_threads(args.threads)
 
 
 NO_SCORE = (-1.0, -float("inf"))  # below every validation score
@@ -253,6 +282,7 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     venv, cfg, fc = build(args, forecaster_obj)
+    filled = prefill(args, venv)  # its time counts in env_steps_per_s: it is part of training
     cmd = "python -m agents.train " + " ".join(
         f"--{f.name.replace('_', '-')} {shlex.quote(str(getattr(args, f.name)))}"
         for f in dataclasses.fields(Args) if not isinstance(getattr(args, f.name), bool))
@@ -286,10 +316,11 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
     if remaining:
         model.learn(remaining, callback=callbacks, reset_num_timesteps=False,
                     tb_log_name=args.algo, progress_bar=args.progress)
-    dt = time.time() - t0
+    dt = time.time() - t0 + (filled["seconds"] if filled else 0.0)
     final = out / "final.zip"
     memo = ({"forecast_memo": {"hits": fc.hits, "misses": fc.misses, "gib": fc.bytes / 2**30,
-                               "maps_fetched": venv.maps_fetched}}  # map stacks sent by the envs on request
+                               "maps_fetched": venv.maps_fetched,  # map stacks sent by the envs on request
+                               "prefill": filled}}
             if isinstance(fc, MemoForecaster) else {})
     save_agent(model, final, {**meta, "num_timesteps": model.num_timesteps,
                               "env_steps_per_s": (model.num_timesteps - s0) / max(dt, 1e-9), **memo})
@@ -300,11 +331,13 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
 
 def throughput(modes: Sequence[str] = ("past", "forecast"), forecaster: str = "persistence", timesteps: int = 2048,
                n_envs: int = 2, miss_rate: float = 0.3, out: str = "runs/agents/throughput",
-               forecaster_obj: Any = None, crowd_pool: int = 0) -> dict[str, float]:
+               forecaster_obj: Any = None, crowd_pool: int = 0, prefill_pool: bool = True,
+               prefill_threads: int = 1) -> dict[str, float]:
     """PPO training env-steps/s per obs mode, measured back to back in one process (same load).
 
     The first rollout+update of each run is a warm-up and not counted; the measured run starts
-    with an empty forecast memory, so with ``crowd_pool`` its cost of first visits is counted.
+    with an empty forecast memory, so with ``crowd_pool`` its cost of first visits (or of the
+    prefill, ``prefill_pool``) is counted.
     ``forecaster_obj``: use this forecaster object instead of resolving ``forecaster`` (e.g. a
     CrowdMAC checkpoint). For ``benchmarks/speed.py``: ``overhead = steps_s["past"] /
     steps_s["forecast"] - 1``.
@@ -316,7 +349,8 @@ def throughput(modes: Sequence[str] = ("past", "forecast"), forecaster: str = "p
         d = Path(out) / mode
         shutil.rmtree(d, ignore_errors=True)
         base = Args(obs=mode, forecaster=forecaster, miss_rate=miss_rate, n_envs=n_envs, out=str(d),
-                    eval_freq=0, checkpoint_freq=10**9, progress=False, n_steps=256, crowd_pool=crowd_pool)
+                    eval_freq=0, checkpoint_freq=10**9, progress=False, n_steps=256, crowd_pool=crowd_pool,
+                    prefill_pool=prefill_pool, prefill_threads=prefill_threads)
         train(dataclasses.replace(base, timesteps=n_envs * 256), forecaster_obj)
         final = train(dataclasses.replace(base, timesteps=n_envs * 256 + timesteps), forecaster_obj)
         res[mode] = json.loads(final.with_suffix(".json").read_text())["env_steps_per_s"]

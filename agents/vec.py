@@ -32,7 +32,9 @@ sample's maps in the main process was most of what remained of the forecasting o
 
 from __future__ import annotations
 
-from typing import Any, Callable
+import sys
+import time
+from typing import Any, Callable, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -246,3 +248,52 @@ def make_vec_env(cfg: ObsConfig, n_envs: int, seed: int, forecaster: str | Forec
     if monitor:
         venv = VecMonitor(venv, info_keywords=("is_success", "collision", "timeout"))
     return ForecastVecWrapper(venv, cfg, fc)
+
+
+def prefill_pool(memo: MemoForecaster, seeds: Sequence[int], env_kwargs: dict[str, Any], batch: int = 16,
+                 progress: bool = False) -> dict[str, Any]:
+    """Forecast every step of the pool's crowds up front, in batches of ``batch``, into ``memo``.
+
+    Why: during training the first visit of a (crowd, step) is forecast in a batch of one or two,
+    while the env subprocesses wait; up front, whole batches cost less per sample, and the crowd
+    needs no robot, because with the robot invisible and ``iid``/``track`` misses its maps are the
+    same whatever the robot does (``tests/crowdnav_env/test_env.py``). So a standing robot
+    produces the maps of every step of the episode, including those after it would have collided.
+    The memo stays exact either way (answers are keyed by the maps' digest); where the maps do
+    depend on the robot (``robot_visible``, ``occlusion``) nothing is prefilled.
+
+    Returns ``{"samples", "seconds", "skipped"}`` (``skipped``: why nothing was done, else None).
+    """
+    t0 = time.perf_counter()
+    env = CrowdNavEnv(**env_kwargs)
+    if env.config["robot_visible"] or env.config["miss_mode"] == "occlusion":
+        return {"samples": 0, "seconds": 0.0, "skipped": "the maps depend on the robot"}
+    per_answer = memo.t_pred * env.grid.size_px**2 * 4  # bytes of one float32 forecast
+    fits = max(0, (memo.max_bytes - memo.bytes) // per_answer)
+    want = len(seeds) * (env.max_steps + 1)
+    if fits < want:
+        return {"samples": 0, "seconds": 0.0,
+                "skipped": f"the memo holds {fits} more answers, the pool needs {want} (raise --forecast-memo-gb)"}
+    it: Any = seeds
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(seeds, desc="forecasting the crowd pool", unit="crowd", file=sys.stderr)
+    stacks: list[np.ndarray] = []
+    samples = 0
+    still = np.zeros(2, dtype=np.float32)
+    for seed in it:
+        obs, _ = env.reset(seed=int(seed))
+        stacks.append(obs["density"])
+        for _ in range(env.max_steps):  # the truncation step's obs too: PPO bootstraps from it
+            obs, *_ = env.step(still)
+            stacks.append(obs["density"])
+        while len(stacks) >= batch:
+            memo(np.stack(stacks[:batch]))
+            samples += batch
+            del stacks[:batch]
+    if stacks:
+        memo(np.stack(stacks))
+        samples += len(stacks)
+    env.close()
+    return {"samples": samples, "seconds": time.perf_counter() - t0, "skipped": None}

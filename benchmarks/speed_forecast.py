@@ -62,14 +62,16 @@ def forecast_part(seconds: float) -> dict:
 
 
 def ppo_part(timesteps: int = 4096, n_envs: int = 2, forecasters: tuple[str, ...] = ("crowdmac", "crowdmac_refined"),
-             pools: tuple[int, ...] = (2, 8)) -> dict:
+             pools: tuple[int, ...] = (2, 8), prefill_threads: int = 1) -> dict:
     """PPO training env-steps/s with ``forecast`` observations against ``past`` ones, back to back in
     one process (``agents.train.throughput``); forecasting overhead = past / forecast - 1.
 
     Each forecaster on a new crowd every episode, then the last one (``crowdmac_refined``, what the
     shipped ``ppo_crowdmac`` trains on) on crowd pools, whose first visits are paid inside the
     measured steps: the overhead of a pool scales with pool size / steps, so the figure for
-    ``timesteps / pool`` steps per crowd holds for any run with that ratio."""
+    ``timesteps / pool`` steps per crowd holds for any run with that ratio. The first pool is run
+    twice: with its forecasts computed up front (``agents.train --prefill-pool``, the default, with
+    ``prefill_threads``) and without, as they come."""
     import crowdmac
     from agents.train import throughput
 
@@ -78,13 +80,18 @@ def ppo_part(timesteps: int = 4096, n_envs: int = 2, forecasters: tuple[str, ...
     res: dict = {"n_envs": n_envs, "timesteps": timesteps}
     res["past_steps_per_s"] = past = throughput(("past",), timesteps=timesteps, n_envs=n_envs)["past"]
     print(f"PPO training, {n_envs} envs, {timesteps} steps after a warm-up rollout; past obs {past:.0f} env-steps/s")
-    runs = [(fc, 0) for fc in forecasters] + [(forecasters[-1], n) for n in pools]
-    for fc, pool in runs:
-        steps = throughput(("forecast",), forecaster=fc, timesteps=timesteps, n_envs=n_envs, crowd_pool=pool)["forecast"]
+    runs = [(fc, 0, False) for fc in forecasters]  # (forecaster, pool, prefill)
+    if pools:
+        runs += [(forecasters[-1], n, True) for n in pools] + [(forecasters[-1], pools[0], False)]
+    for fc, pool, filled in runs:
+        steps = throughput(("forecast",), forecaster=fc, timesteps=timesteps, n_envs=n_envs, crowd_pool=pool,
+                           prefill_pool=filled, prefill_threads=prefill_threads)["forecast"]
         overhead = past / steps - 1.0
-        where = f"crowd pool of {pool} ({timesteps // pool} steps per crowd)" if pool else "new crowd every episode"
+        where = (f"crowd pool of {pool} ({timesteps // pool} steps per crowd, "
+                 + (f"forecast up front, {prefill_threads} thread(s))" if filled else "forecast as visited)")
+                 if pool else "new crowd every episode")
         print(f"  {fc} forecast obs, {where}: {steps:.0f} env-steps/s -> forecasting overhead {overhead:.0%} "
               "(goal <= 30%)")
-        res[f"{fc}_pool{pool}" if pool else fc] = {"forecast_steps_per_s": steps, "overhead": overhead,
-                                                    "crowd_pool": pool}
+        key = (f"{fc}_pool{pool}" + ("" if filled else "_as_visited")) if pool else fc
+        res[key] = {"forecast_steps_per_s": steps, "overhead": overhead, "crowd_pool": pool, "prefill": filled}
     return res

@@ -74,10 +74,12 @@ def test_training_seeds_are_distinct_from_test_seeds():
     venv.close()
 
 
-@pytest.mark.parametrize("subprocess", [False, True])
-def test_crowd_pool_replays_its_crowds_and_memo_answers_revisits_exactly(subprocess):
+@pytest.mark.parametrize("subprocess,prefill", [(False, False), (True, False), (False, True)])
+def test_crowd_pool_replays_its_crowds_and_memo_answers_revisits_exactly(subprocess, prefill):
     """The memo path (digests from the envs, maps fetched only on a miss) gives exactly the
-    observations of a plain forecaster fed every sample's maps, terminal obs included."""
+    observations of a plain forecaster fed every sample's maps, terminal obs included; after a
+    prefill with a standing robot, a robot heading for the goal finds every map already known."""
+    from agents.vec import prefill_pool
     from crowdnav_env.forecasters import MemoForecaster, PersistenceForecaster
 
     cfg = ObsConfig(mode="forecast")
@@ -86,6 +88,9 @@ def test_crowd_pool_replays_its_crowds_and_memo_answers_revisits_exactly(subproc
     pooled = make_vec_env(cfg, 2, seed=2000, forecaster=memo, subprocess=subprocess, **kw)
     reference = make_vec_env(cfg, 2, seed=2000, forecaster="persistence", subprocess=False, **kw)
     assert "digest" in pooled.venv.observation_space.spaces and "density" not in pooled.venv.observation_space.spaces
+    if prefill:
+        stats = prefill_pool(memo, [5000, 5001], dict(miss_rate=0.3), batch=7)
+        assert stats["skipped"] is None and stats["samples"] == memo.misses == 2 * 76
     a, b = pooled.reset(), reference.reset()
     seeds = set(pooled.get_attr("episode_seed"))
     ends = 0
@@ -102,8 +107,22 @@ def test_crowd_pool_replays_its_crowds_and_memo_answers_revisits_exactly(subproc
         seeds |= set(pooled.get_attr("episode_seed"))
     assert ends > 0 and seeds == {5000, 5001}
     assert memo.hits > 0 and memo.misses <= 2 * 76  # two crowds: one forecast per (crowd, step) at most
-    assert pooled.maps_fetched == memo.misses  # maps crossed the pipes for the misses only
+    assert pooled.maps_fetched == (0 if prefill else memo.misses)  # maps crossed the pipes for the misses only
+    if prefill:
+        assert memo.misses == 2 * 76
     pooled.close()
     reference.close()
     with pytest.raises(ValueError, match="pool"):
         make_vec_env(cfg, 1, seed=2000, subprocess=False, pool=-1)
+
+
+def test_prefill_skips_what_it_cannot_know_or_keep():
+    from agents.vec import prefill_pool
+    from crowdnav_env.forecasters import MemoForecaster, PersistenceForecaster
+
+    memo = MemoForecaster(PersistenceForecaster())
+    assert "robot" in prefill_pool(memo, [5000], dict(miss_rate=0.3, miss_mode="occlusion"))["skipped"]
+    assert "robot" in prefill_pool(memo, [5000], dict(robot_visible=True))["skipped"]
+    small = MemoForecaster(PersistenceForecaster(), max_bytes=10 * 12 * 80 * 80 * 4)
+    assert "--forecast-memo-gb" in prefill_pool(small, [5000], {})["skipped"]
+    assert memo.misses == small.misses == 0
