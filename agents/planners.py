@@ -7,7 +7,9 @@ MPC is run on different beliefs about the next 4.8 s, so collision differences a
 * :class:`SamplingMPC` - scores ~220 candidate velocity plans against a sequence of density maps:
   ``reactive`` feeds it the *current* observed map for every future time (people frozen) over a
   short horizon with a wide margin (tuned on validation seeds 0-99, see ``REACTIVE_TUNED``);
-  ``forecast_mpc`` feeds it the forecast maps over the full 4.8 s horizon.
+  ``forecast_mpc`` feeds it the forecast maps over the full 4.8 s horizon. Every
+  ``forecast_mpc_<forecaster>`` uses the same ``FORECAST_TUNED`` (tuned with oracle forecasts), so
+  differences between them are the forecasts'.
 
 Candidate plans (vectorised numpy, no loops over candidates): a first segment at one of 24
 headings (relative to the goal direction) x 3 speeds for 0.8 s, 2.4 s or the whole horizon, then
@@ -19,7 +21,10 @@ peak, so 1.0 = on top of someone, 0.61 = contact distance (0.6 m), 0.25 = 1 m.
 
 Cost = goal distance left at the horizon end (m) + ``w_density`` * discounted mean density along
 the plan + ``w_hard`` * discounted count of samples above ``threshold`` (the safety margin) +
-walls + a small smoothness term. The first 0.4 s of the best plan is executed (receding horizon).
+walls + a small smoothness term (+ optionally ``w_progress`` * mean goal distance over the plan's
+samples: without it every plan that reaches the goal inside the horizon costs 0 at the end, so near
+the goal the smoothness term keeps the last heading and the robot orbits the goal until time runs
+out). The first 0.4 s of the best plan is executed (receding horizon).
 """
 
 from __future__ import annotations
@@ -53,7 +58,8 @@ class StraightPlanner:
 
 @dataclass(frozen=True)
 class MPCParams:
-    """Knobs of :class:`SamplingMPC`; defaults are those of ``forecast_mpc`` (tuned on seeds 0-99)."""
+    """Knobs of :class:`SamplingMPC`. The defaults are the first shipped ``forecast_mpc`` (tuned on
+    seeds 0-99, no progress term, ``PLANNER_V0``); ``FORECAST_TUNED`` is the one in use."""
 
     horizon_frames: int = T_PRED  # 12 x 0.4 s = 4.8 s
     threshold: float = 0.5  # normalised density counted as a near-collision (0.5 ~ 0.7 m from one person)
@@ -65,6 +71,9 @@ class MPCParams:
     speeds: tuple[float, ...] = (0.35, 0.7, 1.0)
     switch_frames: tuple[int, ...] = (2, 6, 12)
     persistence: bool = False  # True: use only the current observed map (the reactive planner)
+    # Per m of goal distance averaged over the plan's samples (0 = off, the shipped behaviour): rewards
+    # arriving sooner, also once the goal is within the horizon's reach (end distance 0 for many plans).
+    w_progress: float = 0.0
     # Per forecast frame (0.4 s, 0.8 s, ...): multiplier on the normalised density, (true density)
     # / (forecast density) at true person centres, from calibrate_peak_gain on validation seeds.
     # Why: a learned forecaster blurs a person more the further ahead, so a threshold tuned on sharp
@@ -179,6 +188,8 @@ class SamplingMPC:
         outside = (np.abs(plans) > WALL_M).any(axis=2)
         cost = cost + 100.0 * outside.mean(axis=1)
         cost = cost + p.w_smooth * np.hypot(*(v1 - self._last * self.v_max).T)
+        if p.w_progress:  # skipped at 0 so that the default's costs stay bit-identical
+            cost = cost + p.w_progress * np.hypot(plans[..., 0] - goal[0], plans[..., 1] - goal[1]).mean(axis=1)
         return cost, v1
 
     def predict(self, obs: dict[str, np.ndarray]) -> np.ndarray:
@@ -199,9 +210,17 @@ class SamplingMPC:
 # 0.05-0.4 x w_hard 2-6; collision rates ranged 54-82% (miss 0) and 83-96% (miss 0.3).
 REACTIVE_TUNED = MPCParams(horizon_frames=1, threshold=0.15, w_hard=2.0, w_density=4.0, discount=1.0,
                            persistence=True)
-# Grid on seeds 0-99 with oracle forecasts (the forecast-independent part of the cost: how
-# timid to be): discount 0.7-0.9 x threshold 0.25-0.6 x w_hard 0.5-6 x w_density 0-2.
-FORECAST_TUNED = MPCParams()
+# The first shared setting: a grid on seeds 0-99 with oracle forecasts (the forecast-independent
+# part of the cost: how timid to be): discount 0.7-0.9 x threshold 0.25-0.6 x w_hard 0.5-6 x
+# w_density 0-2. Kept to reproduce the results measured with it.
+PLANNER_V0 = MPCParams()
+# With PLANNER_V0 and oracle forecasts most timeouts (39 of 44 on seeds 0-499) got within 4.8 m of
+# the goal by ~18 s, then orbited it (all plans end at the goal, so the smoothness term kept the last
+# heading); w_progress rewards arriving sooner, w_hard is raised to keep the margin against it.
+# Grid with oracle forecasts on seeds 0-499 (runs/s13/planner/tune_oracle_*): w_progress 0-2 x
+# w_hard 2-6 at miss 0, the best 3 also at miss 0.3. Success / collision / timeout: PLANNER_V0
+# 90.0 / 1.2 / 8.8% (miss 0), 89.8 / 1.2 / 9.0% (miss 0.3); this 98.0 / 1.0 / 1.0% at both.
+FORECAST_TUNED = MPCParams(w_progress=1.0, w_hard=6.0)
 # CrowdMAC's density deficit per forecast frame at miss 0.3: agents.tune.calibrate_peak_gain
 # ("crowdmac", 15 validation episodes, miss 0.3) with the shipped sim weights. It turns collisions
 # into timeouts (README, Navigation); it is not the default, because success does not improve.
@@ -210,7 +229,7 @@ CROWDMAC_LEAD_GAIN = (1.516, 1.992, 2.37, 2.704, 3.108, 3.182, 3.191, 3.363, 3.5
 
 def make_planner(name: str) -> StraightPlanner | SamplingMPC:
     """``straight``, ``reactive``, ``forecast_mpc`` (crowdmac), ``forecast_mpc_calibrated`` (crowdmac with
-    ``CROWDMAC_LEAD_GAIN``) or ``forecast_mpc_<forecaster>``."""
+    ``CROWDMAC_LEAD_GAIN``) or ``forecast_mpc_<forecaster>``, all on ``FORECAST_TUNED``."""
     if name == "straight":
         return StraightPlanner()
     if name == "reactive":

@@ -93,10 +93,11 @@ class Args:
     so a learned forecaster's answers are reused from memory; 0: a new crowd every episode"""
     forecast_memo_gb: float = 4.0
     """memory for remembered forecasts (validation seeds, crowd pool; crowdnav_env.forecasters.MemoForecaster); 0: off"""
-    prefill_pool: bool = True
-    """with --crowd-pool, forecast every step of the pool's crowds up front in batches (agents.vec.prefill_pool)"""
-    prefill_threads: int = 1
-    """torch threads while prefilling (the training envs wait then; more helps only on an otherwise idle machine)"""
+    prefill_pool: bool = False
+    """with --crowd-pool, forecast every step of the pool's crowds up front in batches (agents.vec.prefill_pool);
+    measured: no faster at 1 thread, 1.08x the env-steps/s at 2 threads on an idle machine"""
+    prefill_threads: int = 2
+    """torch threads while prefilling (the training envs wait then; on a busy machine use 1)"""
 
 
 def parse_args(argv: Sequence[str] | None = None) -> Args:
@@ -331,8 +332,8 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
 
 def throughput(modes: Sequence[str] = ("past", "forecast"), forecaster: str = "persistence", timesteps: int = 2048,
                n_envs: int = 2, miss_rate: float = 0.3, out: str = "runs/agents/throughput",
-               forecaster_obj: Any = None, crowd_pool: int = 0, prefill_pool: bool = True,
-               prefill_threads: int = 1) -> dict[str, float]:
+               forecaster_obj: Any = None, crowd_pool: int = 0, prefill_pool: bool = False,
+               prefill_threads: int = 2) -> dict[str, float]:
     """PPO training env-steps/s per obs mode, measured back to back in one process (same load).
 
     The first rollout+update of each run is a warm-up and not counted; the measured run starts

@@ -42,7 +42,8 @@ def tune(planner: str, grid: dict[str, list], episodes: int = 100, miss_rates=(0
         fc = remembered(resolve_forecaster(base.forecaster), memo_gb)
     rows, scores = [], []
     for values in itertools.product(*grid.values()):
-        change = dict(zip(grid, values))
+        # JSON has no tuples: a list value is a tuple field's value (speeds, switch_frames, lead_gain)
+        change = {k: tuple(v) if isinstance(v, list) else v for k, v in zip(grid, values)}
         p = with_params(base, **change)
         per_rate = []
         for rate in miss_rates:

@@ -62,7 +62,7 @@ def forecast_part(seconds: float) -> dict:
 
 
 def ppo_part(timesteps: int = 4096, n_envs: int = 2, forecasters: tuple[str, ...] = ("crowdmac", "crowdmac_refined"),
-             pools: tuple[int, ...] = (2, 8), prefill_threads: int = 1) -> dict:
+             pools: tuple[int, ...] = (2, 8), prefill_threads: int = 2) -> dict:
     """PPO training env-steps/s with ``forecast`` observations against ``past`` ones, back to back in
     one process (``agents.train.throughput``); forecasting overhead = past / forecast - 1.
 
@@ -70,8 +70,8 @@ def ppo_part(timesteps: int = 4096, n_envs: int = 2, forecasters: tuple[str, ...
     shipped ``ppo_crowdmac`` trains on) on crowd pools, whose first visits are paid inside the
     measured steps: the overhead of a pool scales with pool size / steps, so the figure for
     ``timesteps / pool`` steps per crowd holds for any run with that ratio. The first pool is run
-    twice: with its forecasts computed up front (``agents.train --prefill-pool``, the default, with
-    ``prefill_threads``) and without, as they come."""
+    twice: with its forecasts computed as visited (the default) and up front (``agents.train
+    --prefill-pool`` with ``prefill_threads``)."""
     import crowdmac
     from agents.train import throughput
 
@@ -82,7 +82,7 @@ def ppo_part(timesteps: int = 4096, n_envs: int = 2, forecasters: tuple[str, ...
     print(f"PPO training, {n_envs} envs, {timesteps} steps after a warm-up rollout; past obs {past:.0f} env-steps/s")
     runs = [(fc, 0, False) for fc in forecasters]  # (forecaster, pool, prefill)
     if pools:
-        runs += [(forecasters[-1], n, True) for n in pools] + [(forecasters[-1], pools[0], False)]
+        runs += [(forecasters[-1], n, False) for n in pools] + [(forecasters[-1], pools[0], True)]
     for fc, pool, filled in runs:
         steps = throughput(("forecast",), forecaster=fc, timesteps=timesteps, n_envs=n_envs, crowd_pool=pool,
                            prefill_pool=filled, prefill_threads=prefill_threads)["forecast"]
@@ -92,6 +92,6 @@ def ppo_part(timesteps: int = 4096, n_envs: int = 2, forecasters: tuple[str, ...
                  if pool else "new crowd every episode")
         print(f"  {fc} forecast obs, {where}: {steps:.0f} env-steps/s -> forecasting overhead {overhead:.0%} "
               "(goal <= 30%)")
-        key = (f"{fc}_pool{pool}" + ("" if filled else "_as_visited")) if pool else fc
+        key = (f"{fc}_pool{pool}" + ("_prefilled" if filled else "")) if pool else fc
         res[key] = {"forecast_steps_per_s": steps, "overhead": overhead, "crowd_pool": pool, "prefill": filled}
     return res

@@ -33,6 +33,39 @@ def test_mpc_steers_around_a_person_ahead_and_goes_straight_when_free():
     assert cost.shape == v1.shape[:1] and np.isfinite(cost).all()
 
 
+def test_every_forecast_planner_shares_one_setting():
+    from agents.planners import FORECAST_TUNED, PLANNER_V0, MPCParams
+
+    for name in ("forecast_mpc", "forecast_mpc_oracle", "forecast_mpc_constant_velocity",
+                 "forecast_mpc_constant_velocity_coast", "forecast_mpc_persistence"):
+        assert make_planner(name).params == FORECAST_TUNED, name
+    assert make_planner("forecast_mpc_calibrated").params.w_progress == FORECAST_TUNED.w_progress > 0
+    assert PLANNER_V0 == MPCParams() and MPCParams().w_progress == 0.0  # the first setting, reproducible
+
+
+def test_progress_term_stops_orbiting_the_goal():
+    """Nobody around, goal 3 m east, last action 15 deg off the goal direction, point-robot loop. Every
+    plan reaches the goal within the horizon (end cost 0), so without w_progress the smoothness term
+    keeps the heading offset and the robot circles the goal (what most validation timeouts did)."""
+    from agents.planners import FORECAST_TUNED, PLANNER_V0
+
+    empty = {"density": np.zeros((8, 80, 80), np.float32), "forecast": np.zeros((12, 80, 80), np.float32)}
+    goal, reached = np.array([3.0, 0.0]), {}
+    for label, params in (("old", PLANNER_V0), ("new", FORECAST_TUNED)):
+        p = SamplingMPC(params, forecaster="oracle")
+        p._last = np.array([np.cos(np.radians(-15)), np.sin(np.radians(-15))])
+        pos, reached[label] = np.zeros(2), None
+        for step in range(20):  # 8 s
+            a = p.predict({"robot": np.array([*(goal - pos), 0, 0, *pos, 1, 0], np.float32), **empty})
+            seg = pos + np.linspace(0, 1, 9)[:, None] * (a * 0.4)  # 0.4 s frames
+            pos = seg[-1]
+            if np.hypot(*(seg - goal).T).min() < 0.3:  # the env's success radius
+                reached[label] = step + 1
+                break
+    assert reached["old"] is None  # orbits for 8 s from 3 m
+    assert reached["new"] is not None and reached["new"] <= 9  # ~3 m at 1 m/s
+
+
 def test_density_sampling_normalised_to_one_person_peak():
     from crowdnav_env.density import WorldGrid
 
@@ -175,7 +208,7 @@ def test_paired_collision_test_matches_by_seed():
         paired_collision_test(a, b[:-1])
 
 
-def test_tune_grid_on_validation_seeds(tmp_path):
+def test_tune_grid_on_validation_seeds(tmp_path, monkeypatch):
     from agents.tune import main as tune_main, tune
 
     out = tmp_path / "t.jsonl"
@@ -193,6 +226,20 @@ def test_tune_grid_on_validation_seeds(tmp_path):
                          seeds=range(2), progress=False)
         assert [row[k] for k in ("success_rate", "collision_rate", "nav_time_s")] == pytest.approx(
             [plain[k] for k in ("success_rate", "collision_rate", "nav_time_s")], nan_ok=True)
+    # a JSON list is a tuple field's value: the planner gets a tuple (hashable, == a tuple default)
+    import agents.tune as tune_mod
+
+    seen = []
+
+    def fake_evaluate(p, *args, **kwargs):
+        seen.append(p.params)
+        return {"success_rate": 1.0, "collision_rate": 0.0, "timeout_rate": 0.0, "nav_time_s": 20.0}
+
+    monkeypatch.setattr(tune_mod, "evaluate", fake_evaluate)
+    best, rows = tune("forecast_mpc_oracle", {"speeds": [[0.5, 1.0]], "switch_frames": [[2, 12]]}, episodes=1,
+                      miss_rates=(0.0,))
+    assert seen[0].speeds == (0.5, 1.0) and seen[0].switch_frames == (2, 12) and hash(seen[0])
+    assert best["speeds"] == (0.5, 1.0) and json.loads(json.dumps(rows[0]))["speeds"] == [0.5, 1.0]
     with pytest.raises(SystemExit, match="JSON"):
         tune_main(["--grid", "{not json"])
     with pytest.raises(SystemExit, match="non-empty lists"):

@@ -60,8 +60,7 @@ def test_crowd_pool_training_remembers_forecasts(tmp_path):
     memo = json.loads((tmp_path / "pool" / "final.json").read_text())["forecast_memo"]
     # 2 crowds x <= 76 steps, plus the 2 validation episodes (repeated at every check)
     assert memo["hits"] > memo["misses"] > 0
-    # the pool was forecast up front, so no training step had to fetch maps from the envs
-    assert memo["prefill"]["samples"] == 2 * 76 and memo["maps_fetched"] == 0
+    assert memo["prefill"] is None and 0 < memo["maps_fetched"] <= memo["misses"]  # the envs sent digests
     with pytest.raises(SystemExit, match="crowd-pool"):
         parse_args(["--crowd-pool", "1001"])
 
