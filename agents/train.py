@@ -170,10 +170,13 @@ def prefill(args: Args, venv: Any) -> dict[str, Any] | None:
     base = training_seed(args.seed)
     torch.set_num_threads(args.prefill_threads)
     try:
-        return prefill_pool(venv.forecaster, range(base, base + args.crowd_pool), env_kwargs(args),
-                            progress=args.progress)
+        filled = prefill_pool(venv.forecaster, range(base, base + args.crowd_pool), env_kwargs(args),
+                              progress=args.progress)
     finally:
         torch.set_num_threads(args.threads)
+    if filled["skipped"]:
+        print(f"--prefill-pool: nothing prefilled, {filled['skipped']}", file=sys.stderr)
+    return filled
 
 
 NO_SCORE = (-1.0, -float("inf"))  # below every validation score

@@ -25,8 +25,8 @@ Crowd pool (``pool > 0``): every episode replays one of ``pool`` fixed crowds (e
 Maps on request (the forecaster is a ``MemoForecaster``): each subprocess sends a 16-byte
 :func:`~crowdnav_env.forecasters.map_digest` of its past maps instead of the 200 kB maps, and
 keeps its last two map stacks (the current obs and a terminal one); the main process fetches
-the maps (``past_maps``, one ``env_method`` call per vector step) only for digests the memo has
-not seen. Why: on a pool the memo answers ~95% of the samples, so shipping and digesting every
+the maps (``past_maps``, one ``env_method`` call in a vector step that has any) only for digests
+the memo has not seen. Why: on a pool the memo answers ~95% of the samples, so shipping and digesting every
 sample's maps in the main process was most of what remained of the forecasting overhead.
 """
 
@@ -254,9 +254,10 @@ def prefill_pool(memo: MemoForecaster, seeds: Sequence[int], env_kwargs: dict[st
                  progress: bool = False) -> dict[str, Any]:
     """Forecast every step of the pool's crowds up front, in batches of ``batch``, into ``memo``.
 
-    Why: during training the first visit of a (crowd, step) is forecast in a batch of one or two,
-    while the env subprocesses wait; up front, whole batches cost less per sample, and the crowd
-    needs no robot, because with the robot invisible and ``iid``/``track`` misses its maps are the
+    Why: during training the first visit of a (crowd, step) is forecast in a batch of one or two
+    while the env subprocesses wait; up front the forecaster gets whole batches and, with the envs
+    idle, a second thread (measured: 1.08x the training env-steps/s at 2 threads on an idle
+    machine, no gain at 1). The crowd needs no robot, because with the robot invisible and ``iid``/``track`` misses its maps are the
     same whatever the robot does (``tests/crowdnav_env/test_env.py``). So a standing robot
     produces the maps of every step of the episode, including those after it would have collided.
     The memo stays exact either way (answers are keyed by the maps' digest); where the maps do
@@ -266,14 +267,17 @@ def prefill_pool(memo: MemoForecaster, seeds: Sequence[int], env_kwargs: dict[st
     """
     t0 = time.perf_counter()
     env = CrowdNavEnv(**env_kwargs)
-    if env.config["robot_visible"] or env.config["miss_mode"] == "occlusion":
-        return {"samples": 0, "seconds": 0.0, "skipped": "the maps depend on the robot"}
     per_answer = memo.t_pred * env.grid.size_px**2 * 4  # bytes of one float32 forecast
     fits = max(0, (memo.max_bytes - memo.bytes) // per_answer)
     want = len(seeds) * (env.max_steps + 1)
-    if fits < want:
-        return {"samples": 0, "seconds": 0.0,
-                "skipped": f"the memo holds {fits} more answers, the pool needs {want} (raise --forecast-memo-gb)"}
+    skipped = None
+    if env.config["robot_visible"] or env.config["miss_mode"] == "occlusion":
+        skipped = "the maps depend on the robot"
+    elif fits < want:
+        skipped = f"the memo holds {fits} more answers, the pool needs {want} (raise --forecast-memo-gb)"
+    if skipped:
+        env.close()
+        return {"samples": 0, "seconds": 0.0, "skipped": skipped}
     it: Any = seeds
     if progress:
         from tqdm import tqdm

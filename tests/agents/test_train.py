@@ -55,12 +55,17 @@ def test_train_cli_end_to_end_reload_and_resume(tmp_path, monkeypatch):
     assert calls == [(0,), (0, meta["num_timesteps"])]
 
 
-def test_crowd_pool_training_remembers_forecasts(tmp_path):
-    _train(tmp_path / "pool", timesteps=512, extra=("--crowd-pool", "2", "--no-subprocess"))
+@pytest.mark.parametrize("prefill", [False, True])
+def test_crowd_pool_training_remembers_forecasts(tmp_path, prefill):
+    extra = ("--crowd-pool", "2", "--no-subprocess") + (("--prefill-pool", "--prefill-threads", "1") if prefill else ())
+    _train(tmp_path / "pool", timesteps=512, extra=extra)
     memo = json.loads((tmp_path / "pool" / "final.json").read_text())["forecast_memo"]
     # 2 crowds x <= 76 steps, plus the 2 validation episodes (repeated at every check)
     assert memo["hits"] > memo["misses"] > 0
-    assert memo["prefill"] is None and 0 < memo["maps_fetched"] <= memo["misses"]  # the envs sent digests
+    if prefill:  # every step of both crowds forecast up front: training never asked the envs for maps
+        assert memo["prefill"]["samples"] == 2 * 76 and memo["maps_fetched"] == 0
+    else:
+        assert memo["prefill"] is None and 0 < memo["maps_fetched"] <= memo["misses"]  # the envs sent digests
     with pytest.raises(SystemExit, match="crowd-pool"):
         parse_args(["--crowd-pool", "1001"])
 
