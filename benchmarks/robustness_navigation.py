@@ -102,10 +102,10 @@ def ppo_comparison(per_episode: dict, rates) -> str:
                 continue
             t = paired_collision_test(per_episode[(cm, r)], per_episode[(past, r)])
             c, p, o = rate(cm, r), rate(past, r), rate(orc, r)
-            rel = (p - c) / p if p > 0 else float("nan")
-            gap = (p - c) / (p - o) if p > o else float("nan")
+            rel = f"{(p - c) / p:+.1%}" if p > 0 else "n/a (past 0)"
+            gap = f"{(p - c) / (p - o):+.1%}" if p > o else "n/a (oracle no better)"  # no gap to close
             lines.append(f"| {cm} / {past} / {orc} | {r:.1f} | {c:.3f} | {p:.3f} | {o:.3f} | "
-                         f"{t['a_only']} / {t['b_only']} | {t['p_value']:.3g} | {rel:+.1%} | {gap:+.1%} |")
+                         f"{t['a_only']} / {t['b_only']} | {t['p_value']:.3g} | {rel} | {gap} |")
     if not lines:
         return ""
     return ("\nForecasts in a learned policy (issue 5): `ppo_crowdmac` against `ppo_past`, the same training seed, "

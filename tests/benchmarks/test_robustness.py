@@ -79,4 +79,8 @@ def test_ppo_comparison_reports_reduction_and_gap_closed():
     rows = [line for line in table.splitlines() if line.startswith(f"| {stems['ppo_crowdmac'][0]} ")]
     # 0.5 against 0.8: 3 discordant seeds, 37.5% fewer, half of the 0.8 - 0.2 gap closed
     assert rows and "| 0 / 3 |" in rows[0] and "+37.5%" in rows[0] and "+50.0%" in rows[0]
+    worse = {k: (v if k[0] not in stems["ppo_oracle"] else per_episode[(stems["ppo_past"][0], 0.3)])
+             for k, v in per_episode.items()}  # an oracle that collides as often as past: no gap to close
+    rows = [line for line in ppo_comparison(worse, [0.3]).splitlines() if line.startswith(f"| {stems['ppo_crowdmac'][0]} ")]
+    assert "n/a (oracle no better)" in rows[0] and "nan" not in rows[0]
     assert ppo_comparison({}, [0.3]) == ""
