@@ -71,7 +71,7 @@ class MPCParams:
     speeds: tuple[float, ...] = (0.35, 0.7, 1.0)
     switch_frames: tuple[int, ...] = (2, 6, 12)
     persistence: bool = False  # True: use only the current observed map (the reactive planner)
-    # Per m of goal distance averaged over the plan's samples (0 = off, the shipped behaviour): rewards
+    # Per m of goal distance averaged over the plan's samples (0 = off, as in PLANNER_V0): rewards
     # arriving sooner, also once the goal is within the horizon's reach (end distance 0 for many plans).
     w_progress: float = 0.0
     # Per forecast frame (0.4 s, 0.8 s, ...): multiplier on the normalised density, (true density)
