@@ -215,7 +215,7 @@ REACTIVE_TUNED = MPCParams(horizon_frames=1, threshold=0.15, w_hard=2.0, w_densi
 # w_density 0-2. Kept to reproduce the results measured with it.
 PLANNER_V0 = MPCParams()
 # With PLANNER_V0 and oracle forecasts most timeouts (39 of 44 on seeds 0-499) got within 4.8 m of
-# the goal by ~18 s, then orbited it (all plans end at the goal, so the smoothness term kept the last
+# the goal (23 by 18 s, all 39 by 26 s), then orbited it (all plans end at the goal, so the smoothness term kept the last
 # heading); w_progress rewards arriving sooner, w_hard is raised to keep the margin against it.
 # Grid with oracle forecasts on seeds 0-499 (runs/s13/planner/tune_oracle_*): w_progress 0-2 x
 # w_hard 2-6 at miss 0, the best 3 also at miss 0.3. Success / collision / timeout: PLANNER_V0

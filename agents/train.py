@@ -95,7 +95,7 @@ class Args:
     """memory for remembered forecasts (validation seeds, crowd pool; crowdnav_env.forecasters.MemoForecaster); 0: off"""
     prefill_pool: bool = False
     """with --crowd-pool, forecast every step of the pool's crowds up front in batches (agents.vec.prefill_pool);
-    measured: no faster at 1 thread, 1.08x the env-steps/s at 2 threads on an idle machine"""
+    measured: no faster at 1 thread, 1.04-1.07x the env-steps/s at 2 threads on an idle machine"""
     prefill_threads: int = 2
     """torch threads while prefilling (the training envs wait then; on a busy machine use 1)"""
 

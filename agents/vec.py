@@ -256,8 +256,8 @@ def prefill_pool(memo: MemoForecaster, seeds: Sequence[int], env_kwargs: dict[st
 
     Why: during training the first visit of a (crowd, step) is forecast in a batch of one or two
     while the env subprocesses wait; up front the forecaster gets whole batches and, with the envs
-    idle, a second thread (measured: 1.08x the training env-steps/s at 2 threads on an idle
-    machine, no gain at 1). The crowd needs no robot, because with the robot invisible and ``iid``/``track`` misses its maps are the
+    idle, a second thread (measured: 1.04-1.07x the training env-steps/s at 2 threads on an
+    idle machine, no gain at 1). The crowd needs no robot, because with the robot invisible and ``iid``/``track`` misses its maps are the
     same whatever the robot does (``tests/crowdnav_env/test_env.py``). So a standing robot
     produces the maps of every step of the episode, including those after it would have collided.
     The memo stays exact either way (answers are keyed by the maps' digest); where the maps do
