@@ -167,11 +167,9 @@ def prefill(args: Args, venv: Any) -> dict[str, Any] | None:
 
     if not (args.crowd_pool and args.prefill_pool and isinstance(venv.forecaster, MemoForecaster)):
         return None
-    base = training_seed(args.seed)
     torch.set_num_threads(args.prefill_threads)
     try:
-        filled = prefill_pool(venv.forecaster, range(base, base + args.crowd_pool), env_kwargs(args),
-                              progress=args.progress)
+        filled = prefill_pool(venv.forecaster, venv.pool_seeds, env_kwargs(args), progress=args.progress)
     finally:
         torch.set_num_threads(args.threads)
     if filled["skipped"]:

@@ -163,6 +163,7 @@ class ForecastVecWrapper(VecEnvWrapper):
                              f"got {type(self.forecaster).__name__}")
         self.forecast_calls = 0  # one per reset/step: tests check the batching
         self.maps_fetched = 0  # map stacks fetched from the envs (maps_on_request)
+        self.pool_seeds: range = range(0)  # the episode seeds of the crowd pool (make_vec_env sets them)
 
     def _forecast(self, batch: dict[str, np.ndarray], owners: list[int]) -> np.ndarray:
         """Forecasts for the batch; ``owners[i]``: the env that sent row i."""
@@ -247,7 +248,9 @@ def make_vec_env(cfg: ObsConfig, n_envs: int, seed: int, forecaster: str | Forec
     venv.seed(seed)
     if monitor:
         venv = VecMonitor(venv, info_keywords=("is_success", "collision", "timeout"))
-    return ForecastVecWrapper(venv, cfg, fc)
+    wrapped = ForecastVecWrapper(venv, cfg, fc)
+    wrapped.pool_seeds = range(base, base + pool)
+    return wrapped
 
 
 def prefill_pool(memo: MemoForecaster, seeds: Sequence[int], env_kwargs: dict[str, Any], batch: int = 16,

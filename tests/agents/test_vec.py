@@ -89,7 +89,7 @@ def test_crowd_pool_replays_its_crowds_and_memo_answers_revisits_exactly(subproc
     reference = make_vec_env(cfg, 2, seed=2000, forecaster="persistence", subprocess=False, **kw)
     assert "digest" in pooled.venv.observation_space.spaces and "density" not in pooled.venv.observation_space.spaces
     if prefill:
-        stats = prefill_pool(memo, [5000, 5001], dict(miss_rate=0.3), batch=7)
+        stats = prefill_pool(memo, pooled.pool_seeds, dict(miss_rate=0.3), batch=7)  # crowds 5000, 5001
         assert stats["skipped"] is None and stats["samples"] == memo.misses == 2 * 76
     a, b = pooled.reset(), reference.reset()
     seeds = set(pooled.get_attr("episode_seed"))
