@@ -84,6 +84,8 @@ class Args:
     """checkpoint every this many env steps"""
     threads: int = 1
     """torch threads (leave 1 on a shared 2-core machine)"""
+    forecast_threads: int = 2
+    """torch threads for the training envs' forecasts only (the env subprocesses wait then; 0: as --threads)"""
     progress: bool = True
     """show a progress bar"""
     subprocess: bool = True
@@ -146,7 +148,7 @@ def build(args: Args, forecaster_obj: Any = None):
             train_fc = fc if args.crowd_pool else train_fc
     seed = training_seed(args.seed)  # also the first crowd of a pool, which a resumed run keeps
     venv = make_vec_env(cfg, args.n_envs, seed, train_fc, subprocess=args.subprocess, pool=args.crowd_pool, pool_base=seed,
-                        **env_kwargs(args))
+                        forecast_threads=args.forecast_threads, **env_kwargs(args))
     return venv, cfg, fc
 
 
@@ -334,7 +336,7 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
 def throughput(modes: Sequence[str] = ("past", "forecast"), forecaster: str = "persistence", timesteps: int = 2048,
                n_envs: int = 2, miss_rate: float = 0.3, out: str = "runs/agents/throughput",
                forecaster_obj: Any = None, crowd_pool: int = 0, prefill_pool: bool = False,
-               prefill_threads: int = 2) -> dict[str, float]:
+               prefill_threads: int = 2, forecast_threads: int = 2) -> dict[str, float]:
     """PPO training env-steps/s per obs mode, measured back to back in one process (same load).
 
     The first rollout+update of each run is a warm-up and not counted; the measured run starts
@@ -352,7 +354,7 @@ def throughput(modes: Sequence[str] = ("past", "forecast"), forecaster: str = "p
         shutil.rmtree(d, ignore_errors=True)
         base = Args(obs=mode, forecaster=forecaster, miss_rate=miss_rate, n_envs=n_envs, out=str(d),
                     eval_freq=0, checkpoint_freq=10**9, progress=False, n_steps=256, crowd_pool=crowd_pool,
-                    prefill_pool=prefill_pool, prefill_threads=prefill_threads)
+                    prefill_pool=prefill_pool, prefill_threads=prefill_threads, forecast_threads=forecast_threads)
         train(dataclasses.replace(base, timesteps=n_envs * 256), forecaster_obj)
         final = train(dataclasses.replace(base, timesteps=n_envs * 256 + timesteps), forecaster_obj)
         res[mode] = json.loads(final.with_suffix(".json").read_text())["env_steps_per_s"]

@@ -28,13 +28,18 @@ keeps its last two map stacks (the current obs and a terminal one); the main pro
 the maps (``past_maps``, one ``env_method`` call in a vector step that has any) only for digests
 the memo has not seen. Why: on a pool the memo answers ~95% of the samples, so shipping and digesting every
 sample's maps in the main process was most of what remained of the forecasting overhead.
+
+Forecast threads (``forecast_threads``): while the main process forecasts, the env subprocesses
+have sent their observations and wait for the next action, so their cores are idle; the forecast
+call alone runs with that many torch threads (the policy keeps its own setting).
 """
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import time
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -140,6 +145,25 @@ class SubprocAdapter(gym.Wrapper):
         return self._adapt(obs), reward, terminated, truncated, info
 
 
+@contextlib.contextmanager
+def torch_threads(n: int) -> Iterator[None]:
+    """Run the body with ``n`` torch intra-op threads, then restore the previous count; ``n`` <= 0
+    (or no torch installed) leaves them alone."""
+    try:
+        import torch
+    except ImportError:  # pragma: no cover - depends on the install
+        torch = None
+    if n <= 0 or torch is None or torch.get_num_threads() == n:
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 class ForecastVecWrapper(VecEnvWrapper):
     """Subprocess-adapted obs -> policy obs, forecasting all envs (and terminal obs) in one call.
 
@@ -147,11 +171,17 @@ class ForecastVecWrapper(VecEnvWrapper):
         venv: SB3 VecEnv of :class:`SubprocAdapter`-wrapped CrowdNav-v0 envs.
         cfg: the policy observation config.
         forecaster: a learned/map forecaster (name or object), or None (past/state/oracle).
+        forecast_threads: torch threads for the forecast call only (module docstring); 0 leaves
+            the process's setting.
     """
 
-    def __init__(self, venv: VecEnv, cfg: ObsConfig, forecaster: str | Forecaster | None = None):
+    def __init__(self, venv: VecEnv, cfg: ObsConfig, forecaster: str | Forecaster | None = None,
+                 forecast_threads: int = 0):
         super().__init__(venv, observation_space=cfg.observation_space())
         self.cfg = cfg
+        if forecast_threads < 0:
+            raise ValueError(f"forecast_threads must be >= 0, got {forecast_threads}")
+        self.forecast_threads = forecast_threads
         self.forecaster = resolve_forecaster(forecaster) if cfg.mode == "forecast" else None
         if is_oracle(self.forecaster):
             raise ValueError("the oracle is filled inside the envs (SubprocAdapter(oracle=True)); pass forecaster=None")
@@ -168,7 +198,8 @@ class ForecastVecWrapper(VecEnvWrapper):
     def _forecast(self, batch: dict[str, np.ndarray], owners: list[int]) -> np.ndarray:
         """Forecasts for the batch; ``owners[i]``: the env that sent row i."""
         if "density" in batch:
-            return run_forecast(self.forecaster, batch["density"])  # maps only: points stay in the subprocesses
+            with torch_threads(self.forecast_threads):
+                return run_forecast(self.forecaster, batch["density"])  # maps only: points stay in the subprocesses
         keys = [d.tobytes() for d in batch["digest"]]
 
         def fetch(missing: list[bytes]) -> np.ndarray:
@@ -183,7 +214,8 @@ class ForecastVecWrapper(VecEnvWrapper):
             self.maps_fetched += len(missing)
             return np.stack([got[k] for k in missing])
 
-        return self.forecaster.forecast_keys(keys, fetch)
+        with torch_threads(self.forecast_threads):
+            return self.forecaster.forecast_keys(keys, fetch)
 
     def _adapt(self, obs: dict[str, np.ndarray], extra: list[dict[str, np.ndarray]], extra_env: list[int] = ()
                ) -> tuple[dict[str, np.ndarray], list[dict[str, np.ndarray]]]:
@@ -228,12 +260,12 @@ def env_factory(cfg: ObsConfig, oracle: bool, send_density: bool, env_kwargs: di
 
 def make_vec_env(cfg: ObsConfig, n_envs: int, seed: int, forecaster: str | Forecaster | None = None,
                  subprocess: bool = True, monitor: bool = True, pool: int = 0, pool_base: int | None = None,
-                 **env_kwargs: Any) -> ForecastVecWrapper:
+                 forecast_threads: int = 0, **env_kwargs: Any) -> ForecastVecWrapper:
     """N CrowdNav-v0 envs -> VecMonitor -> ForecastVecWrapper (policy obs), seeded ``seed + i``.
 
     ``pool`` > 0: episodes replay the crowds ``pool_base .. pool_base + pool - 1`` (``pool_base``
     defaults to ``seed``; module docstring). A :class:`MemoForecaster` gets its maps on request
-    (module docstring). Episode statistics are taken *below* the adapter so they are the env's own
+    (module docstring). ``forecast_threads``: see :class:`ForecastVecWrapper`. Episode statistics are taken *below* the adapter so they are the env's own
     rewards/lengths.
     """
     fc = forecaster if cfg.mode == "forecast" else None
@@ -248,7 +280,7 @@ def make_vec_env(cfg: ObsConfig, n_envs: int, seed: int, forecaster: str | Forec
     venv.seed(seed)
     if monitor:
         venv = VecMonitor(venv, info_keywords=("is_success", "collision", "timeout"))
-    wrapped = ForecastVecWrapper(venv, cfg, fc)
+    wrapped = ForecastVecWrapper(venv, cfg, fc, forecast_threads)
     wrapped.pool_seeds = range(base, base + pool)
     return wrapped
 

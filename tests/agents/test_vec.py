@@ -126,3 +126,29 @@ def test_prefill_skips_what_it_cannot_know_or_keep():
     small = MemoForecaster(PersistenceForecaster(), max_bytes=10 * 12 * 80 * 80 * 4)
     assert "--forecast-memo-gb" in prefill_pool(small, [5000], {})["skipped"]
     assert memo.misses == small.misses == 0
+
+
+def test_forecast_threads_apply_to_the_forecast_call_only():
+    torch = pytest.importorskip("torch")
+    from agents.vec import torch_threads
+
+    before = torch.get_num_threads()
+    with torch_threads(before + 1):
+        assert torch.get_num_threads() == before + 1
+    assert torch.get_num_threads() == before
+    with torch_threads(0):  # 0: leave the setting alone
+        assert torch.get_num_threads() == before
+
+    class ThreadsSeen(CountingPersistence):
+        def __call__(self, past):
+            self.threads = torch.get_num_threads()
+            return super().__call__(past)
+
+    fc = ThreadsSeen()
+    venv = make_vec_env(ObsConfig(mode="forecast"), 2, seed=2000, forecaster=fc, subprocess=False,
+                        forecast_threads=before + 1)
+    venv.reset()
+    assert fc.threads == before + 1 and torch.get_num_threads() == before
+    venv.close()
+    with pytest.raises(ValueError, match="forecast_threads"):
+        make_vec_env(ObsConfig(mode="forecast"), 1, seed=2000, forecaster=fc, subprocess=False, forecast_threads=-1)
