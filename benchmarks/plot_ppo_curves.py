@@ -1,7 +1,8 @@
 """PPO learning curves: validation collision and success rates against training steps.
 
 ``python benchmarks/plot_ppo_curves.py --runs NAME=DIR ... [--out docs/ppo_learning_curves.png]``
-copies each run's ``evaluations.jsonl`` (written by ``agents.train``) to ``docs/curves/ppo/NAME.jsonl``,
+copies each run's ``evaluations.jsonl`` (written by ``agents.train``) to ``docs/curves/ppo/<NAME>.jsonl``
+(NAME with anything but letters, digits, ``.`` and ``-`` turned into ``_``),
 so the figure can be rebuilt from the repository (``--runs NAME=docs/curves/ppo/NAME.jsonl`` works
 too), and plots them. Why a running mean: each point is 50-100 validation episodes, so a single
 point's rate has a standard error of ~6 points; the thin line is the raw validation, the thick one
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -63,7 +65,7 @@ def main(argv: list[str] | None = None) -> None:
         log = src / "evaluations.jsonl" if src.is_dir() else src
         if not log.exists():
             raise SystemExit(f"--runs {spec!r}: no {log}")
-        dst = curves / f"{name}.jsonl"
+        dst = curves / (re.sub(r"[^A-Za-z0-9.-]+", "_", name).strip("_") + ".jsonl")
         if log.resolve() != dst.resolve():
             shutil.copyfile(log, dst)
         named[name] = read_curve(dst)

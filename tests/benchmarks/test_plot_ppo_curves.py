@@ -26,9 +26,9 @@ def test_cli_copies_logs_and_plots(tmp_path):
     _log(run / "evaluations.jsonl", [{"timesteps": 10_000 * i, "collision_rate": 1 - 0.1 * i, "success_rate": 0.05 * i}
                                      for i in range(1, 8)])
     out = tmp_path / "fig.png"
-    main(["--runs", f"a={run}", "--curves", str(tmp_path / "curves"), "--out", str(out)])
+    main(["--runs", f"past only (seed 0)={run}", "--curves", str(tmp_path / "curves"), "--out", str(out)])
     assert out.stat().st_size > 5_000
-    assert read_curve(tmp_path / "curves" / "a.jsonl")["timesteps"][-1] == 70_000
+    assert read_curve(tmp_path / "curves" / "past_only_seed_0.jsonl")["timesteps"][-1] == 70_000
 
 
 def test_bad_logs_and_specs_are_named(tmp_path):
