@@ -162,7 +162,7 @@ class CrowdMACForecaster:
         self.t_pred = self.cfg.frames - self.cfg.t_obs
         if refiner is not None and self.cfg.visible_weight <= 0:
             raise ValueError("a refiner needs a CrowdMAC trained with visible_weight > 0 (it reads the decoded past)")
-        self.refiner = None if refiner is None else refiner.eval().to(dtype).to(memory_format=torch.channels_last)
+        self.refiner = None if refiner is None else refiner.eval().to(dtype)
 
     @torch.inference_mode()
     def _run(self, past: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:

@@ -81,12 +81,14 @@ class ConvRefiner(nn.Module):
 
     def forward(self, past: torch.Tensor, decoded: torch.Tensor, future: torch.Tensor) -> torch.Tensor:
         s = self.cfg.input_scale
-        # channels-last: oneDNN's convolutions run ~1.3-1.7x faster on it here (bf16, measured), same values
-        x = torch.cat([past, decoded, future], dim=1).contiguous(memory_format=torch.channels_last) * s  # (B, 28, H, W)
+        # NCHW on purpose: channels-last ran the convolutions 1.3-1.7x faster in bf16 here, but changed the
+        # forecasts at bf16 rounding (max 2.4e-4 of 0.035, runs/s14/exactness.py), so published results
+        # would no longer reproduce exactly
+        x = torch.cat([past, decoded, future], dim=1) * s  # (B, 28, H, W)
         h = x
         for conv in self.body:
             h = F.gelu(conv(h))  # (B, C, H, W)
-        return (F.relu(future * s + self.head(h)) / s).contiguous()  # (B, 12, H, W)
+        return F.relu(future * s + self.head(h)) / s  # (B, 12, H, W)
 
 
 def save_refiner(refiner: ConvRefiner, path: str | Path, base: str, extra: dict | None = None) -> None:

@@ -76,15 +76,3 @@ def test_evaluate_cli_refined_needs_the_sim_weights():
 
     with pytest.raises(SystemExit):
         evaluate_main(["--refined", "--scenes", "zara1"])
-
-
-def test_channels_last_refiner_gives_the_plain_layouts_values():
-    """The forecaster runs the refiner channels-last (faster convolutions); values must not change."""
-    r = ConvRefiner(RefinerConfig(channels=8, dilations=(1, 2, 1)))
-    for p in r.parameters():
-        torch.nn.init.normal_(p, std=0.05)
-    past, dec, fut = _maps(), _maps(seed=1), _maps(t=12, seed=2)
-    plain = r(past, dec, fut)
-    fast = r.to(memory_format=torch.channels_last)(past, dec, fut)
-    assert fast.is_contiguous() and fast.shape == (2, 12, 80, 80)
-    torch.testing.assert_close(fast, plain, atol=1e-6, rtol=1e-5)
