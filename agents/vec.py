@@ -265,8 +265,8 @@ def make_vec_env(cfg: ObsConfig, n_envs: int, seed: int, forecaster: str | Forec
 
     ``pool`` > 0: episodes replay the crowds ``pool_base .. pool_base + pool - 1`` (``pool_base``
     defaults to ``seed``; module docstring). A :class:`MemoForecaster` gets its maps on request
-    (module docstring). ``forecast_threads``: see :class:`ForecastVecWrapper`. Episode statistics are taken *below* the adapter so they are the env's own
-    rewards/lengths.
+    (module docstring). ``forecast_threads``: see :class:`ForecastVecWrapper`. Episode statistics
+    are taken *below* the adapter so they are the env's own rewards/lengths.
     """
     fc = forecaster if cfg.mode == "forecast" else None
     oracle = fc is not None and (fc == "oracle" if isinstance(fc, str) else is_oracle(fc))

@@ -150,5 +150,13 @@ def test_forecast_threads_apply_to_the_forecast_call_only():
     venv.reset()
     assert fc.threads == before + 1 and torch.get_num_threads() == before
     venv.close()
+    from crowdnav_env.forecasters import MemoForecaster
+
+    inner = ThreadsSeen()  # the memo path (maps fetched on request) too
+    venv = make_vec_env(ObsConfig(mode="forecast"), 2, seed=2000, forecaster=MemoForecaster(inner),
+                        subprocess=False, forecast_threads=before + 1)
+    venv.reset()
+    assert venv.maps_fetched == 2 and inner.threads == before + 1 and torch.get_num_threads() == before
+    venv.close()
     with pytest.raises(ValueError, match="forecast_threads"):
         make_vec_env(ObsConfig(mode="forecast"), 1, seed=2000, forecaster=fc, subprocess=False, forecast_threads=-1)
