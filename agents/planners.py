@@ -188,7 +188,7 @@ class SamplingMPC:
         outside = (np.abs(plans) > WALL_M).any(axis=2)
         cost = cost + 100.0 * outside.mean(axis=1)
         cost = cost + p.w_smooth * np.hypot(*(v1 - self._last * self.v_max).T)
-        if p.w_progress:  # skipped at 0 so that the default's costs stay bit-identical
+        if p.w_progress:  # off (PLANNER_V0, reactive): skip the (K, J) distances
             cost = cost + p.w_progress * np.hypot(plans[..., 0] - goal[0], plans[..., 1] - goal[1]).mean(axis=1)
         return cost, v1
 
@@ -215,8 +215,9 @@ REACTIVE_TUNED = MPCParams(horizon_frames=1, threshold=0.15, w_hard=2.0, w_densi
 # w_density 0-2. Kept to reproduce the results measured with it.
 PLANNER_V0 = MPCParams()
 # With PLANNER_V0 and oracle forecasts most timeouts (39 of 44 on seeds 0-499) got within 4.8 m of
-# the goal (23 by 18 s, all 39 by 26 s), then orbited it (all plans end at the goal, so the smoothness term kept the last
-# heading); w_progress rewards arriving sooner, w_hard is raised to keep the margin against it.
+# the goal (23 by 18 s, all 39 by 26 s), then orbited it (all plans end at the goal, so the
+# smoothness term kept the last heading); w_progress rewards arriving sooner, w_hard is raised to
+# keep the margin against it.
 # Grid with oracle forecasts on seeds 0-499 (runs/s13/planner/tune_oracle_*): w_progress 0-2 x
 # w_hard 2-6 at miss 0, the best 3 also at miss 0.3. Success / collision / timeout: PLANNER_V0
 # 90.0 / 1.2 / 8.8% (miss 0), 89.8 / 1.2 / 9.0% (miss 0.3); this 98.0 / 1.0 / 1.0% at both.

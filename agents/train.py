@@ -161,19 +161,14 @@ def env_kwargs(args: Args) -> dict[str, Any]:
 def prefill(args: Args, venv: Any) -> dict[str, Any] | None:
     """Forecast the crowd pool's steps up front (:func:`agents.vec.prefill_pool`) when training on a
     pool with a remembered forecaster; None otherwise."""
-    import torch
-
     from crowdnav_env.forecasters import MemoForecaster
 
-    from .vec import prefill_pool
+    from .vec import prefill_pool, torch_threads
 
     if not (args.crowd_pool and args.prefill_pool and isinstance(venv.forecaster, MemoForecaster)):
         return None
-    torch.set_num_threads(args.prefill_threads)
-    try:
+    with torch_threads(args.prefill_threads):
         filled = prefill_pool(venv.forecaster, venv.pool_seeds, env_kwargs(args), progress=args.progress)
-    finally:
-        torch.set_num_threads(args.threads)
     if filled["skipped"]:
         print(f"--prefill-pool: nothing prefilled, {filled['skipped']}", file=sys.stderr)
     return filled
@@ -335,8 +330,9 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
 
 def throughput(modes: Sequence[str] = ("past", "forecast"), forecaster: str = "persistence", timesteps: int = 2048,
                n_envs: int = 2, miss_rate: float = 0.3, out: str = "runs/agents/throughput",
-               forecaster_obj: Any = None, crowd_pool: int = 0, prefill_pool: bool = False,
-               prefill_threads: int = 2, forecast_threads: int = 2) -> dict[str, float]:
+               forecaster_obj: Any = None, crowd_pool: int = 0, prefill_pool: bool = Args.prefill_pool,
+               prefill_threads: int = Args.prefill_threads, forecast_threads: int = Args.forecast_threads
+               ) -> dict[str, float]:
     """PPO training env-steps/s per obs mode, measured back to back in one process (same load).
 
     The first rollout+update of each run is a warm-up and not counted; the measured run starts

@@ -148,12 +148,10 @@ class SubprocAdapter(gym.Wrapper):
 @contextlib.contextmanager
 def torch_threads(n: int) -> Iterator[None]:
     """Run the body with ``n`` torch intra-op threads, then restore the previous count; ``n`` <= 0
-    (or no torch installed) leaves them alone."""
-    try:
-        import torch
-    except ImportError:  # pragma: no cover - depends on the install
-        torch = None
-    if n <= 0 or torch is None or torch.get_num_threads() == n:
+    leaves them alone. (torch is always there: stable-baselines3 needs it.)"""
+    import torch
+
+    if n <= 0 or torch.get_num_threads() == n:
         yield
         return
     before = torch.get_num_threads()
@@ -198,8 +196,7 @@ class ForecastVecWrapper(VecEnvWrapper):
     def _forecast(self, batch: dict[str, np.ndarray], owners: list[int]) -> np.ndarray:
         """Forecasts for the batch; ``owners[i]``: the env that sent row i."""
         if "density" in batch:
-            with torch_threads(self.forecast_threads):
-                return run_forecast(self.forecaster, batch["density"])  # maps only: points stay in the subprocesses
+            return run_forecast(self.forecaster, batch["density"])  # maps only: points stay in the subprocesses
         keys = [d.tobytes() for d in batch["digest"]]
 
         def fetch(missing: list[bytes]) -> np.ndarray:
@@ -214,8 +211,7 @@ class ForecastVecWrapper(VecEnvWrapper):
             self.maps_fetched += len(missing)
             return np.stack([got[k] for k in missing])
 
-        with torch_threads(self.forecast_threads):
-            return self.forecaster.forecast_keys(keys, fetch)
+        return self.forecaster.forecast_keys(keys, fetch)
 
     def _adapt(self, obs: dict[str, np.ndarray], extra: list[dict[str, np.ndarray]], extra_env: list[int] = ()
                ) -> tuple[dict[str, np.ndarray], list[dict[str, np.ndarray]]]:
@@ -227,7 +223,8 @@ class ForecastVecWrapper(VecEnvWrapper):
         if "maps" in batch:
             out["maps"] = batch["maps"]
         if self.forecaster is not None:
-            fc = self._forecast(batch, list(range(n)) + list(extra_env))
+            with torch_threads(self.forecast_threads):
+                fc = self._forecast(batch, list(range(n)) + list(extra_env))
             self.forecast_calls += 1
             crops = ego_maps(fc[:, list(self.cfg.forecast_frames)], batch["uv"].astype(np.float64), self.cfg)
             out["maps"] = np.concatenate([out["maps"], crops], axis=1)
@@ -292,8 +289,9 @@ def prefill_pool(memo: MemoForecaster, seeds: Sequence[int], env_kwargs: dict[st
     Why: during training the first visit of a (crowd, step) is forecast in a batch of one or two
     while the env subprocesses wait; up front the forecaster gets whole batches and, with the envs
     idle, a second thread (measured: 1.04-1.07x the training env-steps/s at 2 threads on an
-    idle machine, no gain at 1). The crowd needs no robot, because with the robot invisible and ``iid``/``track`` misses its maps are the
-    same whatever the robot does (``tests/crowdnav_env/test_env.py``). So a standing robot
+    idle machine, no gain at 1). The crowd needs no robot, because with the robot invisible and
+    ``iid``/``track`` misses its maps are the same whatever the robot does
+    (``tests/crowdnav_env/test_env.py``). So a standing robot
     produces the maps of every step of the episode, including those after it would have collided.
     The memo stays exact either way (answers are keyed by the maps' digest); where the maps do
     depend on the robot (``robot_visible``, ``occlusion``) nothing is prefilled.
