@@ -5,7 +5,7 @@
 
 * planners: ``straight``, ``reactive``, ``forecast_mpc`` (CrowdMAC forecasts) and
   ``forecast_mpc_<forecaster>`` (e.g. ``forecast_mpc_oracle``, ``forecast_mpc_constant_velocity_coast``,
-  ``forecast_mpc_crowdmac_refined``);
+  ``forecast_mpc_crowdmac_refined``, ``forecast_mpc_crowdmac_tracks``);
 * shipped policies: ``agents/trained/<name>.zip`` (+ ``<name>.json`` with the training command);
   ``"ppo_past"`` loads ``ppo_past_s<lowest seed>``, :func:`seeds_of` lists every seed;
 * a path to any ``.zip`` saved by ``python -m agents.train``.
@@ -37,20 +37,22 @@ def _split_seed(stem: str) -> tuple[str, int | None]:
 def available(crowdmac: bool | None = None) -> list[str]:
     """Every loadable agent name: planners (``forecast_mpc*`` with the forecasters worth comparing)
     and shipped policies by base name (``ppo_past``, ...). ``crowdmac=None``: include what needs
-    CrowdMAC only when its weights (and, for ``crowdmac_refined``, the refiner's) exist; a shipped
-    policy needs the forecaster named in its sidecar."""
-    refiner = crowdmac
+    CrowdMAC only when its weights (and, for ``crowdmac_refined`` / ``crowdmac_tracks``, the
+    refiner's) exist; a shipped policy needs the forecaster named in its sidecar."""
+    refiner = tracks = crowdmac
     if crowdmac is None:
         try:
             import crowdmac as cm
 
             crowdmac, refiner = cm.weights_path("sim").exists(), cm.refiner_path("sim").exists()
+            tracks = cm.refiner_path("sim", tracks=True).exists()
         except ImportError:
-            crowdmac = refiner = False
+            crowdmac = refiner = tracks = False
     names = ["straight", "reactive", "forecast_mpc_persistence", "forecast_mpc_constant_velocity",
              "forecast_mpc_constant_velocity_coast", "forecast_mpc_oracle"]
     names += (["forecast_mpc"] if crowdmac else []) + (["forecast_mpc_crowdmac_refined"] if crowdmac and refiner else [])
-    ready = {"crowdmac": crowdmac, "crowdmac_refined": crowdmac and refiner}
+    names += ["forecast_mpc_crowdmac_tracks"] if crowdmac and tracks else []
+    ready = {"crowdmac": crowdmac, "crowdmac_refined": crowdmac and refiner, "crowdmac_tracks": crowdmac and tracks}
     bases = sorted({_split_seed(s)[0] for s in shipped()})
     return names + [b for b in bases if ready.get(_shipped_forecaster(b), True)]
 

@@ -44,7 +44,7 @@ QUICK_RATES = (0.0, 0.3, 0.5)
 SIM_SCENES = ("crossing", "corridor", "bottleneck")
 ETH_SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
 SIM_MODES = ("iid", "track", "occlusion")
-LEARNED = ("crowdmac", "crowdmac_refined", "crowdmac_nomask", "convlstm")
+LEARNED = ("crowdmac", "crowdmac_refined", "crowdmac_tracks", "crowdmac_nomask", "convlstm")
 BASELINES = ("persistence", "mean", "flow", "constant_velocity", "constant_velocity_coast")
 
 
@@ -111,6 +111,10 @@ def load_learned(kind: str, weights: str):
             import crowdmac
 
             return crowdmac.load_pretrained(weights, refined=True), None
+        if kind == "crowdmac_tracks":  # the refinement head that also reads a tracker's forecast: sim only
+            import crowdmac
+
+            return crowdmac.load_pretrained(weights, tracks=True), None
         if kind == "crowdmac_nomask":
             import crowdmac
 

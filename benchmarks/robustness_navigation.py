@@ -49,7 +49,7 @@ def navigation_records(args) -> list[dict]:
                 per_episode[(stem, rate)] = eps
     (out / "navigation.json").write_text(json.dumps(records, indent=1))
     tests = []
-    for learned in ("forecast_mpc", "forecast_mpc_crowdmac_refined"):  # the CrowdMAC planners vs the rest
+    for learned in ("forecast_mpc", "forecast_mpc_crowdmac_refined", "forecast_mpc_crowdmac_tracks"):  # CrowdMAC's
         if learned not in names:
             continue
         for other in ("forecast_mpc_constant_velocity", "forecast_mpc_constant_velocity_coast", "reactive",

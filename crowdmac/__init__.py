@@ -25,29 +25,34 @@ def weights_path(name: str):
     return WEIGHTS_DIR / (name.replace("/", "_") + ".safetensors")
 
 
-def refiner_path(name: str):
-    """File of the refinement head shipped for weights ``name`` ("sim" -> weights/sim_refiner.safetensors)."""
+def refiner_path(name: str, tracks: bool = False):
+    """File of the refinement head shipped for weights ``name`` ("sim" -> weights/sim_refiner.safetensors;
+    with ``tracks``, the head that also reads a tracker's forecast: sim_refiner_tracks.safetensors)."""
     w = weights_path(name)
-    return w.with_name(w.stem + "_refiner.safetensors")
+    return w.with_name(w.stem + ("_refiner_tracks" if tracks else "_refiner") + ".safetensors")
 
 
-def load_pretrained(name: str = "sim", refined: bool = False, **kwargs) -> CrowdMACForecaster:
+def load_pretrained(name: str = "sim", refined: bool = False, tracks: bool = False,
+                    **kwargs) -> CrowdMACForecaster:
     """A ready forecaster from shipped weights; kwargs go to :class:`CrowdMACForecaster`.
 
     ``refined``: add the shipped convolutional refinement head (``crowdmac.refine``, an extension
-    of the paper's model; ``sim`` only)."""
+    of the paper's model; ``sim`` only). ``tracks``: the refinement head that also reads a coasting
+    constant-velocity forecast of the detections (implies ``refined``; the forecaster then wants
+    the detector's points, see :meth:`CrowdMACForecaster.forecast_with_points`)."""
     refiner = None
-    if refined:
+    if refined or tracks:
         from crowdmac.refine import load_refiner  # noqa: PLC0415
 
-        path = refiner_path(name)
+        path = refiner_path(name, tracks)
         if not path.exists():
             raise ValueError(f"no refiner is shipped for CrowdMAC {name!r} (looked for {path.name})")
         refiner, base = load_refiner(path)
         if base != name:
             raise ValueError(f"{path.name} refines {base!r}, not {name!r}")
-    return CrowdMACForecaster(load_weights(weights_path(name)), name=f"crowdmac/{name}" + ("+refiner" if refined else ""),
-                              refiner=refiner, **kwargs)
+    suffix = "+refiner+tracks" if tracks else "+refiner" if refined else ""
+    return CrowdMACForecaster(load_weights(weights_path(name)), name=f"crowdmac/{name}{suffix}", refiner=refiner,
+                              **kwargs)
 
 
 __all__ = ["ABLATIONS", "CONFIGS", "PRETRAINED", "CrowdMAC", "CrowdMACConfig", "CrowdMACForecaster",

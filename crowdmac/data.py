@@ -225,6 +225,14 @@ class ClipDataset(Dataset):
         return self._cache[i]
 
     def __getitem__(self, k: int) -> tuple[torch.Tensor, torch.Tensor]:
+        observed, clean, _ = self.sample(k)
+        return observed, clean
+
+    def sample(self, k: int) -> tuple[torch.Tensor, torch.Tensor, FrameSeq]:
+        """Window ``k`` as (observed maps, clean maps, observed points of the first ``t_obs`` frames).
+
+        The points are the detections the observed maps were drawn from (after augmentation and
+        misses), in map pixels: what a tracker running beside the forecaster would have seen."""
         i, s = (int(v) for v in self.index[k])
         frames = self.seqs[i][s:s + T_TOTAL]
         rng = np.random.default_rng([self.seed, self.epoch, k])
@@ -234,14 +242,14 @@ class ClipDataset(Dataset):
             m, c = self.augment.sample(rng), np.asarray(self.centres[i])
             frames = [(p - c) @ m.T + c for p in frames]
             clean = np.stack([rasterize_px(p) for p in frames])
-        observed = clean
+        observed, seen = clean, list(frames[:self.t_obs])
         if self.miss_rate > 0:
             rate = rng.uniform(0.0, self.miss_rate) if self.miss_uniform else self.miss_rate
-            thin = drop_iid(frames[:self.t_obs], rate, rng)
+            seen = drop_iid(frames[:self.t_obs], rate, rng)
             observed = clean.copy()
-            observed[:self.t_obs] = np.stack([rasterize_px(p) for p in thin])
+            observed[:self.t_obs] = np.stack([rasterize_px(p) for p in seen])
         return torch.from_numpy(np.ascontiguousarray(observed)), torch.from_numpy(
-            np.ascontiguousarray(clean))
+            np.ascontiguousarray(clean)), seen
 
 
 def eth_ucy_dataset(scene: str, split: str, augment: Augment | None = None,

@@ -32,17 +32,38 @@ def evaluate_fns(fns: dict[str, ForecastFn], dataset: ClipDataset, batch_size: i
     """AD/FD_JS of each forecast function over a dataset's windows (observed in, clean future).
 
     ``limit`` keeps an evenly spaced subset of windows (for quick validation during training).
+    A function marked ``needs_points`` (:func:`with_points`) is called as ``fn(past, points)``
+    with each window's observed detections.
     """
     idx = np.arange(len(dataset))
     if limit is not None and limit < len(idx):
         idx = np.linspace(0, len(idx) - 1, limit).round().astype(np.int64)
-    sub = torch.utils.data.Subset(dataset, idx.tolist())
     accs = {k: JSAccumulator(textbook) for k in fns}
-    for observed, clean in DataLoader(sub, batch_size=batch_size, shuffle=False):
+    points_wanted = any(getattr(fn, "needs_points", False) for fn in fns.values())
+    if points_wanted:
+        batches = ([dataset.sample(int(k)) for k in idx[j:j + batch_size]] for j in range(0, len(idx), batch_size))
+        batches = ((torch.stack([a for a, _, _ in b]), torch.stack([c for _, c, _ in b]), [p for _, _, p in b])
+                   for b in batches)
+    else:
+        sub = torch.utils.data.Subset(dataset, idx.tolist())
+        batches = ((o, c, None) for o, c in DataLoader(sub, batch_size=batch_size, shuffle=False))
+    for observed, clean, points in batches:
         past, future = observed[:, :8], clean[:, 8:]
         for k, fn in fns.items():
-            accs[k].update(fn(past), future)
+            accs[k].update(fn(past, points) if getattr(fn, "needs_points", False) else fn(past), future)
     return {k: a.result() for k, a in accs.items()}
+
+
+def with_points(fc) -> Callable:
+    """A forecast function for :func:`evaluate_fns` from a forecaster that reads the detections
+    (``forecast_with_points``, e.g. ``load_pretrained("sim", tracks=True)``, or ``from_points``)."""
+    def fn(past: torch.Tensor, points) -> torch.Tensor:
+        if hasattr(fc, "forecast_with_points"):
+            return torch.from_numpy(fc.forecast_with_points(past.numpy(), points))
+        return torch.from_numpy(np.stack([fc.from_points(p, *past.shape[-2:]) for p in points]))
+
+    fn.needs_points = True
+    return fn
 
 
 SIM_SCENARIOS = ("crossing", "corridor", "bottleneck", "circle_crossing", "square_crossing", "plaza")
@@ -72,10 +93,13 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--fp32", action="store_true", help="run the model in fp32 instead of bf16")
     ap.add_argument("--refined", action="store_true",
                     help="add the shipped convolutional refinement head (crowdmac.refine; --sim only)")
+    ap.add_argument("--tracks", action="store_true",
+                    help="the refinement head that also reads a coasting constant-velocity forecast of the "
+                         "detections (--sim only); the tracker alone is reported beside it")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
-    if args.refined and (not args.sim or args.weights is not None):
-        ap.error("--refined applies to the shipped 'sim' weights only (use it with --sim, without --weights)")
+    if (args.refined or args.tracks) and (not args.sim or args.weights is not None):
+        ap.error("--refined / --tracks apply to the shipped 'sim' weights only (use them with --sim, without --weights)")
     torch.set_flush_denormal(True)
     import crowdmac  # noqa: PLC0415
     from crowdmac.forecaster import CrowdMACForecaster, load_checkpoint_model  # noqa: PLC0415
@@ -86,7 +110,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     for scene in scenes:
         name = "sim" if args.sim else f"eth_ucy/{scene}"
         if args.weights is None:
-            fc = crowdmac.load_pretrained(name, refined=args.refined, dtype=dtype, mass=args.mass)
+            fc = crowdmac.load_pretrained(name, refined=args.refined, tracks=args.tracks, dtype=dtype, mass=args.mass)
         else:
             fc = CrowdMACForecaster(load_checkpoint_model(args.weights.format(scene=scene)), dtype=dtype,
                                     mass=args.mass)
@@ -94,18 +118,23 @@ def main(argv: Sequence[str] | None = None) -> None:
             ds = sim_dataset(scene, miss_rate=args.miss_rate, seed=1000 + args.seed)
         else:
             ds = eth_ucy_dataset(scene, args.split, miss_rate=args.miss_rate, seed=args.seed)
-        res = evaluate_fns({"crowdmac": fc.forecast_tensor, "copy_last": copy_last}, ds,
-                           textbook=args.textbook)
-        rows.append((scene, len(ds), res["crowdmac"], res["copy_last"]))
+        fns = {"crowdmac": with_points(fc) if fc.needs_points else fc.forecast_tensor, "copy_last": copy_last}
+        if args.tracks:
+            from crowdnav_env.baselines import CoastingCVForecaster  # noqa: PLC0415
+
+            fns["tracker"] = with_points(CoastingCVForecaster())
+        res = evaluate_fns(fns, ds, textbook=args.textbook)
+        rows.append((scene, len(ds), res["crowdmac"], res["copy_last"]) + ((res["tracker"],) if args.tracks else ()))
     metric = "textbook JS" if args.textbook else "paper JS (public-code mixture)"
     where = "CrowdNav-v0 held-out clips" if args.sim else f"ETH-UCY {args.split}"
     print(f"{where}, {metric}, miss rate {args.miss_rate}")
-    print(f"{'scene':15s} {'windows':>7s}  {'CrowdMAC AD/FD':>16s}  {'copy-last AD/FD':>16s}")
-    for scene, n, m, c in rows:
-        print(f"{scene:15s} {n:7d}  {m[0]:7.3f} / {m[1]:6.3f}  {c[0]:7.3f} / {c[1]:6.3f}")
+    extra = f"  {'tracker AD/FD':>16s}" if args.tracks else ""
+    print(f"{'scene':15s} {'windows':>7s}  {'CrowdMAC AD/FD':>16s}  {'copy-last AD/FD':>16s}" + extra)
+    for scene, n, *res in rows:
+        print(f"{scene:15s} {n:7d}" + "".join(f"  {r[0]:7.3f} / {r[1]:6.3f}" for r in res))
     mean = lambda j, i: float(np.mean([r[j][i] for r in rows]))  # noqa: E731
-    print(f"{'average':15s} {'':7s}  {mean(2, 0):7.3f} / {mean(2, 1):6.3f}  "
-          f"{mean(3, 0):7.3f} / {mean(3, 1):6.3f}")
+    print(f"{'average':15s} {'':7s}" + "".join(f"  {mean(j, 0):7.3f} / {mean(j, 1):6.3f}"
+                                             for j in range(2, len(rows[0]))))
 
 
 if __name__ == "__main__":

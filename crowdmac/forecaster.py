@@ -176,15 +176,21 @@ class CrowdMACForecaster:
         for i in range(0, past.shape[0], self.max_batch):
             yield torch.from_numpy(np.ascontiguousarray(past[i:i + self.max_batch]))
 
-    def forecast_tensor(self, past: torch.Tensor) -> torch.Tensor:
-        """Torch in, torch out (no validation): (B, 8, H, W) -> (B, 12, H, W) float32."""
+    @property
+    def needs_points(self) -> bool:
+        """Whether the refiner reads a tracker's forecast, i.e. wants the detector's points."""
+        return self.refiner is not None and bool(getattr(self.refiner, "reads_tracks", False))
+
+    def forecast_tensor(self, past: torch.Tensor, tracks: torch.Tensor | None = None) -> torch.Tensor:
+        """Torch in, torch out (no validation): (B, 8, H, W) [+ tracker forecast (B, 12, H, W)] -> (B, 12, H, W)."""
         with torch.inference_mode():
             x = past.to(self.dtype)
             if self.refiner is None:
                 out = self.model.forecast(x)  # (B, 12, H, W) float32
             else:
                 fut, dec = self.model.forecast(x, observed=True)  # (B, 12, H, W), (B, 8, H, W)
-                out = self.refiner(x, dec.to(self.dtype), fut.to(self.dtype)).float()  # (B, 12, H, W)
+                trk = None if tracks is None else tracks.to(self.dtype)
+                out = self.refiner(x, dec.to(self.dtype), fut.to(self.dtype), trk).float()  # (B, 12, H, W)
         if self.mass == "last":
             want = past[:, -1:].float().sum((-2, -1), keepdim=True)  # (B, 1, 1, 1)
             have = out.sum((-2, -1), keepdim=True).clamp_min(1e-8)
@@ -195,7 +201,27 @@ class CrowdMACForecaster:
         past = _check_past(past, self.t_obs, self.cfg.img)
         if past.shape[0] == 0:
             return np.zeros((0, self.t_pred, self.cfg.img, self.cfg.img), np.float32)
+        if self.needs_points:  # maps only: the tracker finds people as map peaks (weaker than detections)
+            from crowdnav_env.baselines import find_people  # noqa: PLC0415
+
+            return self.forecast_with_points(past, [[find_people(m)[0] for m in sample] for sample in past])
         return np.concatenate([self.forecast_tensor(c).numpy() for c in self._chunks(past)])
+
+    def forecast_with_points(self, past: np.ndarray, points: list) -> np.ndarray:
+        """Forecast from maps and, per sample, the detections of each observed frame (``(M_t, 2)``
+        map pixels, as ``CrowdNavEnv.detections_px``): the route of a refiner that reads a tracker."""
+        past = _check_past(past, self.t_obs, self.cfg.img)
+        if len(points) != past.shape[0]:
+            raise ValueError(f"points for {len(points)} samples, maps for {past.shape[0]}")
+        if not self.needs_points:
+            return self(past)
+        from crowdmac.refine import track_forecast  # noqa: PLC0415
+
+        out = []
+        for i, c in enumerate(self._chunks(past)):
+            pts = points[i * self.max_batch:i * self.max_batch + c.shape[0]]
+            out.append(self.forecast_tensor(c, track_forecast(pts, *c.shape[-2:])).numpy())
+        return np.concatenate(out)
 
     def complete(self, past: np.ndarray, groups: int = 4, keep_observed: bool = True,
                  method: str = "auto") -> np.ndarray:

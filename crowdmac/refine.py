@@ -26,6 +26,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Sequence
 
+import numpy as np
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
@@ -43,12 +44,15 @@ class RefinerConfig:
     channels: int = 48  # feature maps per layer
     dilations: tuple[int, ...] = (1, 2, 4, 8, 1)  # 3x3 convs; receptive field 1 + 2 * sum = 33 px (6.6 m)
     input_scale: float = 100.0  # density units -> O(1) (one person's peak ~1.8)
+    track_frames: int = 0  # > 0: also read a tracker's forecast of that many frames (= t_pred; see track_forecast)
 
     def __post_init__(self) -> None:
         if self.t_obs < 1 or self.t_pred < 1 or self.channels < 1 or not self.dilations:
             raise ValueError(f"bad RefinerConfig {self}")
         if any(int(d) < 1 for d in self.dilations):
             raise ValueError(f"RefinerConfig.dilations must be >= 1, got {self.dilations}")
+        if self.track_frames not in (0, self.t_pred):
+            raise ValueError(f"RefinerConfig.track_frames must be 0 or t_pred={self.t_pred}, got {self.track_frames}")
 
     @classmethod
     def from_dict(cls, d: dict) -> "RefinerConfig":
@@ -63,12 +67,14 @@ class RefinerConfig:
 
 
 class ConvRefiner(nn.Module):
-    """(past, decoded past, forecast) -> refined forecast, all ``(B, T, H, W)`` density units."""
+    """(past, decoded past, forecast[, tracker forecast]) -> refined forecast, all ``(B, T, H, W)``
+    density units. With ``cfg.track_frames`` the refiner also reads a coasting constant-velocity
+    forecast of the same detections (:func:`track_forecast`)."""
 
     def __init__(self, cfg: RefinerConfig = RefinerConfig()) -> None:
         super().__init__()
         self.cfg = cfg
-        c_in, c = 2 * cfg.t_obs + cfg.t_pred, cfg.channels
+        c_in, c = 2 * cfg.t_obs + cfg.t_pred + cfg.track_frames, cfg.channels
         layers, prev = [], c_in
         for d in cfg.dilations[:-1]:
             layers.append(nn.Conv2d(prev, c, 3, padding=d, dilation=d))
@@ -79,12 +85,21 @@ class ConvRefiner(nn.Module):
         nn.init.zeros_(self.head.weight)  # start as the identity: CrowdMAC's own forecast
         nn.init.zeros_(self.head.bias)
 
-    def forward(self, past: torch.Tensor, decoded: torch.Tensor, future: torch.Tensor) -> torch.Tensor:
+    @property
+    def reads_tracks(self) -> bool:
+        return self.cfg.track_frames > 0
+
+    def forward(self, past: torch.Tensor, decoded: torch.Tensor, future: torch.Tensor,
+                tracks: torch.Tensor | None = None) -> torch.Tensor:
         s = self.cfg.input_scale
+        if self.reads_tracks != (tracks is not None):
+            raise ValueError("this refiner reads a tracker forecast (track_frames > 0): pass tracks" if self.reads_tracks
+                             else "this refiner has no tracker input (track_frames = 0), but tracks were passed")
+        parts = [past, decoded, future] + ([tracks] if tracks is not None else [])
         # NCHW on purpose: channels-last ran the convolutions 1.3-1.7x faster in bf16 here, but changed the
         # forecasts at bf16 rounding (max 2.4e-4 of 0.035, runs/s14/exactness.py), so published results
         # would no longer reproduce exactly
-        x = torch.cat([past, decoded, future], dim=1) * s  # (B, 28, H, W)
+        x = torch.cat(parts, dim=1) * s  # (B, 28 [+ 12], H, W)
         h = x
         for conv in self.body:
             h = F.gelu(conv(h))  # (B, C, H, W)
@@ -115,6 +130,23 @@ def load_refiner(path: str | Path) -> tuple[ConvRefiner, str]:
     except (ValueError, TypeError, RuntimeError) as exc:
         raise ValueError(f"{path}: refiner weights do not match their config ({exc})") from None
     return refiner.eval(), meta.get("base", "sim")
+
+
+def warm_start(refiner: ConvRefiner, src: ConvRefiner) -> None:
+    """Copy ``src``'s weights into ``refiner``; input channels ``src`` lacks (the tracker's) get
+    zero weights, so the warm-started refiner begins as exactly ``src``."""
+    if (src.cfg.channels, src.cfg.dilations) != (refiner.cfg.channels, refiner.cfg.dilations):
+        raise ValueError(f"cannot warm-start a refiner of {refiner.cfg} from one of {src.cfg}")
+    own = refiner.state_dict()
+    for k, v in src.state_dict().items():
+        if own[k].shape == v.shape:
+            own[k] = v.clone()
+        elif k == "body.0.weight" and own[k].shape[1] > v.shape[1]:
+            own[k] = torch.zeros_like(own[k])
+            own[k][:, :v.shape[1]] = v
+        else:
+            raise ValueError(f"cannot warm-start {k}: {tuple(v.shape)} -> {tuple(own[k].shape)}")
+    refiner.load_state_dict(own)
 
 
 @dataclass
@@ -153,6 +185,63 @@ class Args:
     """simulated training sequences when the cache must be built (crowdmac-train's default)"""
     sim_frames: int = 60
     """frames per simulated sequence when the cache must be built"""
+    tracks: bool = False
+    """also feed the refiner a coasting constant-velocity forecast of the same detections (crowdmac_tracks)"""
+    val_miss_rate: float = 0.0
+    """> 0: also validate with iid misses at this rate, and select on the mean of the two AD_JS"""
+    init_from: str = ""
+    """start from these refiner weights (same channels); a --tracks refiner's tracker inputs start at zero"""
+    quantile: float = 0.0
+    """0: MSE (the conditional mean); in (0, 1): pinball loss, a per-pixel upper quantile of the future"""
+
+
+_TRACKER = None
+
+
+def track_forecast(points: Sequence[Sequence[np.ndarray]], height: int, width: int) -> torch.Tensor:
+    """The tracker input of a ``track_frames`` refiner: a coasting constant-velocity forecast
+    ``(B, 12, H, W)`` of each sample's detections (per observed frame, ``(M_t, 2)`` map pixels).
+
+    Why a tracker beside the network: extrapolating sharp detections is what the classical
+    pipeline does best (a person 1.2 s ahead keeps 0.93 of their peak, CrowdMAC's forecast about
+    half), while what it cannot do, bring back people missed for several frames, is what a model
+    of the whole crowd can. The refiner sees both and learns where to trust which."""
+    global _TRACKER
+    if _TRACKER is None:
+        from crowdnav_env.baselines import CoastingCVForecaster  # noqa: PLC0415
+
+        _TRACKER = CoastingCVForecaster()
+    out = np.stack([_TRACKER.from_points([np.asarray(f, np.float64).reshape(-1, 2) for f in pts], height, width)
+                    for pts in points]) if len(points) else np.zeros((0, 12, height, width), np.float32)
+    return torch.from_numpy(out.astype(np.float32, copy=False))  # (B, 12, H, W)
+
+
+def validate_refiner(model, refiner: ConvRefiner, ds, limit: int) -> tuple[float, float]:
+    """AD/FD_JS of the refined forecast over ``limit`` evenly spaced windows of ``ds``."""
+    from crowdmac.evaluate import evaluate_fns  # noqa: PLC0415
+
+    def refined(past: torch.Tensor, points=None) -> torch.Tensor:
+        tracks = track_forecast(points, *past.shape[-2:]) if refiner.reads_tracks else None
+        fut, dec = _frozen_forecast(model, past)
+        with torch.no_grad():
+            return refiner.eval()(past, dec, fut, tracks)
+
+    refined.needs_points = refiner.reads_tracks
+    return evaluate_fns({"r": refined}, ds, limit=limit)["r"]
+
+
+def training_loss(pred: torch.Tensor, target: torch.Tensor, quantile: float = 0.0) -> torch.Tensor:
+    """MSE, or with ``quantile`` in (0, 1) the pinball loss, whose minimiser is that quantile of each
+    pixel's future density. Why a quantile: the mean splits an uncertain person's mass over their
+    possible places until no place reaches a planner's threshold; an upper quantile keeps every place
+    that holds them with probability > 1 - quantile near full density (a margin that grows with the
+    uncertainty)."""
+    if quantile == 0.0:
+        return F.mse_loss(pred, target)
+    if not 0.0 < quantile < 1.0:
+        raise ValueError(f"quantile must be 0 (MSE) or in (0, 1), got {quantile}")
+    err = target - pred
+    return torch.maximum(quantile * err, (quantile - 1.0) * err).mean()
 
 
 def _frozen_forecast(model, past: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -171,6 +260,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     from crowdmac.train import build_data, lr_at, sample_indices, save_atomic  # noqa: PLC0415
 
     args = parse_dataclass(Args, argv, __doc__.split("\n")[0])
+    training_loss(torch.zeros(1), torch.zeros(1), args.quantile)  # a bad --quantile fails before any work
     torch.set_num_threads(args.threads)
     torch.set_flush_denormal(True)
     out = Path(args.out)
@@ -184,7 +274,15 @@ def main(argv: Sequence[str] | None = None) -> None:
                           sim_frames=args.sim_frames, total_samples=args.total_samples, lr=args.lr,
                           warmup_samples=100)
     train_ds, val_ds = build_data(data_args)
-    refiner = ConvRefiner(RefinerConfig(channels=args.channels))
+    val_sets = [val_ds]
+    if args.val_miss_rate > 0:
+        from crowdmac.data import ClipDataset  # noqa: PLC0415
+
+        val_sets.append(ClipDataset(list(zip(val_ds.seqs, val_ds.centres)), miss_rate=args.val_miss_rate, seed=900))
+    track_frames = RefinerConfig().t_pred if args.tracks else 0
+    refiner = ConvRefiner(RefinerConfig(channels=args.channels, track_frames=track_frames))
+    if args.init_from:
+        warm_start(refiner, load_refiner(args.init_from)[0])
     opt = torch.optim.AdamW(refiner.parameters(), lr=args.lr, weight_decay=1e-5)
     samples, best = 0, (float("inf"), -1)
     if args.resume and (out / "last.pt").exists():
@@ -194,15 +292,18 @@ def main(argv: Sequence[str] | None = None) -> None:
         opt = torch.optim.AdamW(refiner.parameters(), lr=args.lr, weight_decay=1e-5)
         opt.load_state_dict(ck["opt"])
         samples, best = int(ck["samples_seen"]), tuple(ck["best"])
+        if refiner.reads_tracks != args.tracks:
+            raise ValueError(f"{out / 'last.pt'} was trained with tracks={refiner.reads_tracks}; "
+                             f"resume it with the same --tracks")
     t_obs = refiner.cfg.t_obs
 
-    def refined(past: torch.Tensor) -> torch.Tensor:
-        fut, dec = _frozen_forecast(model, past)
-        with torch.no_grad():
-            return refiner.eval()(past, dec, fut)
-
     def validate() -> tuple[float, float]:
-        return evaluate_fns({"r": refined}, val_ds, limit=args.val_limit)["r"]
+        """(selection AD_JS, clean FD_JS); the selection value is the clean AD_JS, or with
+        ``val_miss_rate`` the mean of the clean and the missed-detection AD_JS."""
+        res = [validate_refiner(model, refiner, d, args.val_limit) for d in val_sets]
+        if len(res) > 1:
+            bar.write(f"  val AD clean {res[0][0]:.4f}, at {args.val_miss_rate:g} misses {res[1][0]:.4f}")
+        return (sum(r[0] for r in res) / len(res), res[0][1])
 
     log = out / "log.csv"
     if not log.exists():
@@ -229,15 +330,16 @@ def main(argv: Sequence[str] | None = None) -> None:
         items = []
         for ep, k in sample_indices(len(train_ds), args.seed, samples, args.batch_size):
             train_ds.set_epoch(ep)
-            items.append(train_ds[k])
-        x_in = torch.stack([a for a, _ in items])  # (B, 20, H, W) observed with misses
-        x_t = torch.stack([b for _, b in items])  # (B, 20, H, W) clean
+            items.append(train_ds.sample(k))
+        x_in = torch.stack([a for a, _, _ in items])  # (B, 20, H, W) observed with misses
+        x_t = torch.stack([b for _, b, _ in items])  # (B, 20, H, W) clean
         past, target = x_in[:, :t_obs], x_t[:, t_obs:]
+        tracks = track_forecast([c for _, _, c in items], *past.shape[-2:]) if refiner.reads_tracks else None
         fut, dec = _frozen_forecast(model, past)
         for g in opt.param_groups:
             g["lr"] = lr_at(data_args, samples)
-        pred = refiner.train()(past, dec, fut)  # (B, 12, H, W)
-        loss = F.mse_loss(pred * refiner.cfg.input_scale, target * refiner.cfg.input_scale)
+        pred = refiner.train()(past, dec, fut, tracks)  # (B, 12, H, W)
+        loss = training_loss(pred * refiner.cfg.input_scale, target * refiner.cfg.input_scale, args.quantile)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         nn.utils.clip_grad_norm_(refiner.parameters(), 1.0)
@@ -260,6 +362,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             if out_of_time:
                 break
     bar.close()
+    save_refiner(refiner, out / "final.safetensors", args.base, extra={"samples_seen": samples})
     if args.export and (out / "best.safetensors").exists():
         refiner_best, _ = load_refiner(out / "best.safetensors")
         save_refiner(refiner_best, args.export, args.base, extra={"val_ad_js": best[0], "samples_seen": best[1],

@@ -157,14 +157,14 @@ def remembered(f: Forecaster, max_gb: float) -> Forecaster:
     return MemoForecaster(f, max_bytes=int(max_gb * 2**30))
 
 
-def _crowdmac(refined: bool = False) -> Forecaster:
-    name = "crowdmac_refined" if refined else "crowdmac"
+def _crowdmac(refined: bool = False, tracks: bool = False) -> Forecaster:
+    name = "crowdmac_tracks" if tracks else "crowdmac_refined" if refined else "crowdmac"
     try:
         import crowdmac
     except ImportError as exc:  # pragma: no cover - depends on the install
         raise ValueError(f"forecaster={name!r} needs torch and the crowdmac package "
                          "(pip install -e '.[forecast]')") from exc
-    return crowdmac.load_pretrained("sim", refined=refined)
+    return crowdmac.load_pretrained("sim", refined=refined, tracks=tracks)
 
 
 def _lazy(module: str, attr: str) -> Callable[[], Forecaster]:
@@ -182,6 +182,8 @@ FORECASTERS: dict[str, Callable[[], Forecaster]] = {
     "oracle": OracleForecaster,
     "crowdmac": _crowdmac,
     "crowdmac_refined": lambda: _crowdmac(refined=True),  # + the conv refinement head (crowdmac.refine)
+    # + a refinement head that also reads a coasting constant-velocity forecast of the detections
+    "crowdmac_tracks": lambda: _crowdmac(tracks=True),
     "flow": _lazy("crowdnav_env.baselines", "FlowForecaster"),
     "constant_velocity": _lazy("crowdnav_env.baselines", "ConstantVelocityForecaster"),
     "constant_velocity_coast": _lazy("crowdnav_env.baselines", "CoastingCVForecaster"),
@@ -211,8 +213,9 @@ def is_oracle(f: Forecaster | None) -> bool:
 
 
 def uses_points(f: Forecaster | None) -> bool:
-    """Whether ``f`` forecasts from the detector's points (``from_points``), not only from maps."""
-    return hasattr(f, "from_points")
+    """Whether ``f`` forecasts from the detector's points (``from_points``, or maps and points when
+    it says ``needs_points``), not only from maps."""
+    return hasattr(f, "from_points") or bool(getattr(f, "needs_points", False))
 
 
 def run_forecast(f: Forecaster, past: np.ndarray, points: list | None = None) -> np.ndarray:
@@ -220,8 +223,11 @@ def run_forecast(f: Forecaster, past: np.ndarray, points: list | None = None) ->
 
     A forecaster with ``from_points`` (the trajectory route) gets ``points`` -- per batch item, the
     detections of each observed frame as ``(M_t, 2)`` map-pixel arrays -- when the caller has them;
-    everything else gets the maps. The env, the vector wrapper and the benchmark all call this.
+    one that says ``needs_points`` (``crowdmac_tracks``) gets the maps and the points; everything
+    else gets the maps. The env, the vector wrapper and the benchmark all call this.
     """
+    if points is not None and getattr(f, "needs_points", False):
+        return np.asarray(f.forecast_with_points(past, points), dtype=np.float32)
     if points is not None and uses_points(f):
         h, w = past.shape[2:]
         return np.stack([f.from_points(p, h, w) for p in points]).astype(np.float32, copy=False)

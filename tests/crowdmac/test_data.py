@@ -94,3 +94,17 @@ def test_miss_uniform_draws_a_rate_per_clip():
         kept_fixed.append(float(o[:8].sum() / c[:8].sum()))
     assert abs(np.mean(kept_fixed) - 0.5) < 0.05 and np.std(kept_fixed) < 0.05
     assert np.std(kept) > 2 * np.std(kept_fixed) and min(kept) >= 0.4  # rates spread over [0, 0.5]
+
+
+def test_sample_returns_the_points_the_observed_maps_were_drawn_from():
+    from crowdmac.data import Augment, ClipDataset
+    from crowdnav_env.density import rasterize_px
+
+    rng = np.random.default_rng(0)
+    seq = [rng.uniform(10, 70, size=(30, 2)) for _ in range(20)]
+    ds = ClipDataset([(seq, (40.0, 40.0))], augment=Augment(), miss_rate=0.4, seed=3)
+    observed, clean, points = ds.sample(0)
+    assert len(points) == 8 and sum(len(p) for p in points) < 8 * 30  # some people were missed
+    np.testing.assert_allclose(observed[:8].numpy(), np.stack([rasterize_px(p) for p in points]), atol=1e-7)
+    o2, c2 = ds[0]
+    assert np.array_equal(o2.numpy(), observed.numpy()) and np.array_equal(c2.numpy(), clean.numpy())

@@ -8,7 +8,7 @@ import torch
 
 from crowdmac.data import eth_ucy_dataset
 from crowdmac.evaluate import copy_last, evaluate_fns
-from crowdmac.metrics import ad_fd_js, js_divergence
+from crowdmac.metrics import JSAccumulator, ad_fd_js, js_divergence
 from crowdnav_env.density import rasterize_px
 
 
@@ -47,3 +47,20 @@ def test_copy_last_zara1_matches_design():
     assert len(ds) == 796
     ad, fd = evaluate_fns({"cl": copy_last}, ds)["cl"]
     assert abs(ad - 0.426) < 0.01 and abs(fd - 0.533) < 0.01
+
+
+def test_evaluate_fns_hands_the_detections_to_a_point_forecaster():
+    from crowdmac.data import ClipDataset
+    from crowdmac.evaluate import with_points
+    from crowdnav_env.baselines import CoastingCVForecaster
+
+    seq = [np.array([[20.5 + k, 30.5], [50.5, 10.5 + 0.5 * k]]) for k in range(24)]  # two walkers
+    ds = ClipDataset([(seq, (40.0, 40.0))], miss_rate=0.3, seed=2)
+    cv = CoastingCVForecaster()
+    got = evaluate_fns({"cv": with_points(cv), "cl": copy_last}, ds)
+    acc = JSAccumulator()
+    for k in range(len(ds)):
+        observed, clean, points = ds.sample(k)
+        acc.update(torch.from_numpy(cv.from_points(points, 80, 80))[None], clean[None, 8:])
+    assert got["cv"] == pytest.approx(acc.result(), abs=1e-6)
+    assert got["cv"][0] < got["cl"][0]  # walkers at constant velocity: the tracker beats copy-last

@@ -6,7 +6,8 @@ import torch
 
 import crowdmac
 from crowdmac.model import CONFIGS, CrowdMAC
-from crowdmac.refine import ConvRefiner, RefinerConfig, load_refiner, main, save_refiner
+from crowdmac.refine import (ConvRefiner, RefinerConfig, load_refiner, main, save_refiner, track_forecast,
+                             warm_start)
 
 
 def _maps(b=2, t=8, seed=0):
@@ -76,3 +77,64 @@ def test_evaluate_cli_refined_needs_the_sim_weights():
 
     with pytest.raises(SystemExit):
         evaluate_main(["--refined", "--scenes", "zara1"])
+
+
+def test_track_forecast_moves_a_walking_person():
+    frames = [np.array([[20.5 + k, 40.5]]) for k in range(8)]  # 1 px per frame to the right, on pixel centres
+    out = track_forecast([frames, [np.zeros((0, 2))] * 8], 80, 80)  # (2, 12, 80, 80)
+    assert out.shape == (2, 12, 80, 80) and out[1].sum() == 0
+    peak_u = [int(out[0, k].sum(0).argmax()) for k in (0, 5, 11)]
+    assert peak_u == [28, 33, 39]  # last seen at u = 27.5, then +1 px per future frame
+
+
+def test_a_tracks_refiner_needs_its_input_and_warm_starts_as_its_source():
+    src = ConvRefiner(RefinerConfig(channels=8))
+    for p in src.parameters():
+        torch.nn.init.normal_(p, std=0.05)
+    r = ConvRefiner(RefinerConfig(channels=8, track_frames=12))
+    past, dec, fut, trk = _maps(), _maps(seed=1), _maps(t=12, seed=2), _maps(t=12, seed=3)
+    with pytest.raises(ValueError, match="pass tracks"):
+        r(past, dec, fut)
+    with pytest.raises(ValueError, match="no tracker input"):
+        src(past, dec, fut, trk)
+    warm_start(r, src)
+    torch.testing.assert_close(r(past, dec, fut, trk), src(past, dec, fut))  # tracker weights start at zero
+    with pytest.raises(ValueError, match="track_frames"):
+        RefinerConfig(track_frames=5)
+    with pytest.raises(ValueError, match="warm-start"):
+        warm_start(ConvRefiner(RefinerConfig(channels=4, track_frames=12)), src)
+
+
+def test_a_tracks_forecaster_takes_the_point_route(tmp_path):
+    from crowdnav_env.forecasters import run_forecast, uses_points
+
+    model = crowdmac.load_weights(crowdmac.weights_path("sim"))
+    r = ConvRefiner(RefinerConfig(channels=4, track_frames=12))
+    for p in r.parameters():
+        torch.nn.init.normal_(p, std=0.05)
+    fc = crowdmac.CrowdMACForecaster(model, dtype=torch.float32, refiner=r)
+    assert fc.needs_points and uses_points(fc)
+    pts = [[np.array([[20.0 + k, 40.0], [60.0, 10.0 + k]]) for k in range(8)]]
+    from crowdnav_env.density import rasterize_px
+
+    past = np.stack([rasterize_px(p) for p in pts[0]])[None].astype(np.float32)  # (1, 8, 80, 80)
+    out = run_forecast(fc, past, pts)
+    assert out.shape == (1, 12, 80, 80) and (out >= 0).all()
+    with_other_points = run_forecast(fc, past, [[np.zeros((0, 2))] * 8])
+    assert not np.allclose(out, with_other_points)  # the points reach the refiner
+    np.testing.assert_allclose(fc(past), out, atol=1e-5)  # maps only: peaks recover these two people
+    with pytest.raises(ValueError, match="points for 2 samples"):
+        fc.forecast_with_points(past, pts * 2)
+
+
+def test_refine_cli_tracks_warm_start_and_resume_guard(tmp_path):
+    src = ConvRefiner(RefinerConfig(channels=4))
+    save_refiner(src, tmp_path / "src.safetensors", base="sim")
+    common = ["--out", str(tmp_path / "run"), "--sim-cache", str(tmp_path / "cache"), "--sim-sequences", "2",
+              "--sim-frames", "24", "--batch-size", "4", "--eval-every", "8", "--val-limit", "4",
+              "--channels", "4", "--threads", "1", "--total-samples", "8"]
+    main(common + ["--tracks", "--val-miss-rate", "0.3", "--init-from", str(tmp_path / "src.safetensors")])
+    ck = torch.load(tmp_path / "run" / "last.pt", weights_only=True)
+    assert ck["config"]["track_frames"] == 12 and ck["samples_seen"] == 8
+    with pytest.raises(ValueError, match="same --tracks"):
+        main(common + ["--resume", "--total-samples", "16"])
