@@ -39,6 +39,7 @@ from __future__ import annotations
 import contextlib
 import sys
 import time
+import warnings
 from typing import Any, Callable, Iterator, Sequence
 
 import gymnasium as gym
@@ -48,7 +49,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv,
 
 from crowdnav_env.env import CrowdNavEnv
 from crowdnav_env.forecasters import (T_OBS, Forecaster, MemoForecaster, is_oracle, map_digest, resolve_forecaster,
-                                      run_forecast)
+                                      run_forecast, uses_points)
 
 from .observation import ObsConfig, ego_maps, robot_features
 
@@ -183,6 +184,10 @@ class ForecastVecWrapper(VecEnvWrapper):
         self.forecaster = resolve_forecaster(forecaster) if cfg.mode == "forecast" else None
         if is_oracle(self.forecaster):
             raise ValueError("the oracle is filled inside the envs (SubprocAdapter(oracle=True)); pass forecaster=None")
+        if uses_points(self.forecaster):
+            warnings.warn(f"{getattr(self.forecaster, 'name', self.forecaster)!r} reads detections, but training envs send "
+                          "maps only: it finds people as map peaks here (weaker), while CrowdNavEnv at evaluation "
+                          "hands it the detector's points", stacklevel=2)
         sent = venv.observation_space.spaces
         if self.forecaster is not None and "density" not in sent and "digest" not in sent:
             raise ValueError("a forecaster needs envs adapted with send_density=True")

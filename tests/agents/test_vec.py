@@ -160,3 +160,11 @@ def test_forecast_threads_apply_to_the_forecast_call_only():
     venv.close()
     with pytest.raises(ValueError, match="forecast_threads"):
         make_vec_env(ObsConfig(mode="forecast"), 1, seed=2000, forecaster=fc, subprocess=False, forecast_threads=-1)
+
+
+def test_a_detection_forecaster_in_training_envs_warns_it_gets_maps_only():
+    with pytest.warns(UserWarning, match="map peaks"):
+        venv = make_vec_env(ObsConfig(mode="forecast"), 1, seed=2000, forecaster="constant_velocity", subprocess=False)
+    obs = venv.reset()
+    assert obs["maps"].shape == (1, 10, 32, 32)
+    venv.close()

@@ -6,7 +6,7 @@ import torch
 
 import crowdmac
 from crowdmac.model import CONFIGS, CrowdMAC
-from crowdmac.refine import (ConvRefiner, RefinerConfig, load_refiner, main, save_refiner, track_forecast,
+from crowdmac.refine import (ConvRefiner, RefinerConfig, load_refiner, main, save_refiner, track_forecast, training_loss,
                              warm_start)
 
 
@@ -138,3 +138,14 @@ def test_refine_cli_tracks_warm_start_and_resume_guard(tmp_path):
     assert ck["config"]["track_frames"] == 12 and ck["samples_seen"] == 8
     with pytest.raises(ValueError, match="same --tracks"):
         main(common + ["--resume", "--total-samples", "16"])
+
+
+def test_pinball_loss_is_minimised_by_the_quantile():
+    target = torch.tensor([0.0] * 6 + [1.0] * 4)  # a pixel a person covers in 40% of the futures
+    grid = torch.linspace(0, 1, 101)
+    best = {q: float(grid[torch.stack([training_loss(p.expand(10), target, q) for p in grid]).argmin()])
+            for q in (0.5, 0.7)}
+    assert best[0.5] == 0.0 and best[0.7] == 1.0  # the median misses the person, the 0.7 quantile keeps them
+    assert float(training_loss(torch.zeros(3), torch.ones(3))) == pytest.approx(1.0)  # MSE by default
+    with pytest.raises(ValueError, match="quantile"):
+        training_loss(torch.zeros(1), torch.zeros(1), 1.5)
