@@ -14,7 +14,6 @@ from typing import Callable, Sequence
 
 import numpy as np
 import torch
-from torch.utils.data import DataLoader
 
 from crowdmac.data import SCENES, ClipDataset, eth_ucy_dataset, simulated_sequences
 from crowdmac.metrics import JSAccumulator
@@ -39,16 +38,11 @@ def evaluate_fns(fns: dict[str, ForecastFn], dataset: ClipDataset, batch_size: i
     if limit is not None and limit < len(idx):
         idx = np.linspace(0, len(idx) - 1, limit).round().astype(np.int64)
     accs = {k: JSAccumulator(textbook) for k in fns}
-    points_wanted = any(getattr(fn, "needs_points", False) for fn in fns.values())
-    if points_wanted:
-        batches = ([dataset.sample(int(k)) for k in idx[j:j + batch_size]] for j in range(0, len(idx), batch_size))
-        batches = ((torch.stack([a for a, _, _ in b]), torch.stack([c for _, c, _ in b]), [p for _, _, p in b])
-                   for b in batches)
-    else:
-        sub = torch.utils.data.Subset(dataset, idx.tolist())
-        batches = ((o, c, None) for o, c in DataLoader(sub, batch_size=batch_size, shuffle=False))
-    for observed, clean, points in batches:
-        past, future = observed[:, :8], clean[:, 8:]
+    for j in range(0, len(idx), batch_size):
+        items = [dataset.sample(int(k)) for k in idx[j:j + batch_size]]
+        past = torch.stack([o for o, _, _ in items])[:, :8]  # (B, 8, H, W) observed
+        future = torch.stack([c for _, c, _ in items])[:, 8:]  # (B, 12, H, W) clean
+        points = [p for _, _, p in items]
         for k, fn in fns.items():
             accs[k].update(fn(past, points) if getattr(fn, "needs_points", False) else fn(past), future)
     return {k: a.result() for k, a in accs.items()}
@@ -57,10 +51,10 @@ def evaluate_fns(fns: dict[str, ForecastFn], dataset: ClipDataset, batch_size: i
 def with_points(fc) -> Callable:
     """A forecast function for :func:`evaluate_fns` from a forecaster that reads the detections
     (``forecast_with_points``, e.g. ``load_pretrained("sim", tracks=True)``, or ``from_points``)."""
+    from crowdnav_env.forecasters import run_forecast  # noqa: PLC0415
+
     def fn(past: torch.Tensor, points) -> torch.Tensor:
-        if hasattr(fc, "forecast_with_points"):
-            return torch.from_numpy(fc.forecast_with_points(past.numpy(), points))
-        return torch.from_numpy(np.stack([fc.from_points(p, *past.shape[-2:]) for p in points]))
+        return torch.from_numpy(run_forecast(fc, past.numpy(), points))
 
     fn.needs_points = True
     return fn

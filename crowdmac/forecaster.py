@@ -213,15 +213,12 @@ class CrowdMACForecaster:
         past = _check_past(past, self.t_obs, self.cfg.img)
         if len(points) != past.shape[0]:
             raise ValueError(f"points for {len(points)} samples, maps for {past.shape[0]}")
-        if not self.needs_points:
+        if not self.needs_points or past.shape[0] == 0:
             return self(past)
         from crowdmac.refine import track_forecast  # noqa: PLC0415
 
-        out = []
-        for i, c in enumerate(self._chunks(past)):
-            pts = points[i * self.max_batch:i * self.max_batch + c.shape[0]]
-            out.append(self.forecast_tensor(c, track_forecast(pts, *c.shape[-2:])).numpy())
-        return np.concatenate(out)
+        return np.concatenate([self.forecast_tensor(c, track_forecast(points[i:i + len(c)], c)).numpy()
+                               for i, c in zip(range(0, past.shape[0], self.max_batch), self._chunks(past))])
 
     def complete(self, past: np.ndarray, groups: int = 4, keep_observed: bool = True,
                  method: str = "auto") -> np.ndarray:

@@ -20,6 +20,7 @@ gradients, which keeps training cheap on a CPU).
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import time
 from dataclasses import asdict, dataclass
@@ -33,6 +34,7 @@ import torch.nn.functional as F
 
 from crowdmac.forecaster import read_safetensors, write_safetensors
 from crowdnav_env.cli import parse_dataclass
+from crowdnav_env.forecasters import run_forecast
 
 
 @dataclass(frozen=True)
@@ -195,25 +197,23 @@ class Args:
     """0: MSE (the conditional mean); in (0, 1): pinball loss, a per-pixel upper quantile of the future"""
 
 
-_TRACKER = None
+@functools.lru_cache(maxsize=1)
+def _tracker():
+    from crowdnav_env.baselines import CoastingCVForecaster  # noqa: PLC0415
+
+    return CoastingCVForecaster()
 
 
-def track_forecast(points: Sequence[Sequence[np.ndarray]], height: int, width: int) -> torch.Tensor:
+def track_forecast(points: Sequence[Sequence[np.ndarray]], past: torch.Tensor) -> torch.Tensor:
     """The tracker input of a ``track_frames`` refiner: a coasting constant-velocity forecast
-    ``(B, 12, H, W)`` of each sample's detections (per observed frame, ``(M_t, 2)`` map pixels).
+    ``(B, 12, H, W)`` of each sample's detections (per observed frame, ``(M_t, 2)`` map pixels),
+    beside the maps ``past`` ``(B, 8, H, W)`` drawn from them.
 
     Why a tracker beside the network: extrapolating sharp detections is what the classical
     pipeline does best (a person 1.2 s ahead keeps 0.93 of their peak, CrowdMAC's forecast about
     half), while what it cannot do, bring back people missed for several frames, is what a model
     of the whole crowd can. The refiner sees both and learns where to trust which."""
-    global _TRACKER
-    if _TRACKER is None:
-        from crowdnav_env.baselines import CoastingCVForecaster  # noqa: PLC0415
-
-        _TRACKER = CoastingCVForecaster()
-    out = np.stack([_TRACKER.from_points([np.asarray(f, np.float64).reshape(-1, 2) for f in pts], height, width)
-                    for pts in points]) if len(points) else np.zeros((0, 12, height, width), np.float32)
-    return torch.from_numpy(out.astype(np.float32, copy=False))  # (B, 12, H, W)
+    return torch.from_numpy(run_forecast(_tracker(), np.asarray(past), list(points)))  # (B, 12, H, W)
 
 
 def validate_refiner(model, refiner: ConvRefiner, ds, limit: int) -> tuple[float, float]:
@@ -221,7 +221,7 @@ def validate_refiner(model, refiner: ConvRefiner, ds, limit: int) -> tuple[float
     from crowdmac.evaluate import evaluate_fns  # noqa: PLC0415
 
     def refined(past: torch.Tensor, points=None) -> torch.Tensor:
-        tracks = track_forecast(points, *past.shape[-2:]) if refiner.reads_tracks else None
+        tracks = track_forecast(points, past) if refiner.reads_tracks else None
         fut, dec = _frozen_forecast(model, past)
         with torch.no_grad():
             return refiner.eval()(past, dec, fut, tracks)
@@ -334,7 +334,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         x_in = torch.stack([a for a, _, _ in items])  # (B, 20, H, W) observed with misses
         x_t = torch.stack([b for _, b, _ in items])  # (B, 20, H, W) clean
         past, target = x_in[:, :t_obs], x_t[:, t_obs:]
-        tracks = track_forecast([c for _, _, c in items], *past.shape[-2:]) if refiner.reads_tracks else None
+        tracks = track_forecast([c for _, _, c in items], past) if refiner.reads_tracks else None
         fut, dec = _frozen_forecast(model, past)
         for g in opt.param_groups:
             g["lr"] = lr_at(data_args, samples)

@@ -81,7 +81,7 @@ def test_evaluate_cli_refined_needs_the_sim_weights():
 
 def test_track_forecast_moves_a_walking_person():
     frames = [np.array([[20.5 + k, 40.5]]) for k in range(8)]  # 1 px per frame to the right, on pixel centres
-    out = track_forecast([frames, [np.zeros((0, 2))] * 8], 80, 80)  # (2, 12, 80, 80)
+    out = track_forecast([frames, [np.zeros((0, 2))] * 8], torch.zeros(2, 8, 80, 80))  # (2, 12, 80, 80)
     assert out.shape == (2, 12, 80, 80) and out[1].sum() == 0
     peak_u = [int(out[0, k].sum(0).argmax()) for k in (0, 5, 11)]
     assert peak_u == [28, 33, 39]  # last seen at u = 27.5, then +1 px per future frame
