@@ -37,7 +37,8 @@ class Args:
     obs: str = "forecast"
     """what the policy sees: state (robot only) | past (past maps) | forecast (past + forecast maps)"""
     forecaster: str = "crowdmac"
-    """forecaster for --obs forecast: crowdmac | persistence | flow | constant_velocity | constant_velocity_coast | oracle"""
+    """forecaster for --obs forecast: crowdmac | crowdmac_refined | crowdmac_tracks | persistence | flow | constant_velocity |
+    constant_velocity_coast | oracle"""
     miss_rate: float = 0.3
     """probability a pedestrian is missed per frame during training"""
     miss_mode: str = "iid"
@@ -129,10 +130,12 @@ def save_agent(model: Any, path: Path, meta: dict[str, Any]) -> None:
 def build(args: Args, forecaster_obj: Any = None):
     """(venv, obs config, resolved forecaster or its name) for ``args``.
 
-    A map forecaster is wrapped in a :class:`MemoForecaster` for validation, whose
+    A forecaster is wrapped in a :class:`MemoForecaster` for validation, whose
     seeds repeat at every check, and for training only with a crowd pool: fresh crowds never
-    repeat, and their answers would push the validation ones out."""
-    from crowdnav_env.forecasters import remembered, resolve_forecaster
+    repeat, and their answers would push the validation ones out. Without a pool, a forecaster
+    that reads detections is still put behind a memo, one that keeps nothing: the memo's route is
+    the one that brings the detections from the envs (:mod:`agents.vec`)."""
+    from crowdnav_env.forecasters import MemoForecaster, remembered, resolve_forecaster, uses_points
 
     from .observation import ObsConfig
     from .vec import make_vec_env
@@ -145,7 +148,10 @@ def build(args: Args, forecaster_obj: Any = None):
         train_fc = fc
         if fc != "oracle":
             fc = remembered(fc, args.forecast_memo_gb)
-            train_fc = fc if args.crowd_pool else train_fc
+            if args.crowd_pool and isinstance(fc, MemoForecaster):
+                train_fc = fc
+            elif uses_points(train_fc):
+                train_fc = MemoForecaster(train_fc, max_bytes=1)  # remembers nothing; sends the detections
     seed = training_seed(args.seed)  # also the first crowd of a pool, which a resumed run keeps
     venv = make_vec_env(cfg, args.n_envs, seed, train_fc, subprocess=args.subprocess, pool=args.crowd_pool, pool_base=seed,
                         forecast_threads=args.forecast_threads, **env_kwargs(args))

@@ -28,6 +28,10 @@ keeps its last two map stacks (the current obs and a terminal one); the main pro
 the maps (``past_maps``, one ``env_method`` call in a vector step that has any) only for digests
 the memo has not seen. Why: on a pool the memo answers ~95% of the samples, so shipping and digesting every
 sample's maps in the main process was most of what remained of the forecasting overhead.
+A forecaster that reads the detector's points (``crowdmac_tracks``, ``constant_velocity``) gets
+them the same way: the subprocess keeps each stack's detections beside its maps
+(``send_points``), and both travel on request, so training sees exactly the forecasts that
+:class:`~crowdnav_env.env.CrowdNavEnv` gives at evaluation.
 
 Forecast threads (``forecast_threads``): while the main process forecasts, the env subprocesses
 have sent their observations and wait for the next action, so their cores are idle; the forecast
@@ -57,16 +61,20 @@ from .observation import ObsConfig, ego_maps, robot_features
 class SubprocAdapter(gym.Wrapper):
     """Inside a subprocess: raw obs -> ``robot`` features, ``maps`` (past crops [+ oracle crops]),
     and, when ``send_density``, the robot's pixel position ``uv`` and the full ``density``, or
-    with ``maps_on_request`` its ``digest`` (the maps then come from :meth:`past_maps`)."""
+    with ``maps_on_request`` its ``digest`` (the maps then come from :meth:`past_maps`, with the
+    detections in map pixels when ``send_points``)."""
 
     RECENT = 2  # map stacks kept for past_maps: the current obs and a terminal one
 
     def __init__(self, env: CrowdNavEnv, cfg: ObsConfig, oracle: bool, send_density: bool,
-                 pool: int = 0, pool_base: int = 0, maps_on_request: bool = False):
+                 pool: int = 0, pool_base: int = 0, maps_on_request: bool = False, send_points: bool = False):
         super().__init__(env)
         self.cfg, self.oracle, self.send_density = cfg, oracle, send_density
         self.maps_on_request = send_density and maps_on_request
-        self._recent: dict[bytes, np.ndarray] = {}  # digest -> past maps, the last RECENT obs
+        if send_points and not self.maps_on_request:
+            raise ValueError("send_points needs maps_on_request: detections travel only with fetched maps")
+        self.send_points = send_points
+        self._recent: dict[bytes, Any] = {}  # digest -> past maps [, detections], the last RECENT obs
         if pool < 0:
             raise ValueError(f"pool must be >= 0 crowds, got {pool}")
         self.pool, self.pool_base = pool, pool_base
@@ -101,7 +109,7 @@ class SubprocAdapter(gym.Wrapper):
             if self.maps_on_request:
                 key = map_digest(obs["density"])
                 self._recent.pop(key, None)
-                self._recent[key] = obs["density"]
+                self._recent[key] = (obs["density"], env.detections_px()) if self.send_points else obs["density"]
                 while len(self._recent) > self.RECENT:
                     del self._recent[next(iter(self._recent))]
                 out["digest"] = np.frombuffer(key, dtype=np.uint8).copy()
@@ -109,8 +117,9 @@ class SubprocAdapter(gym.Wrapper):
                 out["density"] = obs["density"]
         return out
 
-    def past_maps(self, keys: list[bytes]) -> dict[bytes, np.ndarray]:
-        """The past maps of those ``keys`` this env sent last (``maps_on_request``)."""
+    def past_maps(self, keys: list[bytes]) -> dict[bytes, Any]:
+        """The past maps of those ``keys`` this env sent last (``maps_on_request``); with
+        ``send_points``, ``(maps, detections)`` pairs."""
         return {k: self._recent[k] for k in keys if k in self._recent}
 
     def _oracle_maps(self, env: CrowdNavEnv) -> np.ndarray:
@@ -184,11 +193,11 @@ class ForecastVecWrapper(VecEnvWrapper):
         self.forecaster = resolve_forecaster(forecaster) if cfg.mode == "forecast" else None
         if is_oracle(self.forecaster):
             raise ValueError("the oracle is filled inside the envs (SubprocAdapter(oracle=True)); pass forecaster=None")
-        if uses_points(self.forecaster):
+        sent = venv.observation_space.spaces
+        if uses_points(self.forecaster) and "digest" not in sent:
             warnings.warn(f"{getattr(self.forecaster, 'name', self.forecaster)!r} reads detections, but training envs send "
                           "maps only: it finds people as map peaks here (weaker), while CrowdNavEnv at evaluation "
-                          "hands it the detector's points", stacklevel=2)
-        sent = venv.observation_space.spaces
+                          "hands it the detector's points (remember it, MemoForecaster, to send them)", stacklevel=2)
         if self.forecaster is not None and "density" not in sent and "digest" not in sent:
             raise ValueError("a forecaster needs envs adapted with send_density=True")
         if "digest" in sent and not isinstance(self.forecaster, MemoForecaster):
@@ -214,7 +223,10 @@ class ForecastVecWrapper(VecEnvWrapper):
             if lost:
                 raise RuntimeError(f"envs {envs} no longer hold the maps of digests {lost}")
             self.maps_fetched += len(missing)
-            return np.stack([got[k] for k in missing])
+            rows = [got[k] for k in missing]
+            if self.forecaster.needs_points:  # (maps, detections) pairs
+                return np.stack([r[0] for r in rows]), [r[1] for r in rows]
+            return np.stack(rows)
 
         return self.forecaster.forecast_keys(keys, fetch)
 
@@ -251,11 +263,13 @@ class ForecastVecWrapper(VecEnvWrapper):
 
 
 def env_factory(cfg: ObsConfig, oracle: bool, send_density: bool, env_kwargs: dict[str, Any],
-                pool: int = 0, pool_base: int = 0, maps_on_request: bool = False) -> Callable[[], gym.Env]:
+                pool: int = 0, pool_base: int = 0, maps_on_request: bool = False,
+                send_points: bool = False) -> Callable[[], gym.Env]:
     """A picklable constructor for a subprocess env (SubprocVecEnv seeds it via ``venv.seed``)."""
 
     def make() -> gym.Env:
-        return SubprocAdapter(CrowdNavEnv(**env_kwargs), cfg, oracle, send_density, pool, pool_base, maps_on_request)
+        return SubprocAdapter(CrowdNavEnv(**env_kwargs), cfg, oracle, send_density, pool, pool_base, maps_on_request,
+                              send_points)
 
     return make
 
@@ -266,8 +280,8 @@ def make_vec_env(cfg: ObsConfig, n_envs: int, seed: int, forecaster: str | Forec
     """N CrowdNav-v0 envs -> VecMonitor -> ForecastVecWrapper (policy obs), seeded ``seed + i``.
 
     ``pool`` > 0: episodes replay the crowds ``pool_base .. pool_base + pool - 1`` (``pool_base``
-    defaults to ``seed``; module docstring). A :class:`MemoForecaster` gets its maps on request
-    (module docstring). ``forecast_threads``: see :class:`ForecastVecWrapper`. Episode statistics
+    defaults to ``seed``; module docstring). A :class:`MemoForecaster` gets its maps (and
+    detections, when it reads them) on request (module docstring). ``forecast_threads``: see :class:`ForecastVecWrapper`. Episode statistics
     are taken *below* the adapter so they are the env's own rewards/lengths.
     """
     fc = forecaster if cfg.mode == "forecast" else None
@@ -276,8 +290,9 @@ def make_vec_env(cfg: ObsConfig, n_envs: int, seed: int, forecaster: str | Forec
         fc = None
     base = seed if pool_base is None else pool_base
     on_request = isinstance(fc, MemoForecaster)
+    points = on_request and fc.needs_points
     SubprocAdapter(CrowdNavEnv(**env_kwargs), cfg, oracle, fc is not None, pool, base)  # errors here, not in a subprocess
-    fns = [env_factory(cfg, oracle, fc is not None, env_kwargs, pool, base, on_request) for _ in range(n_envs)]
+    fns = [env_factory(cfg, oracle, fc is not None, env_kwargs, pool, base, on_request, points) for _ in range(n_envs)]
     venv: VecEnv = SubprocVecEnv(fns, start_method="fork") if subprocess and n_envs > 1 else DummyVecEnv(fns)
     venv.seed(seed)
     if monitor:
@@ -322,20 +337,27 @@ def prefill_pool(memo: MemoForecaster, seeds: Sequence[int], env_kwargs: dict[st
 
         it = tqdm(seeds, desc="forecasting the crowd pool", unit="crowd", file=sys.stderr)
     stacks: list[np.ndarray] = []
+    points: list[list[np.ndarray]] = []  # each stack's detections, for a memo that reads them
+
+    def forecast(n: int) -> None:
+        run_forecast(memo, np.stack(stacks[:n]), points[:n] if memo.needs_points else None)
+        del stacks[:n], points[:n]
+
     samples = 0
     still = np.zeros(2, dtype=np.float32)
     for seed in it:
         obs, _ = env.reset(seed=int(seed))
         stacks.append(obs["density"])
+        points.append(env.detections_px())
         for _ in range(env.max_steps):  # the truncation step's obs too: PPO bootstraps from it
             obs, *_ = env.step(still)
             stacks.append(obs["density"])
+            points.append(env.detections_px())
         while len(stacks) >= batch:
-            memo(np.stack(stacks[:batch]))
+            forecast(batch)
             samples += batch
-            del stacks[:batch]
     if stacks:
-        memo(np.stack(stacks))
         samples += len(stacks)
+        forecast(len(stacks))
     env.close()
     return {"samples": samples, "seconds": time.perf_counter() - t0, "skipped": None}

@@ -85,7 +85,7 @@ class OracleForecaster:
 
 
 class MemoForecaster:
-    """A map forecaster that remembers its answers, keyed by a digest of each sample's past maps.
+    """A forecaster that remembers its answers, keyed by a digest of each sample's past maps.
 
     Why: with the robot invisible (the default) and ``iid``/``track`` misses, a seed's maps do not
     depend on what the robot does. So validation (the same seeds at every check) and training on a
@@ -95,31 +95,51 @@ class MemoForecaster:
     the answer computed for it then. Once ``max_bytes`` are stored, new answers are computed but
     not kept: sweeps and validation revisit the same seeds in the same order, and dropping the
     oldest answers would drop exactly the ones asked for next.
+
+    A forecaster that reads the detector's points (``constant_velocity``, ``crowdmac_tracks``) is
+    remembered too: the maps are rasterised from those points, so the maps' digest names them. It
+    must then be asked with the points (:meth:`forecast_with_points`; ``run_forecast`` does so,
+    since the memo says ``needs_points``), and ``fetch`` returns ``(maps, points)``: an answer from
+    the maps alone would be a different forecast under the same key.
     """
 
     def __init__(self, inner: Forecaster, max_bytes: int = 4 << 30):
-        if is_oracle(inner) or uses_points(inner):
-            raise ValueError(f"MemoForecaster wraps map forecasters; {getattr(inner, 'name', inner)!r} "
-                             "needs the simulator or the detector's points")
+        if is_oracle(inner):
+            raise ValueError(f"MemoForecaster cannot remember {getattr(inner, 'name', inner)!r}: it needs the simulator")
         if max_bytes <= 0:
             raise ValueError(f"max_bytes must be > 0, got {max_bytes}")
         self.inner, self.max_bytes = inner, int(max_bytes)
         self.name = getattr(inner, "name", type(inner).__name__)
         self.t_obs, self.t_pred = inner.t_obs, inner.t_pred
+        self.needs_points = uses_points(inner)
         self._memo: dict[bytes, np.ndarray] = {}
         self.bytes = self.hits = self.misses = 0
 
     def __call__(self, past: np.ndarray) -> np.ndarray:
+        if self.needs_points:
+            raise ValueError(f"{self.name!r} forecasts from the detector's points: call forecast_with_points(past, points)")
         past = check_past(past, self.t_obs)
         keys = [map_digest(p) for p in past]
-        first = {k: i for i, k in reversed(list(enumerate(keys)))}  # key -> its first row
-        return self.forecast_keys(keys, lambda missing: past[[first[k] for k in missing]])
+        rows = _first_rows(keys)
+        return self.forecast_keys(keys, lambda missing: past[rows(missing)])
 
-    def forecast_keys(self, keys: list[bytes], fetch: Callable[[list[bytes]], np.ndarray]) -> np.ndarray:
+    def forecast_with_points(self, past: np.ndarray, points: list) -> np.ndarray:
+        """:meth:`__call__` with each sample's detections (``run_forecast``'s ``points``)."""
+        past = check_past(past, self.t_obs)
+        if len(points) != past.shape[0]:
+            raise ValueError(f"got points for {len(points)} samples and maps for {past.shape[0]}")
+        if not self.needs_points:
+            return self(past)
+        keys = [map_digest(p) for p in past]
+        rows = _first_rows(keys)
+        return self.forecast_keys(keys, lambda missing: (past[rows(missing)], [points[i] for i in rows(missing)]))
+
+    def forecast_keys(self, keys: list[bytes], fetch: Callable[[list[bytes]], object]) -> np.ndarray:
         """Answers ``(B, t_pred, H, W)`` for samples known by their :func:`map_digest` alone.
 
         ``fetch(missing)`` must return the past maps ``(M, t_obs, H, W)`` of the keys not in
-        memory, in that order; it is called at most once, and not at all when every key is known.
+        memory, in that order, or ``(maps, points)`` when the memo ``needs_points``; it is called
+        at most once, and not at all when every key is known.
         Why: the crowd-pool vector env digests the maps inside its subprocesses and sends the
         200 kB of maps only when they are asked for (``agents.vec``)."""
         new = list(dict.fromkeys(k for k in keys if k not in self._memo))  # unseen, first-seen order
@@ -127,16 +147,24 @@ class MemoForecaster:
         self.misses += len(new)
         fresh: dict[bytes, np.ndarray] = {}
         if new:
-            past = check_past(fetch(new), self.t_obs)
-            if past.shape[0] != len(new):
+            got = fetch(new)
+            past, points = got if self.needs_points else (got, None)
+            past = check_past(past, self.t_obs)
+            if past.shape[0] != len(new) or (points is not None and len(points) != len(new)):
                 raise ValueError(f"fetch returned {past.shape[0]} samples for {len(new)} keys")
-            answers = np.asarray(self.inner(past), dtype=np.float32)
+            answers = run_forecast(self.inner, past, points)
             for k, answer in zip(new, answers):
                 fresh[k] = answer
                 if self.bytes + answer.nbytes <= self.max_bytes:
                     self._memo[k] = answer.copy()  # its own buffer, not a view that keeps the batch alive
                     self.bytes += answer.nbytes
         return np.stack([fresh[k] if k in fresh else self._memo[k] for k in keys])
+
+
+def _first_rows(keys: list[bytes]) -> Callable[[list[bytes]], list[int]]:
+    """keys -> a function giving, for some of them, the row where each first occurs."""
+    first = {k: i for i, k in reversed(list(enumerate(keys)))}
+    return lambda missing: [first[k] for k in missing]
 
 
 def map_digest(sample: np.ndarray) -> bytes:
@@ -150,9 +178,9 @@ def map_digest(sample: np.ndarray) -> bytes:
 
 
 def remembered(f: Forecaster, max_gb: float) -> Forecaster:
-    """``f`` behind a :class:`MemoForecaster` of ``max_gb`` GiB when it forecasts from maps alone;
-    otherwise (oracle, detector points, ``max_gb`` <= 0) ``f`` itself."""
-    if max_gb <= 0 or is_oracle(f) or uses_points(f):
+    """``f`` behind a :class:`MemoForecaster` of ``max_gb`` GiB; the oracle, and any ``f`` when
+    ``max_gb`` <= 0, as it is."""
+    if max_gb <= 0 or is_oracle(f):
         return f
     return MemoForecaster(f, max_bytes=int(max_gb * 2**30))
 

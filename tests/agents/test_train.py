@@ -70,6 +70,29 @@ def test_crowd_pool_training_remembers_forecasts(tmp_path, prefill):
         parse_args(["--crowd-pool", "1001"])
 
 
+@pytest.mark.parametrize("pool", [0, 2])
+def test_a_detection_forecaster_gets_the_points_in_training(pool):
+    """With or without a pool, agents.train hands constant velocity the detections (no warning);
+    without a pool through a memo that keeps nothing."""
+    import warnings
+
+    from agents.train import build
+    from crowdnav_env.forecasters import MemoForecaster
+
+    args = parse_args(["--forecaster", "constant_velocity", "--n-envs", "1", "--no-subprocess", "--crowd-pool", str(pool)])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        venv, _, val_fc = build(args)
+    train_fc = venv.forecaster
+    assert isinstance(train_fc, MemoForecaster) and train_fc.needs_points and isinstance(val_fc, MemoForecaster)
+    assert (train_fc is val_fc) == (pool > 0)
+    venv.reset()
+    for _ in range(3):
+        venv.step(np.array([[0.5, 0.5]]))
+    assert venv.maps_fetched == 4 and train_fc.misses == 4 and train_fc.bytes == (4 * 12 * 80 * 80 * 4 if pool else 0)
+    venv.close()
+
+
 def test_training_seed_fresh_and_resumed():
     from agents.train import training_seed
 

@@ -168,3 +168,30 @@ def test_a_detection_forecaster_in_training_envs_warns_it_gets_maps_only():
     obs = venv.reset()
     assert obs["maps"].shape == (1, 10, 32, 32)
     venv.close()
+
+
+@pytest.mark.parametrize("subprocess", [False, True])
+def test_a_remembered_detection_forecaster_gets_the_points_in_training_envs(subprocess):
+    """Remembered, constant velocity gets the detections through the pipes: the training obs
+    equal the evaluation adapter's on CrowdNavEnv (which hands it the points), every step."""
+    import warnings
+
+    from crowdnav_env.baselines import ConstantVelocityForecaster
+    from crowdnav_env.forecasters import MemoForecaster
+
+    cfg = ObsConfig(mode="forecast")
+    memo = MemoForecaster(ConstantVelocityForecaster())
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no "maps only" warning on this route
+        venv = make_vec_env(cfg, 2, seed=2000, forecaster=memo, subprocess=subprocess, miss_rate=0.3)
+    env = CrowdNavEnv(forecaster="constant_velocity", miss_rate=0.3)
+    vobs = venv.reset()
+    raw, _ = env.reset(seed=2000)
+    for step in range(6):
+        single = adapt_single(raw, cfg)
+        for k in single:
+            np.testing.assert_allclose(vobs[k][0], single[k], atol=1e-6, err_msg=f"{k} step {step}")
+        vobs, *_ = venv.step(np.array([[-0.7, 0.7], [0.3, 0.2]]))
+        raw, *_ = env.step(np.array([-0.7, 0.7]))
+    assert venv.maps_fetched == memo.misses > 0
+    venv.close()

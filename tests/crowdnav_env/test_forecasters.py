@@ -67,24 +67,50 @@ def test_memo_by_digest_fetches_only_the_unseen_maps():
 
 
 def test_memo_refuses_what_it_cannot_remember_and_bad_input():
-    from crowdnav_env.baselines import ConstantVelocityForecaster
-
-    with pytest.raises(ValueError, match="map forecasters"):
+    with pytest.raises(ValueError, match="needs the simulator"):
         MemoForecaster(OracleForecaster())
-    with pytest.raises(ValueError, match="map forecasters"):
-        MemoForecaster(ConstantVelocityForecaster())
     with pytest.raises(ValueError, match="max_bytes"):
         MemoForecaster(Counting(), max_bytes=0)
     with pytest.raises(ValueError, match="shape"):
         MemoForecaster(Counting())(np.zeros((2, 7, 16, 16), np.float32))
 
 
-def test_remembered_wraps_only_map_forecasters():
+def test_memo_of_a_detection_forecaster_answers_from_the_points_exactly():
+    """Remembered constant velocity gives what it gives without the memo, from the points (not the
+    maps' peaks), and refuses to answer from maps alone under the same keys."""
+    from crowdnav_env import CrowdNavEnv
+    from crowdnav_env.baselines import ConstantVelocityForecaster
+    from crowdnav_env.forecasters import run_forecast, uses_points
+
+    env = CrowdNavEnv(miss_rate=0.3)
+    env.reset(seed=3)
+    past, points = [], []
+    for _ in range(3):
+        obs, *_ = env.step(np.zeros(2, np.float32))
+        past.append(obs["density"])
+        points.append(env.detections_px())
+    past = np.stack(past + past[:1])  # the last sample repeats the first
+    points = points + points[:1]
+    cv, memo = ConstantVelocityForecaster(), MemoForecaster(ConstantVelocityForecaster())
+    assert uses_points(memo) and memo.needs_points
+    want = run_forecast(cv, past, points)
+    np.testing.assert_array_equal(run_forecast(memo, past, points), want)
+    assert (memo.misses, memo.hits) == (3, 1)
+    np.testing.assert_array_equal(run_forecast(memo, past, points), want)  # from memory
+    assert (memo.misses, memo.hits) == (3, 5)
+    assert not np.array_equal(want, run_forecast(cv, past))  # maps alone: another forecast
+    with pytest.raises(ValueError, match="forecast_with_points"):
+        memo(past)
+    with pytest.raises(ValueError, match="points for 3 samples"):
+        memo.forecast_with_points(past, points[:3])
+
+
+def test_remembered_wraps_every_forecaster_but_the_oracle():
     from crowdnav_env.baselines import ConstantVelocityForecaster
     from crowdnav_env.forecasters import remembered
 
     f = Counting()
     assert isinstance(remembered(f, 1.0), MemoForecaster) and remembered(f, 1.0).max_bytes == 2**30
     assert remembered(f, 0) is f
-    for other in (OracleForecaster(), ConstantVelocityForecaster()):
-        assert remembered(other, 1.0) is other
+    assert remembered(OracleForecaster(), 1.0).__class__ is OracleForecaster
+    assert isinstance(remembered(ConstantVelocityForecaster(), 1.0), MemoForecaster)
