@@ -195,3 +195,26 @@ def test_a_remembered_detection_forecaster_gets_the_points_in_training_envs(subp
         raw, *_ = env.step(np.array([-0.7, 0.7]))
     assert venv.maps_fetched == memo.misses > 0
     venv.close()
+
+
+def test_prefill_of_a_detection_forecaster_answers_training_from_the_points():
+    """Prefilled from each stack's detections, the memo answers the pool's envs without asking them
+    for anything, and the obs are those of CrowdNavEnv handing constant velocity its points."""
+    from agents.vec import prefill_pool
+    from crowdnav_env.baselines import ConstantVelocityForecaster
+    from crowdnav_env.forecasters import MemoForecaster
+
+    cfg = ObsConfig(mode="forecast")
+    memo = MemoForecaster(ConstantVelocityForecaster())
+    assert prefill_pool(memo, [5000], dict(miss_rate=0.3), batch=16)["samples"] == 76
+    venv = make_vec_env(cfg, 1, seed=2000, forecaster=memo, subprocess=False, pool=1, pool_base=5000, miss_rate=0.3)
+    env = CrowdNavEnv(forecaster="constant_velocity", miss_rate=0.3)
+    vobs, (raw, _) = venv.reset(), env.reset(seed=5000)
+    for step in range(5):
+        single = adapt_single(raw, cfg)
+        for k in single:
+            np.testing.assert_allclose(vobs[k][0], single[k], atol=1e-6, err_msg=f"{k} step {step}")
+        vobs, *_ = venv.step(np.array([[0.0, 0.0]]))
+        raw, *_ = env.step(np.zeros(2))
+    assert venv.maps_fetched == 0 and memo.misses == 76
+    venv.close()
