@@ -21,6 +21,7 @@ from . import TRAINED_DIR
 SHIPPED = {
     "ppo_past": ("past", "persistence"),
     "ppo_crowdmac": ("forecast", "crowdmac_refined"),  # CrowdMAC + its refinement head (crowdmac/refine.py)
+    "ppo_crowdmac_tracks": ("forecast", "crowdmac_tracks"),  # + the head that also reads the coasting tracker
     "ppo_oracle": ("forecast", "oracle"),
     "ppo_persistence": ("forecast", "persistence"),
     "ppo_state": ("state", "persistence"),
