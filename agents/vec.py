@@ -339,6 +339,11 @@ def prefill_pool(memo: MemoForecaster, seeds: Sequence[int], env_kwargs: dict[st
     stacks: list[np.ndarray] = []
     points: list[list[np.ndarray]] = []  # each stack's detections, for a memo that reads them
 
+    def record(obs: dict[str, np.ndarray]) -> None:
+        stacks.append(obs["density"])
+        if memo.needs_points:
+            points.append(env.detections_px())
+
     def forecast(n: int) -> None:
         run_forecast(memo, np.stack(stacks[:n]), points[:n] if memo.needs_points else None)
         del stacks[:n], points[:n]
@@ -346,13 +351,9 @@ def prefill_pool(memo: MemoForecaster, seeds: Sequence[int], env_kwargs: dict[st
     samples = 0
     still = np.zeros(2, dtype=np.float32)
     for seed in it:
-        obs, _ = env.reset(seed=int(seed))
-        stacks.append(obs["density"])
-        points.append(env.detections_px())
+        record(env.reset(seed=int(seed))[0])
         for _ in range(env.max_steps):  # the truncation step's obs too: PPO bootstraps from it
-            obs, *_ = env.step(still)
-            stacks.append(obs["density"])
-            points.append(env.detections_px())
+            record(env.step(still)[0])
         while len(stacks) >= batch:
             forecast(batch)
             samples += batch

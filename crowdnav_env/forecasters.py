@@ -118,21 +118,24 @@ class MemoForecaster:
     def __call__(self, past: np.ndarray) -> np.ndarray:
         if self.needs_points:
             raise ValueError(f"{self.name!r} forecasts from the detector's points: call forecast_with_points(past, points)")
-        past = check_past(past, self.t_obs)
-        keys = [map_digest(p) for p in past]
-        rows = _first_rows(keys)
-        return self.forecast_keys(keys, lambda missing: past[rows(missing)])
+        return self._remember(past, None)
 
     def forecast_with_points(self, past: np.ndarray, points: list) -> np.ndarray:
         """:meth:`__call__` with each sample's detections (``run_forecast``'s ``points``)."""
+        if len(points) != len(past):
+            raise ValueError(f"got points for {len(points)} samples and maps for {len(past)}")
+        return self._remember(past, points if self.needs_points else None)
+
+    def _remember(self, past: np.ndarray, points: list | None) -> np.ndarray:
         past = check_past(past, self.t_obs)
-        if len(points) != past.shape[0]:
-            raise ValueError(f"got points for {len(points)} samples and maps for {past.shape[0]}")
-        if not self.needs_points:
-            return self(past)
         keys = [map_digest(p) for p in past]
-        rows = _first_rows(keys)
-        return self.forecast_keys(keys, lambda missing: (past[rows(missing)], [points[i] for i in rows(missing)]))
+        first = {k: i for i, k in reversed(list(enumerate(keys)))}  # key -> its first row
+
+        def fetch(missing: list[bytes]):
+            rows = [first[k] for k in missing]
+            return past[rows] if points is None else (past[rows], [points[i] for i in rows])
+
+        return self.forecast_keys(keys, fetch)
 
     def forecast_keys(self, keys: list[bytes], fetch: Callable[[list[bytes]], object]) -> np.ndarray:
         """Answers ``(B, t_pred, H, W)`` for samples known by their :func:`map_digest` alone.
@@ -151,7 +154,8 @@ class MemoForecaster:
             past, points = got if self.needs_points else (got, None)
             past = check_past(past, self.t_obs)
             if past.shape[0] != len(new) or (points is not None and len(points) != len(new)):
-                raise ValueError(f"fetch returned {past.shape[0]} samples for {len(new)} keys")
+                got_n = past.shape[0] if past.shape[0] != len(new) else len(points)
+                raise ValueError(f"fetch returned {got_n} samples for {len(new)} keys")
             answers = run_forecast(self.inner, past, points)
             for k, answer in zip(new, answers):
                 fresh[k] = answer
@@ -159,12 +163,6 @@ class MemoForecaster:
                     self._memo[k] = answer.copy()  # its own buffer, not a view that keeps the batch alive
                     self.bytes += answer.nbytes
         return np.stack([fresh[k] if k in fresh else self._memo[k] for k in keys])
-
-
-def _first_rows(keys: list[bytes]) -> Callable[[list[bytes]], list[int]]:
-    """keys -> a function giving, for some of them, the row where each first occurs."""
-    first = {k: i for i, k in reversed(list(enumerate(keys)))}
-    return lambda missing: [first[k] for k in missing]
 
 
 def map_digest(sample: np.ndarray) -> bytes:
