@@ -14,7 +14,8 @@ import numpy as np
 
 NAV_RATES = (0.0, 0.3, 0.5)
 QUICK_NAV_RATES = (0.0, 0.3)
-POLICY_SEEDS_COMPARED = ("ppo_past", "ppo_crowdmac", "ppo_oracle")  # every shipped seed is evaluated
+FORECAST_POLICIES = ("ppo_crowdmac", "ppo_crowdmac_tracks")  # each compared with ppo_past, seed for seed
+POLICY_SEEDS_COMPARED = ("ppo_past", *FORECAST_POLICIES, "ppo_oracle")  # every shipped seed is evaluated
 DEFAULT_EPISODES = 20  # per (agent, miss rate) in the 5-minute default run; --episodes 500 for the protocol
 
 
@@ -86,9 +87,10 @@ def navigation_table(records: list[dict], tests=()) -> str:
 
 
 def ppo_comparison(per_episode: dict, rates) -> str:
-    """Issue 5's check, seed for seed (k-th shipped seed of each): does ``ppo_crowdmac`` collide less
-    than ``ppo_past``? McNemar on the paired episodes, the relative reduction, and the share of the
-    gap to ``ppo_oracle`` that is closed: (past - crowdmac) / (past - oracle)."""
+    """Issue 5's check, seed for seed (k-th shipped seed of each): does a forecast policy
+    (:data:`FORECAST_POLICIES`) collide less than ``ppo_past``? McNemar on the paired episodes,
+    the relative reduction, and the share of the gap to ``ppo_oracle`` that is closed:
+    (past - forecast) / (past - oracle). Absolute rates stand beside both."""
     from agents import seeds_of
     from agents.evaluate import paired_collision_test
 
@@ -96,22 +98,24 @@ def ppo_comparison(per_episode: dict, rates) -> str:
         return float(np.mean([e["outcome"] == "collision" for e in per_episode[(stem, r)]]))
 
     lines = []
-    for cm, past, orc in zip(seeds_of("ppo_crowdmac"), seeds_of("ppo_past"), seeds_of("ppo_oracle")):
-        for r in rates:
-            if not all((stem, r) in per_episode for stem in (cm, past, orc)):
-                continue
-            t = paired_collision_test(per_episode[(cm, r)], per_episode[(past, r)])
-            c, p, o = rate(cm, r), rate(past, r), rate(orc, r)
-            rel = f"{(p - c) / p:+.1%}" if p > 0 else "n/a (past 0)"
-            gap = f"{(p - c) / (p - o):+.1%}" if p > o else "n/a (oracle no better)"  # no gap to close
-            lines.append(f"| {cm} / {past} / {orc} | {r:.1f} | {c:.3f} | {p:.3f} | {o:.3f} | "
-                         f"{t['a_only']} / {t['b_only']} | {t['p_value']:.3g} | {rel} | {gap} |")
+    for name in FORECAST_POLICIES:
+        for fc, past, orc in zip(seeds_of(name), seeds_of("ppo_past"), seeds_of("ppo_oracle")):
+            for r in rates:
+                if not all((stem, r) in per_episode for stem in (fc, past, orc)):
+                    continue
+                t = paired_collision_test(per_episode[(fc, r)], per_episode[(past, r)])
+                c, p, o = rate(fc, r), rate(past, r), rate(orc, r)
+                rel = f"{(p - c) / p:+.1%}" if p > 0 else "n/a (past 0)"
+                gap = f"{(p - c) / (p - o):+.1%}" if p > o else "n/a (oracle no better)"  # no gap to close
+                lines.append(f"| {fc} / {past} / {orc} | {r:.1f} | {c:.3f} | {p:.3f} | {o:.3f} | "
+                             f"{t['a_only']} / {t['b_only']} | {t['p_value']:.3g} | {rel} | {gap} |")
     if not lines:
         return ""
-    return ("\nForecasts in a learned policy (issue 5): `ppo_crowdmac` against `ppo_past`, the same training seed, "
-            "paired episodes; reduction = (past - crowdmac) / past, gap closed = (past - crowdmac) / (past - oracle):\n\n"
-            "| crowdmac / past / oracle | miss rate | collision crowdmac | past | oracle | discordant (crowdmac only / past only) | p | "
-            "reduction | gap closed |\n|---|---|---|---|---|---|---|---|---|\n" + "\n".join(lines) + "\n")
+    return ("\nForecasts in a learned policy (issue 5): each forecast policy against `ppo_past`, the same training "
+            "seed, paired episodes; reduction = (past - forecast) / past, gap closed = (past - forecast) / "
+            "(past - oracle):\n\n"
+            "| forecast / past / oracle | miss rate | collision forecast | past | oracle | discordant (forecast only / "
+            "past only) | p | reduction | gap closed |\n|---|---|---|---|---|---|---|---|---|\n" + "\n".join(lines) + "\n")
 
 
 def plot_navigation(records: list[dict], path) -> None:

@@ -69,16 +69,19 @@ def test_ppo_comparison_reports_reduction_and_gap_closed():
     from agents import seeds_of
     from benchmarks.robustness_navigation import ppo_comparison
 
-    stems = {n: seeds_of(n) for n in ("ppo_crowdmac", "ppo_past", "ppo_oracle")}
+    stems = {n: seeds_of(n) for n in ("ppo_crowdmac", "ppo_crowdmac_tracks", "ppo_past", "ppo_oracle")}
     if not all(stems.values()):
-        pytest.skip("needs shipped ppo_crowdmac, ppo_past and ppo_oracle")
-    collided = {"ppo_past": range(0, 8), "ppo_crowdmac": range(0, 5), "ppo_oracle": range(0, 2)}  # of 10 seeds
+        pytest.skip("needs shipped ppo_crowdmac, ppo_crowdmac_tracks, ppo_past and ppo_oracle")
+    collided = {"ppo_past": range(0, 8), "ppo_crowdmac": range(0, 5), "ppo_crowdmac_tracks": range(0, 4),
+                "ppo_oracle": range(0, 2)}  # of 10 seeds
     per_episode = {(s, 0.3): [{"seed": i, "outcome": "collision" if i in collided[n] else "success"} for i in range(10)]
                    for n, ss in stems.items() for s in ss}
     table = ppo_comparison(per_episode, [0.3])
     rows = [line for line in table.splitlines() if line.startswith(f"| {stems['ppo_crowdmac'][0]} ")]
     # 0.5 against 0.8: 3 discordant seeds, 37.5% fewer, half of the 0.8 - 0.2 gap closed
     assert rows and "| 0 / 3 |" in rows[0] and "+37.5%" in rows[0] and "+50.0%" in rows[0]
+    rows = [line for line in table.splitlines() if line.startswith(f"| {stems['ppo_crowdmac_tracks'][0]} ")]
+    assert rows and "| 0 / 4 |" in rows[0] and "+50.0%" in rows[0] and "+66.7%" in rows[0]  # 0.4 against 0.8
     worse = {k: (v if k[0] not in stems["ppo_oracle"] else per_episode[(stems["ppo_past"][0], 0.3)])
              for k, v in per_episode.items()}  # an oracle that collides as often as past: no gap to close
     rows = [line for line in ppo_comparison(worse, [0.3]).splitlines() if line.startswith(f"| {stems['ppo_crowdmac'][0]} ")]
