@@ -178,6 +178,61 @@ def run_episodes(agent: Any, seeds: Iterable[int], miss_rate: float, miss_mode: 
     return episodes
 
 
+_WORKER: dict[str, Any] = {}  # one evaluation worker's agent and episode arguments (spawned process)
+
+
+def _init_worker(agent: Any, kwargs: dict[str, Any], threads: int | None, flush_denormal: bool) -> None:
+    if threads is not None:
+        set_threads(threads)
+    if flush_denormal:
+        import torch
+
+        torch.set_flush_denormal(True)
+    _WORKER["agent"], _WORKER["kwargs"] = resolve_agent(agent), kwargs
+
+
+def _worker_chunk(seeds: list[int]) -> list[dict[str, Any]]:
+    return run_episodes(_WORKER["agent"], seeds, progress=False, **_WORKER["kwargs"])
+
+
+def run_episodes_parallel(agent: Any, seeds: Sequence[int], workers: int, miss_rate: float, miss_mode: str = "iid",
+                          scenario: str = "crossing", forecaster: Any = None, progress: bool = True,
+                          threads: int | None = 1, flush_denormal: bool = False) -> list[dict[str, Any]]:
+    """:func:`run_episodes` split over ``workers`` processes, in seed order: the same list.
+
+    Why it is exact: an episode depends only on its seed (the env is reset with it, the robot is
+    the same deterministic agent, forecasters and planners draw nothing at random), so which
+    process runs it does not matter. Each worker is spawned (torch's thread pools do not survive
+    a fork) and loads the agent once; ``agent`` must then be a name, a path or a picklable object.
+    Seeds go out in small contiguous chunks so that the workers finish together. A fresh process
+    does not inherit torch's float settings: pass ``flush_denormal=True`` where the caller flushes
+    denormals (``benchmarks/robustness.py`` does), so the workers compute what it would.
+    """
+    import multiprocessing as mp
+
+    seeds = [int(s) for s in seeds]
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    kwargs = {"miss_rate": miss_rate, "miss_mode": miss_mode, "scenario": scenario, "forecaster": forecaster}
+    size = max(1, math.ceil(len(seeds) / (workers * 8)))
+    chunks = [seeds[i:i + size] for i in range(0, len(seeds), size)]
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(seeds), desc=f"{getattr(agent, 'name', agent)} miss={miss_rate} ({workers} workers)",
+                   leave=False, file=sys.stderr)
+    out: list[dict[str, Any]] = []
+    with mp.get_context("spawn").Pool(workers, _init_worker, (agent, kwargs, threads, flush_denormal)) as pool:
+        for part in pool.imap(_worker_chunk, chunks):  # imap keeps the chunks' order
+            out += part
+            if bar is not None:
+                bar.update(len(part))
+    if bar is not None:
+        bar.close()
+    return out
+
+
 def summarise(episodes: list[dict[str, Any]], agent: str, miss_rate: float, miss_mode: str) -> dict[str, Any]:
     """The record of DESIGN §9 / issue 5 (keys :data:`RECORD_KEYS` plus ``<key>_ci`` bounds)."""
     n = len(episodes)
@@ -204,20 +259,31 @@ def summarise(episodes: list[dict[str, Any]], agent: str, miss_rate: float, miss
 def evaluate(agent_name_or_obj: Any, episodes: int = 500, miss_rate: float = 0.0, miss_mode: str = "iid",
              scenario: str = "crossing", seeds: Sequence[int] | None = None, forecaster: Any = None,
              progress: bool = True, return_episodes: bool = False, video: str | Path | None = None,
-             threads: int | None = 1):
+             threads: int | None = 1, workers: int = 1, flush_denormal: bool = False):
     """Run ``episodes`` episodes (the first of ``seeds``, default test seeds 1000-1499) -> record.
 
     With ``return_episodes=True`` returns ``(record, per_episode_list)`` for paired tests.
     ``threads``: torch intra-op threads to use (process-wide; None leaves them alone), see
-    :func:`set_threads`.
+    :func:`set_threads`. ``workers`` > 1 spreads the episodes over that many processes, each
+    with ``threads`` threads; the episodes are the same (:func:`run_episodes_parallel`, which
+    says what ``flush_denormal`` is for).
     """
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    if workers > 1 and video is not None:
+        raise ValueError("--video records episodes in one process: use workers=1")
     agent = resolve_agent(agent_name_or_obj)
     if threads is not None:  # after loading: PolicyAgent.load sets 1 thread for itself
         set_threads(threads)
     seeds = list(TEST_SEEDS if seeds is None else seeds)
     if episodes > len(seeds):
         raise ValueError(f"{episodes} episodes requested but only {len(seeds)} seeds given")
-    eps = run_episodes(agent, seeds[:episodes], miss_rate, miss_mode, scenario, forecaster, progress, video)
+    if workers > 1:  # each worker loads the agent itself from its name or path
+        source = agent_name_or_obj if isinstance(agent_name_or_obj, (str, Path)) else agent
+        eps = run_episodes_parallel(source, seeds[:episodes], workers, miss_rate, miss_mode, scenario, forecaster,
+                                    progress, threads, flush_denormal)
+    else:
+        eps = run_episodes(agent, seeds[:episodes], miss_rate, miss_mode, scenario, forecaster, progress, video)
     name = agent_name_or_obj if isinstance(agent_name_or_obj, str) else getattr(agent, "name", type(agent).__name__)
     if forecaster is not None and getattr(agent, "forecaster", None) is not None and isinstance(forecaster, str):
         base = name.split("/")[-1]
@@ -243,10 +309,13 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--threads", type=int, default=1,
                     help="torch threads for a learned forecaster/policy (batch-1 inference: more threads on a "
                          "busy 2-core machine measured 20x slower)")
+    ap.add_argument("--workers", type=int, default=1,
+                    help="processes to spread the episodes over (one per core; same episodes, same record)")
     a = ap.parse_args(argv)
     seeds = parse_seeds(a.seeds) if a.seeds else None
     rec, eps = evaluate(a.agent, a.episodes, a.miss_rate, a.miss_mode, a.scenario, seeds, a.forecaster,
-                        progress=not a.no_progress, return_episodes=True, video=a.video, threads=a.threads)
+                        progress=not a.no_progress, return_episodes=True, video=a.video, threads=a.threads,
+                        workers=a.workers)
     text = json.dumps(rec, indent=2)
     print(text)
     for path, obj in ((a.json, rec), (a.per_episode, eps)):

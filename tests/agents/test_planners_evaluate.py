@@ -156,6 +156,18 @@ def test_same_seeds_same_crowd_for_every_agent():
     assert a == b
 
 
+def test_workers_give_the_same_episodes_in_seed_order():
+    # reactive at miss 0.3 on 5 seeds: outcomes differ between seeds, so a reordering would show
+    one = evaluate("reactive", 5, 0.3, seeds=range(1000, 1005), progress=False, return_episodes=True)
+    two = evaluate("reactive", 5, 0.3, seeds=range(1000, 1005), progress=False, return_episodes=True, workers=2)
+    assert two[1] == one[1] and two[0] == one[0]
+    assert len({e["outcome"] for e in one[1]}) > 1
+    with pytest.raises(ValueError, match="workers must be >= 1"):
+        evaluate("straight", 1, 0.0, progress=False, workers=0)
+    with pytest.raises(ValueError, match="--video"):
+        evaluate("straight", 1, 0.0, progress=False, workers=2, video="x.gif")
+
+
 def test_stats_helpers():
     assert wilson(0, 10)[0] == 0 and 0.0 < wilson(0, 10)[1] < 0.35
     assert parse_seeds("1000-1004") == [1000, 1001, 1002, 1003, 1004]
