@@ -4,6 +4,7 @@
     python -m agents.evaluate --agent ppo_past --miss-rate 0.3 --per-episode b.json
     python -m agents.evaluate --agent ppo_oracle --miss-rate 0.3 --per-episode o.json
     python -m agents.compare a.json b.json --oracle o.json
+    python -m agents.compare a_s0.json b_s0.json a_s1.json b_s1.json   # per seed, then pooled
 
 Prints, for agent a against agent b on the seeds they share (it refuses runs that are not paired):
 each one's collision / success / timeout rate and time to goal, exact McNemar tests on per-seed
@@ -106,20 +107,58 @@ def report(res: dict[str, Any], names: Sequence[str] = ("a", "b", "oracle")) -> 
     return "\n".join(lines)
 
 
+def pooled(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Several paired comparisons (e.g. one per training seed) as one: the discordant counts are
+    summed and tested with the same exact McNemar (under the null each discordant seed of every
+    comparison is a fair coin), the rates are over all their episodes."""
+    n = sum(r["n"] for r in results)
+    out: dict[str, Any] = {"n": n, "comparisons": len(results)}
+    for key in ("a", "b", "oracle"):
+        if all(key in r for r in results):
+            out[key] = {f"{o}_rate": sum(r[key][f"{o}_rate"] * r["n"] for r in results) / n for o in OUTCOMES}
+            arrived = [r[key]["success_rate"] * r["n"] for r in results]  # successes per comparison
+            out[key]["nav_time_s"] = (sum(w * r[key]["nav_time_s"] for w, r in zip(arrived, results) if w) / sum(arrived)
+                                      if sum(arrived) else math.nan)  # the mean over every successful episode
+    for key in ("collisions", "successes"):
+        a_only, b_only = sum(r[key]["a_only"] for r in results), sum(r[key]["b_only"] for r in results)
+        out[key] = mcnemar_exact([True] * a_only + [False] * b_only, [False] * a_only + [True] * b_only)
+    ca, cb = out["a"]["collision_rate"], out["b"]["collision_rate"]
+    out["collision_reduction"] = (cb - ca) / cb if cb > 0 else math.nan
+    out["gap_closed"] = math.nan
+    if "oracle" in out:
+        co = out["oracle"]["collision_rate"]
+        out["gap_closed"] = (cb - ca) / (cb - co) if cb > co else math.nan
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("a", help="per-episode file of agent a (agents.evaluate --per-episode)")
-    ap.add_argument("b", help="per-episode file of agent b, the reference (e.g. ppo_past)")
-    ap.add_argument("--oracle", default=None, help="per-episode file of the oracle agent, for the gap closed")
+    ap.add_argument("files", nargs="+", metavar="A B",
+                    help="per-episode files (agents.evaluate --per-episode) in pairs: agent a, then its reference b "
+                         "(e.g. ppo_past); several pairs (one per training seed) are also pooled")
+    ap.add_argument("--oracle", nargs="*", default=[], help="the oracle's per-episode file for each pair, for the gap closed")
     ap.add_argument("--json", default=None, help="also write the comparison here")
     args = ap.parse_args(argv)
-    res = compare(load_episodes(args.a), load_episodes(args.b), load_episodes(args.oracle) if args.oracle else None)
-    names = [Path(p).name.removesuffix(".json").removesuffix(".episodes") for p in (args.a, args.b, args.oracle or "oracle")]
-    print(report(res, names))
+    if len(args.files) % 2:
+        ap.error(f"files come in pairs (a b); got {len(args.files)}")
+    pairs = list(zip(args.files[::2], args.files[1::2]))
+    if args.oracle and len(args.oracle) != len(pairs):
+        ap.error(f"--oracle needs one file per pair: {len(pairs)} pairs, {len(args.oracle)} oracle files")
+    oracles = args.oracle or [None] * len(pairs)
+    results = []
+    for (a, b), o in zip(pairs, oracles):
+        res = compare(load_episodes(a), load_episodes(b), load_episodes(o) if o else None)
+        names = [Path(f).name.removesuffix(".json").removesuffix(".episodes") for f in (a, b, o or "oracle")]
+        print(report(res, names))
+        results.append(res)
+    out = {"pairs": results, "pooled": pooled(results) if len(results) > 1 else None}
+    if out["pooled"] is not None:
+        print(report(out["pooled"], ("a (pooled)", "b (pooled)", "oracle (pooled)")).replace(
+            "paired episodes", f"paired episodes pooled over {len(results)} comparisons"))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(res, indent=2))
-    return res
+        Path(args.json).write_text(json.dumps(out, indent=2))
+    return out
 
 
 if __name__ == "__main__":

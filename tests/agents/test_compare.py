@@ -3,7 +3,7 @@ import math
 
 import pytest
 
-from agents.compare import compare, load_episodes, main
+from agents.compare import compare, load_episodes, main, pooled
 
 
 def _eps(outcomes: str, steps: int = 50) -> list[dict]:
@@ -59,4 +59,22 @@ def test_cli_prints_and_writes_json(tmp_path, capsys):
     res = main([paths[0], paths[1], "--oracle", paths[2], "--json", str(tmp_path / "cmp.json")])
     out = capsys.readouterr().out
     assert "5 paired episodes" in out and "a: collision 40.0%" in out and "gap to the oracle closed" in out
-    assert json.loads((tmp_path / "cmp.json").read_text())["gap_closed"] == pytest.approx(res["gap_closed"]) == 0.5
+    assert json.loads((tmp_path / "cmp.json").read_text())["pairs"][0]["gap_closed"] == res["pairs"][0]["gap_closed"] == 0.5
+    assert res["pooled"] is None
+    two = main([paths[0], paths[1], paths[0], paths[2]])  # a second pair: a against the oracle's file
+    assert "pooled over 2 comparisons" in capsys.readouterr().out and two["pooled"]["n"] == 10
+    with pytest.raises(SystemExit):
+        main([paths[0]])  # not a pair
+    with pytest.raises(SystemExit):
+        main([paths[0], paths[1], "--oracle", paths[2], paths[2]])  # two oracles for one pair
+
+
+def test_pooled_sums_discordant_seeds_over_comparisons():
+    first = compare(_eps("ccss", steps=10), _eps("cccc"))  # 0 / 2 discordant
+    second = compare(_eps("cssss"), _eps("ccccs"))  # 0 / 3
+    both = pooled([first, second])
+    assert both["n"] == 9 and both["collisions"]["a_only"] == 0 and both["collisions"]["b_only"] == 5
+    assert both["collisions"]["p_value"] == pytest.approx(2 / 32)
+    assert both["a"]["collision_rate"] == pytest.approx(3 / 9) and both["b"]["collision_rate"] == pytest.approx(8 / 9)
+    assert both["collision_reduction"] == pytest.approx((8 - 3) / 8)
+    assert both["a"]["nav_time_s"] == pytest.approx((2 * 10 + 4 * 50) * 0.4 / 6)  # over all 6 successes
