@@ -92,12 +92,11 @@ def ppo_comparison(per_episode: dict, rates) -> str:
     """Issue 5's check, seed for seed (k-th shipped seed of each): does a forecast policy
     (:data:`FORECAST_POLICIES`) collide less than ``ppo_past``? McNemar on the paired episodes,
     the relative reduction, and the share of the gap to ``ppo_oracle`` that is closed:
-    (past - forecast) / (past - oracle). Absolute rates stand beside both."""
-    from agents import seeds_of
-    from agents.evaluate import paired_collision_test
+    (past - forecast) / (past - oracle) (:func:`agents.compare.compare`). Absolute rates stand beside both."""
+    import math
 
-    def rate(stem, r):
-        return float(np.mean([e["outcome"] == "collision" for e in per_episode[(stem, r)]]))
+    from agents import seeds_of
+    from agents.compare import compare
 
     lines = []
     for name in FORECAST_POLICIES:
@@ -105,10 +104,11 @@ def ppo_comparison(per_episode: dict, rates) -> str:
             for r in rates:
                 if not all((stem, r) in per_episode for stem in (fc, past, orc)):
                     continue
-                t = paired_collision_test(per_episode[(fc, r)], per_episode[(past, r)])
-                c, p, o = rate(fc, r), rate(past, r), rate(orc, r)
-                rel = f"{(p - c) / p:+.1%}" if p > 0 else "n/a (past 0)"
-                gap = f"{(p - c) / (p - o):+.1%}" if p > o else "n/a (oracle no better)"  # no gap to close
+                res = compare(per_episode[(fc, r)], per_episode[(past, r)], per_episode[(orc, r)])
+                c, p, o = (res[k]["collision_rate"] for k in ("a", "b", "oracle"))
+                t = res["collisions"]
+                rel = "n/a (past 0)" if math.isnan(res["collision_reduction"]) else f"{res['collision_reduction']:+.1%}"
+                gap = "n/a (oracle no better)" if math.isnan(res["gap_closed"]) else f"{res['gap_closed']:+.1%}"
                 lines.append(f"| {fc} / {past} / {orc} | {r:.1f} | {c:.3f} | {p:.3f} | {o:.3f} | "
                              f"{t['a_only']} / {t['b_only']} | {t['p_value']:.3g} | {rel} | {gap} |")
     if not lines:

@@ -74,7 +74,8 @@ def test_ppo_comparison_reports_reduction_and_gap_closed():
         pytest.skip("needs shipped ppo_crowdmac, ppo_crowdmac_tracks, ppo_past and ppo_oracle")
     collided = {"ppo_past": range(0, 8), "ppo_crowdmac": range(0, 5), "ppo_crowdmac_tracks": range(0, 4),
                 "ppo_oracle": range(0, 2)}  # of 10 seeds
-    per_episode = {(s, 0.3): [{"seed": i, "outcome": "collision" if i in collided[n] else "success"} for i in range(10)]
+    per_episode = {(s, 0.3): [{"seed": i, "outcome": "collision" if i in collided[n] else "success", "steps": 40}
+                              for i in range(10)]
                    for n, ss in stems.items() for s in ss}
     table = ppo_comparison(per_episode, [0.3])
     rows = [line for line in table.splitlines() if line.startswith(f"| {stems['ppo_crowdmac'][0]} ")]
