@@ -115,6 +115,21 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
     return args
 
 
+def command_line(args: Args) -> str:
+    """The command that reproduces ``args``: every valued field, and each boolean that differs from
+    its default as ``--x`` / ``--no-x`` (``--prefill-pool`` changes how the forecasts are batched,
+    so a command without it is not the run's)."""
+    parts = []
+    for f in dataclasses.fields(Args):
+        flag, value = f.name.replace("_", "-"), getattr(args, f.name)
+        if isinstance(value, bool):
+            if value != f.default:
+                parts.append(f"--{flag}" if value else f"--no-{flag}")
+        else:
+            parts.append(f"--{flag} {shlex.quote(str(value))}")
+    return "python -m agents.train " + " ".join(parts)
+
+
 def save_agent(model: Any, path: Path, meta: dict[str, Any]) -> None:
     """Write ``path`` (.zip) and its JSON sidecar atomically (temp file + rename), sidecar first."""
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -288,9 +303,7 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     venv, cfg, fc = build(args, forecaster_obj)
     filled = prefill(args, venv)  # its time counts in env_steps_per_s: it is part of training
-    cmd = "python -m agents.train " + " ".join(
-        f"--{f.name.replace('_', '-')} {shlex.quote(str(getattr(args, f.name)))}"
-        for f in dataclasses.fields(Args) if not isinstance(getattr(args, f.name), bool))
+    cmd = command_line(args)
     meta = {"algo": args.algo, "obs": cfg.to_dict(), "forecaster": args.forecaster if args.obs == "forecast" else None,
             "miss_rate": args.miss_rate, "miss_mode": args.miss_mode, "scenario": args.scenario, "seed": args.seed,
             "timesteps": args.timesteps, "command": cmd}

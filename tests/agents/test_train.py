@@ -126,3 +126,14 @@ def test_ship_copies_best_and_load_resolves_seeds(tmp_path, monkeypatch):
     assert agents.seeds_of("ppo_past") == ["ppo_past_s0"] and agents.shipped() == ["ppo_past_s0"]
     agent = agents.load("ppo_past")
     assert agent.name == "ppo_past" and agent.forecaster is None
+
+
+def test_command_line_reproduces_the_arguments_booleans_included():
+    import shlex
+
+    from agents.train import command_line
+
+    args = parse_args(["--obs", "past", "--timesteps", "300", "--crowd-pool", "4", "--prefill-pool", "--no-progress"])
+    cmd = command_line(args)
+    assert "--prefill-pool" in cmd and "--no-progress" in cmd and "--subprocess" not in cmd  # defaults stay out
+    assert parse_args(shlex.split(cmd)[3:]) == args  # the recorded command parses back to the same run
