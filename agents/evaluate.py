@@ -198,11 +198,12 @@ def _worker_chunk(seeds: list[int]) -> list[dict[str, Any]]:
 def run_episodes_parallel(agent: Any, seeds: Sequence[int], workers: int, miss_rate: float, miss_mode: str = "iid",
                           scenario: str = "crossing", forecaster: Any = None, progress: bool = True,
                           threads: int | None = 1, flush_denormal: bool = False) -> list[dict[str, Any]]:
-    """:func:`run_episodes` split over ``workers`` processes, in seed order: the same list.
+    """:func:`run_episodes` split over ``workers`` processes, in seed order: the same episodes.
 
-    Why it is exact: an episode depends only on its seed (the env is reset with it, the robot is
-    the same deterministic agent, forecasters and planners draw nothing at random), so which
-    process runs it does not matter. Each worker is spawned (torch's thread pools do not survive
+    Why: an episode depends only on its seed (the env is reset with it, the robot is the same
+    deterministic agent, forecasters and planners draw nothing at random), so which process runs
+    it does not matter. Outcomes and step counts are the same; the float metrics can differ in
+    the last bits (a min gap once differed by 1 ulp, on a fresh clone's cold numba cache). Each worker is spawned (torch's thread pools do not survive
     a fork) and loads the agent once; ``agent`` must then be a name, a path or a picklable object.
     Seeds go out in small contiguous chunks so that the workers finish together. A fresh process
     does not inherit torch's float settings: pass ``flush_denormal=True`` where the caller flushes
@@ -310,7 +311,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
                     help="torch threads for a learned forecaster/policy (batch-1 inference: more threads on a "
                          "busy 2-core machine measured 20x slower)")
     ap.add_argument("--workers", type=int, default=1,
-                    help="processes to spread the episodes over (one per core; same episodes, same record)")
+                    help="processes to spread the episodes over (one per core; the same outcomes of the same seeds)")
     a = ap.parse_args(argv)
     seeds = parse_seeds(a.seeds) if a.seeds else None
     rec, eps = evaluate(a.agent, a.episodes, a.miss_rate, a.miss_mode, a.scenario, seeds, a.forecaster,

@@ -202,7 +202,7 @@ def main(argv: list[str] | None = None) -> None:
                    help="torch threads (1: small tensors, and robust when other jobs share the CPU)")
     p.add_argument("--episodes", type=int, default=None, help="navigation episodes per setting")
     p.add_argument("--workers", type=int, default=1,
-                   help="navigation: processes per evaluation (one per core; the same episodes and records)")
+                   help="navigation: processes per evaluation (one per core; the same outcomes of the same seeds)")
     p.add_argument("--out", default="results/robustness", help="output folder")
     p.add_argument("--sim-scenes", nargs="*", default=list(SIM_SCENES))
     p.add_argument("--eth-scenes", nargs="*", default=list(ETH_SCENES))

@@ -160,7 +160,15 @@ def test_workers_give_the_same_episodes_in_seed_order():
     # reactive at miss 0.3 on 5 seeds: outcomes differ between seeds, so a reordering would show
     one = evaluate("reactive", 5, 0.3, seeds=range(1000, 1005), progress=False, return_episodes=True)
     two = evaluate("reactive", 5, 0.3, seeds=range(1000, 1005), progress=False, return_episodes=True, workers=2)
-    assert two[1] == one[1] and two[0] == one[0]
+    exact = ("seed", "outcome", "steps", "discomfort_steps")
+    assert [{k: e[k] for k in exact} for e in two[1]] == [{k: e[k] for k in exact} for e in one[1]]
+    # the float metrics to the last bits: on a cold numba cache (fresh clone, CI) one min gap once
+    # differed by 1 ulp between the processes
+    for a, b in zip(two[1], one[1]):
+        for key in ("path_length_m", "min_gap_m"):
+            assert a[key] == pytest.approx(b[key], rel=1e-12, abs=1e-12)
+    for key in ("success_rate", "collision_rate", "timeout_rate", "episodes"):
+        assert two[0][key] == one[0][key]
     assert len({e["outcome"] for e in one[1]}) > 1
     with pytest.raises(ValueError, match="workers must be >= 1"):
         evaluate("straight", 1, 0.0, progress=False, workers=0)
