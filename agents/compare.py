@@ -44,6 +44,8 @@ def load_episodes(path: str | Path) -> list[dict[str, Any]]:
     for i, e in enumerate(eps):
         if not isinstance(e, dict) or not {"seed", "outcome", "steps"} <= set(e):
             raise ValueError(f"{path}: record {i} lacks seed / outcome / steps: {e!r:.120}")
+        if not isinstance(e["seed"], int) or isinstance(e["seed"], bool):
+            raise ValueError(f"{path}: record {i} has seed {e['seed']!r}; seeds are integers")
         if e["outcome"] not in OUTCOMES:
             raise ValueError(f"{path}: record {i} has outcome {e['outcome']!r}; valid: {list(OUTCOMES)}")
     seeds = [e["seed"] for e in eps]
@@ -63,6 +65,13 @@ def _rates(eps: list[dict[str, Any]]) -> dict[str, float]:
     return out
 
 
+def _reduction_and_gap(ca: float, cb: float, co: float | None) -> tuple[float, float]:
+    """(b - a) / b and (b - a) / (b - oracle) for collision rates; NaN where the denominator is not positive."""
+    reduction = (cb - ca) / cb if cb > 0 else math.nan
+    gap = (cb - ca) / (cb - co) if co is not None and cb > co else math.nan
+    return reduction, gap
+
+
 def compare(eps_a: list[dict[str, Any]], eps_b: list[dict[str, Any]],
             eps_oracle: list[dict[str, Any]] | None = None) -> dict[str, Any]:
     """a against b (and the oracle), paired by seed. Keys: ``n``, ``a`` / ``b`` / ``oracle`` rates,
@@ -76,16 +85,13 @@ def compare(eps_a: list[dict[str, Any]], eps_b: list[dict[str, Any]],
     res: dict[str, Any] = {"n": len(seeds), "a": _rates([a[s] for s in seeds]), "b": _rates([b[s] for s in seeds])}
     for key, outcome in (("collisions", "collision"), ("successes", "success")):
         res[key] = mcnemar_exact([a[s]["outcome"] == outcome for s in seeds], [b[s]["outcome"] == outcome for s in seeds])
-    ca, cb = res["a"]["collision_rate"], res["b"]["collision_rate"]
-    res["collision_reduction"] = (cb - ca) / cb if cb > 0 else math.nan
-    res["gap_closed"] = math.nan
     if eps_oracle is not None:
         o = _by_seed(eps_oracle)
         if set(o) != set(a):
             raise ValueError(f"the oracle run is not paired with the others: {len(set(o) ^ set(a))} seeds differ")
         res["oracle"] = _rates([o[s] for s in seeds])
-        co = res["oracle"]["collision_rate"]
-        res["gap_closed"] = (cb - ca) / (cb - co) if cb > co else math.nan
+    res["collision_reduction"], res["gap_closed"] = _reduction_and_gap(
+        res["a"]["collision_rate"], res["b"]["collision_rate"], res.get("oracle", {}).get("collision_rate"))
     return res
 
 
@@ -122,12 +128,8 @@ def pooled(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
     for key in ("collisions", "successes"):
         a_only, b_only = sum(r[key]["a_only"] for r in results), sum(r[key]["b_only"] for r in results)
         out[key] = mcnemar_exact([True] * a_only + [False] * b_only, [False] * a_only + [True] * b_only)
-    ca, cb = out["a"]["collision_rate"], out["b"]["collision_rate"]
-    out["collision_reduction"] = (cb - ca) / cb if cb > 0 else math.nan
-    out["gap_closed"] = math.nan
-    if "oracle" in out:
-        co = out["oracle"]["collision_rate"]
-        out["gap_closed"] = (cb - ca) / (cb - co) if cb > co else math.nan
+    out["collision_reduction"], out["gap_closed"] = _reduction_and_gap(
+        out["a"]["collision_rate"], out["b"]["collision_rate"], out.get("oracle", {}).get("collision_rate"))
     return out
 
 

@@ -44,6 +44,7 @@ def test_load_episodes_names_what_is_wrong(tmp_path):
     bad = tmp_path / "bad.json"
     for text, match in (("{not json", "not JSON"), ("[]", "non-empty list"), ('[{"seed": 1}]', "lacks"),
                         ('[{"seed": 1, "outcome": "crash", "steps": 3}]', "outcome 'crash'"),
+                        ('[{"seed": "1", "outcome": "success", "steps": 3}]', "seeds are integers"),
                         (json.dumps(_eps("cc")[:1] * 2), "twice")):
         bad.write_text(text)
         with pytest.raises(ValueError, match=match):
