@@ -181,14 +181,20 @@ def run_episodes(agent: Any, seeds: Iterable[int], miss_rate: float, miss_mode: 
 _WORKER: dict[str, Any] = {}  # one evaluation worker's agent and episode arguments (spawned process)
 
 
+def flushes_denormals() -> bool:
+    """Whether this thread's floating point flushes denormal results to zero (``torch.set_flush_denormal``
+    sets the CPU's FTZ/DAZ flags, which numpy and numba share)."""
+    return bool((np.array([2.2250738585072014e-308]) / 4)[0] == 0.0)  # the smallest normal double / 4
+
+
 def _init_worker(agent: Any, kwargs: dict[str, Any], threads: int | None, flush_denormal: bool) -> None:
-    if threads is not None:
-        set_threads(threads)
     if flush_denormal:
         import torch
 
         torch.set_flush_denormal(True)
     _WORKER["agent"], _WORKER["kwargs"] = resolve_agent(agent), kwargs
+    if threads is not None:  # after loading, as in evaluate(): PolicyAgent.load sets 1 thread for itself
+        set_threads(threads)
 
 
 def _worker_chunk(seeds: list[int]) -> list[dict[str, Any]]:
@@ -197,7 +203,7 @@ def _worker_chunk(seeds: list[int]) -> list[dict[str, Any]]:
 
 def run_episodes_parallel(agent: Any, seeds: Sequence[int], workers: int, miss_rate: float, miss_mode: str = "iid",
                           scenario: str = "crossing", forecaster: Any = None, progress: bool = True,
-                          threads: int | None = 1, flush_denormal: bool = False) -> list[dict[str, Any]]:
+                          threads: int | None = 1) -> list[dict[str, Any]]:
     """:func:`run_episodes` split over ``workers`` processes, in seed order: the same episodes.
 
     Why: an episode depends only on its seed (the env is reset with it, the robot is the same
@@ -206,8 +212,8 @@ def run_episodes_parallel(agent: Any, seeds: Sequence[int], workers: int, miss_r
     the last bits (a min gap once differed by 1 ulp, on a fresh clone's cold numba cache). Each worker is spawned (torch's thread pools do not survive
     a fork) and loads the agent once; ``agent`` must then be a name, a path or a picklable object.
     Seeds go out in small contiguous chunks so that the workers finish together. A fresh process
-    does not inherit torch's float settings: pass ``flush_denormal=True`` where the caller flushes
-    denormals (``benchmarks/robustness.py`` does), so the workers compute what it would.
+    does not inherit the float mode, so a worker flushes denormals when this process does
+    (``benchmarks/robustness.py`` sets it) and computes what this process would.
     """
     import multiprocessing as mp
 
@@ -224,7 +230,7 @@ def run_episodes_parallel(agent: Any, seeds: Sequence[int], workers: int, miss_r
         bar = tqdm(total=len(seeds), desc=f"{getattr(agent, 'name', agent)} miss={miss_rate} ({workers} workers)",
                    leave=False, file=sys.stderr)
     out: list[dict[str, Any]] = []
-    with mp.get_context("spawn").Pool(workers, _init_worker, (agent, kwargs, threads, flush_denormal)) as pool:
+    with mp.get_context("spawn").Pool(workers, _init_worker, (agent, kwargs, threads, flushes_denormals())) as pool:
         for part in pool.imap(_worker_chunk, chunks):  # imap keeps the chunks' order
             out += part
             if bar is not None:
@@ -260,14 +266,13 @@ def summarise(episodes: list[dict[str, Any]], agent: str, miss_rate: float, miss
 def evaluate(agent_name_or_obj: Any, episodes: int = 500, miss_rate: float = 0.0, miss_mode: str = "iid",
              scenario: str = "crossing", seeds: Sequence[int] | None = None, forecaster: Any = None,
              progress: bool = True, return_episodes: bool = False, video: str | Path | None = None,
-             threads: int | None = 1, workers: int = 1, flush_denormal: bool = False):
+             threads: int | None = 1, workers: int = 1):
     """Run ``episodes`` episodes (the first of ``seeds``, default test seeds 1000-1499) -> record.
 
     With ``return_episodes=True`` returns ``(record, per_episode_list)`` for paired tests.
     ``threads``: torch intra-op threads to use (process-wide; None leaves them alone), see
     :func:`set_threads`. ``workers`` > 1 spreads the episodes over that many processes, each
-    with ``threads`` threads; the episodes are the same (:func:`run_episodes_parallel`, which
-    says what ``flush_denormal`` is for).
+    with ``threads`` threads; the episodes are the same (:func:`run_episodes_parallel`).
     """
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
@@ -282,7 +287,7 @@ def evaluate(agent_name_or_obj: Any, episodes: int = 500, miss_rate: float = 0.0
     if workers > 1:  # each worker loads the agent itself from its name or path
         source = agent_name_or_obj if isinstance(agent_name_or_obj, (str, Path)) else agent
         eps = run_episodes_parallel(source, seeds[:episodes], workers, miss_rate, miss_mode, scenario, forecaster,
-                                    progress, threads, flush_denormal)
+                                    progress, threads)
     else:
         eps = run_episodes(agent, seeds[:episodes], miss_rate, miss_mode, scenario, forecaster, progress, video)
     name = agent_name_or_obj if isinstance(agent_name_or_obj, str) else getattr(agent, "name", type(agent).__name__)

@@ -31,13 +31,12 @@ def navigation_records(args) -> list[dict]:
     if args.quick:
         names = [n for n in names if n in ("straight", "reactive", "forecast_mpc_oracle")]
     out = Path(args.out)
-    workers = getattr(args, "workers", 1)  # robustness.py flushes denormals: the workers must too
-    parallel = {"workers": workers, "flush_denormal": True} if workers > 1 else {}
+    workers = getattr(args, "workers", 1)  # processes per evaluation (agents.evaluate.run_episodes_parallel)
     records, per_episode = [], {}
     for name in tqdm(names, desc="navigation robustness", unit="agent"):
         for rate in rates:
             rec, eps = evaluate(name, episodes=episodes, miss_rate=rate, progress=False, return_episodes=True,
-                                threads=args.threads, **parallel)
+                                threads=args.threads, workers=workers)
             records.append(rec)
             per_episode[(name, rate)] = eps
     for name in POLICY_SEEDS_COMPARED if not args.quick else ():  # every training seed, for ppo_comparison
@@ -47,7 +46,7 @@ def navigation_records(args) -> list[dict]:
                 per_episode[(stems[0], rate)] = per_episode[(name, rate)]
             for stem in stems[1:]:
                 rec, eps = evaluate(stem, episodes=episodes, miss_rate=rate, progress=False, return_episodes=True,
-                                    threads=args.threads, **parallel)
+                                    threads=args.threads, workers=workers)
                 records.append(rec)
                 per_episode[(stem, rate)] = eps
     (out / "navigation.json").write_text(json.dumps(records, indent=1))
