@@ -37,6 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from benchmarks.parallel import usable_cores  # noqa: E402
 from benchmarks.robustness_report import forecast_table, plot_forecast, slope  # noqa: E402
 
 MISS_RATES = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5)
@@ -141,42 +142,58 @@ def run_forecasters(past, future, points, forecasters: dict, batch: int = 32) ->
     return out
 
 
-def forecast_part(args) -> list[dict]:
-    from tqdm import tqdm
+_FORECASTERS: dict[tuple[str, str], tuple[object, str | None]] = {}  # this process's loaded forecasters
 
-    from crowdnav_env.forecasters import resolve_forecaster
+
+def _forecaster(kind: str, weights: str) -> tuple[object, str | None]:
+    """(forecaster or None, why it is missing), loaded once per process."""
+    if (kind, weights) not in _FORECASTERS:
+        if kind in LEARNED:
+            _FORECASTERS[(kind, weights)] = load_learned(kind, weights)
+        else:
+            from crowdnav_env.forecasters import resolve_forecaster
+
+            _FORECASTERS[(kind, weights)] = resolve_forecaster(kind), None
+    return _FORECASTERS[(kind, weights)]
+
+
+def forecast_setting(job: tuple) -> tuple[list[dict], set[str]]:
+    """One setting (dataset, scene, miss mode, miss rate) of every wanted forecaster ->
+    (records, learned forecasters skipped and why). A job of :func:`benchmarks.parallel.run_jobs`."""
+    dataset, scene, mode, rate, n_sim, n_eth, wanted = job
+    weights = "sim" if dataset == "sim" else f"eth_ucy/{scene}"
+    fcs, skipped = {}, set()
+    for kind in [k for k in BASELINES if k in wanted] + [k for k in LEARNED if k in wanted]:
+        f, why = _forecaster(kind, weights if kind in LEARNED else "")  # baselines need no weights
+        if f is not None:
+            fcs[kind] = f
+        if why:
+            skipped.add(why)
+    if dataset == "sim":
+        past, future, points = sim_windows(scene, mode, rate, n_sim)
+    else:
+        past, future, points, _total = eth_windows(scene, rate, n_eth)
+    records = [{"dataset": dataset, "scene": scene, "miss_mode": mode, "miss_rate": rate,
+                "forecaster": name, "ad_js": ad, "fd_js": fd, "n_windows": int(len(past))}
+               for name, (ad, fd) in run_forecasters(past, future, points, fcs).items()]
+    return records, skipped
+
+
+def forecast_part(args) -> list[dict]:
+    from benchmarks.parallel import run_jobs
 
     rates = tuple(args.rates) if args.rates else (QUICK_RATES if args.quick else MISS_RATES)
     n_sim = 6 if args.quick else (args.windows or 32)
     n_eth = 8 if args.quick else (None if args.full else (args.windows or 32))
     if args.full:
         n_sim = max(n_sim, 240)
-    wanted = set(args.forecasters) if args.forecasters else set(BASELINES + LEARNED)
-    baselines = {name: resolve_forecaster(name) for name in BASELINES if name in wanted}
-    jobs = [("sim", s, m, r) for s in args.sim_scenes for m in SIM_MODES for r in rates]
-    jobs += [("eth_ucy", s, "iid", r) for s in args.eth_scenes for r in rates]
-    learned_cache: dict[tuple[str, str], object] = {}
-    skipped: set[str] = set()
-    records = []
-    for dataset, scene, mode, rate in tqdm(jobs, desc="forecast robustness", unit="setting"):
-        weights = "sim" if dataset == "sim" else f"eth_ucy/{scene}"
-        fcs = dict(baselines)
-        for kind in (k for k in LEARNED if k in wanted):
-            if (kind, weights) not in learned_cache:
-                f, why = load_learned(kind, weights)
-                learned_cache[(kind, weights)] = f
-                if why:
-                    skipped.add(why)
-            if learned_cache[(kind, weights)] is not None:
-                fcs[kind] = learned_cache[(kind, weights)]
-        if dataset == "sim":
-            past, future, points = sim_windows(scene, mode, rate, n_sim)
-        else:
-            past, future, points, _total = eth_windows(scene, rate, n_eth)
-        for name, (ad, fd) in run_forecasters(past, future, points, fcs).items():
-            records.append({"dataset": dataset, "scene": scene, "miss_mode": mode, "miss_rate": rate,
-                            "forecaster": name, "ad_js": ad, "fd_js": fd, "n_windows": int(len(past))})
-    for why in sorted(skipped):
+    wanted = frozenset(args.forecasters) if args.forecasters else frozenset(BASELINES + LEARNED)
+    jobs = [("sim", s, m, r, n_sim, n_eth, wanted) for s in args.sim_scenes for m in SIM_MODES for r in rates]
+    jobs += [("eth_ucy", s, "iid", r, n_sim, n_eth, wanted) for s in args.eth_scenes for r in rates]
+    results = run_jobs(forecast_setting, jobs, args.workers, args.threads, desc="forecast robustness",
+                       unit="setting", cost=lambda job: job[0] == "eth_ucy" and n_eth is None)  # --full: whole scenes
+    records = [r for recs, _ in results for r in recs]
+    for why in sorted(set().union(*(why for _, why in results))):
         print(f"skipped (weights not shipped): {why}")
     return records
 
@@ -201,14 +218,19 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--threads", type=int, default=1,
                    help="torch threads (1: small tensors, and robust when other jobs share the CPU)")
     p.add_argument("--episodes", type=int, default=None, help="navigation episodes per setting")
-    p.add_argument("--workers", type=int, default=1,
-                   help="navigation: processes per evaluation (one per core; the same outcomes of the same seeds)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="processes that run the settings and evaluations side by side (default: one per usable "
+                        "core; each job computes what it would alone, see benchmarks/parallel.py)")
     p.add_argument("--out", default="results/robustness", help="output folder")
     p.add_argument("--sim-scenes", nargs="*", default=list(SIM_SCENES))
     p.add_argument("--eth-scenes", nargs="*", default=list(ETH_SCENES))
     p.add_argument("--forecasters", nargs="*", default=None, help="only these forecasters (default: all)")
     p.add_argument("--rates", nargs="*", type=float, default=None, help="miss rates (default 0, 0.1, ..., 0.5)")
     args = p.parse_args(argv)
+    if args.workers is None:
+        args.workers = usable_cores()
+    elif args.workers < 1:
+        p.error(f"--workers must be >= 1, got {args.workers}")
     try:
         import torch
 

@@ -19,11 +19,24 @@ POLICY_SEEDS_COMPARED = ("ppo_past", *FORECAST_POLICIES, "ppo_oracle")  # every 
 DEFAULT_EPISODES = 20  # per (agent, miss rate) in the 5-minute default run; --episodes 500 for the protocol
 
 
-def navigation_records(args) -> list[dict]:
-    from tqdm import tqdm
+def evaluation_job(job: tuple) -> tuple[dict, list[dict]]:
+    """One (agent, miss rate) -> (record, per-episode list): a job of :func:`benchmarks.parallel.run_jobs`."""
+    from agents.evaluate import evaluate
 
+    name, rate, episodes, threads = job
+    return evaluate(name, episodes=episodes, miss_rate=rate, progress=False, return_episodes=True, threads=threads)
+
+
+def _evaluation_cost(job: tuple) -> float:
+    """A rough guess of a job's run time, only to send the slow ones first: a CrowdMAC forecast per
+    step costs ~10x a whole step without one (batch 1, fp32)."""
+    return 10.0 if "crowdmac" in job[0] else 1.0
+
+
+def navigation_records(args) -> list[dict]:
     from agents import available, seeds_of
-    from agents.evaluate import evaluate, paired_collision_test
+    from agents.evaluate import paired_collision_test
+    from benchmarks.parallel import run_jobs
 
     rates = QUICK_NAV_RATES if args.quick else NAV_RATES
     episodes = args.episodes or (4 if args.quick else (500 if args.full else DEFAULT_EPISODES))
@@ -31,24 +44,18 @@ def navigation_records(args) -> list[dict]:
     if args.quick:
         names = [n for n in names if n in ("straight", "reactive", "forecast_mpc_oracle")]
     out = Path(args.out)
-    workers = getattr(args, "workers", 1)  # processes per evaluation (agents.evaluate.run_episodes_parallel)
-    records, per_episode = [], {}
-    for name in tqdm(names, desc="navigation robustness", unit="agent"):
-        for rate in rates:
-            rec, eps = evaluate(name, episodes=episodes, miss_rate=rate, progress=False, return_episodes=True,
-                                threads=args.threads, workers=workers)
-            records.append(rec)
-            per_episode[(name, rate)] = eps
-    for name in POLICY_SEEDS_COMPARED if not args.quick else ():  # every training seed, for ppo_comparison
-        stems = seeds_of(name) if name in names else []
-        for rate in rates:
-            if stems:  # evaluate(name) ran the lowest seed
-                per_episode[(stems[0], rate)] = per_episode[(name, rate)]
-            for stem in stems[1:]:
-                rec, eps = evaluate(stem, episodes=episodes, miss_rate=rate, progress=False, return_episodes=True,
-                                    threads=args.threads, workers=workers)
-                records.append(rec)
-                per_episode[(stem, rate)] = eps
+    # every agent at every rate, then the other training seeds of the PPO agents (for ppo_comparison);
+    # evaluate(name) runs a PPO agent's lowest seed, which stands in for that seed's own evaluation
+    stems = {} if args.quick else {name: seeds_of(name) for name in POLICY_SEEDS_COMPARED if name in names}
+    evals = [(name, rate) for name in names for rate in rates]
+    evals += [(stem, rate) for seeds in stems.values() for rate in rates for stem in seeds[1:]]
+    results = run_jobs(evaluation_job, [(n, r, episodes, args.threads) for n, r in evals], getattr(args, "workers", 1),
+                       args.threads, desc="navigation robustness", unit="evaluation", cost=_evaluation_cost)
+    records = [rec for rec, _ in results]
+    per_episode = {key: eps for key, (_, eps) in zip(evals, results)}
+    for name, seeds in stems.items():
+        for rate in rates if seeds else ():
+            per_episode[(seeds[0], rate)] = per_episode[(name, rate)]
     (out / "navigation.json").write_text(json.dumps(records, indent=1))
     tests = []
     for learned in ("forecast_mpc", "forecast_mpc_crowdmac_refined", "forecast_mpc_crowdmac_tracks"):  # CrowdMAC's

@@ -13,7 +13,8 @@ KEYS = {"dataset", "scene", "miss_mode", "miss_rate", "forecaster", "ad_js", "fd
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("rob")
-    argv = ["--part", "forecast", "--quick", "--sim-scenes", "crossing", "--eth-scenes", "zara1", "--out", str(out)]
+    argv = ["--part", "forecast", "--quick", "--sim-scenes", "crossing", "--eth-scenes", "zara1", "--workers", "2",
+            "--out", str(out)]
     robustness.main(argv)
     return out, argv
 
@@ -38,23 +39,40 @@ def test_more_misses_never_help_persistence(quick_run):
         assert all(b >= a - 1e-9 for a, b in zip(ads, ads[1:])), (ds, sc, mode, rows)
 
 
+def same_records(a, b) -> bool:
+    """Equal records (lists, dicts, values), floats to 1e-12: results from different processes can
+    differ in the last bit (benchmarks/parallel.py)."""
+    if isinstance(a, float) or isinstance(b, float):
+        return a == pytest.approx(b, rel=1e-12, abs=1e-15, nan_ok=True)
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(same_records(a[k], b[k]) for k in a)
+    if isinstance(a, list):
+        return isinstance(b, list) and len(a) == len(b) and all(same_records(x, y) for x, y in zip(a, b))
+    return a == b
+
+
 def test_same_arguments_same_numbers(quick_run, tmp_path):
+    """The same settings in this process (1 worker) give the records the 2 spawned workers gave, in order."""
     out, argv = quick_run
     argv = [a if a != str(out) else str(tmp_path) for a in argv]
+    argv[argv.index("--workers") + 1] = "1"
     robustness.main(argv)
-    assert json.loads((out / "forecast.json").read_text()) == json.loads((tmp_path / "forecast.json").read_text())
+    assert same_records(json.loads((out / "forecast.json").read_text()), json.loads((tmp_path / "forecast.json").read_text()))
 
 
 def test_navigation_part_quick(tmp_path):
     pytest.importorskip("stable_baselines3")
-    robustness.main(["--part", "navigation", "--quick", "--episodes", "2", "--out", str(tmp_path)])
-    records = json.loads((tmp_path / "navigation.json").read_text())
+    for workers in ("2", "1"):
+        robustness.main(["--part", "navigation", "--quick", "--episodes", "2", "--workers", workers,
+                         "--out", str(tmp_path / workers)])
+    records = json.loads((tmp_path / "2" / "navigation.json").read_text())
+    assert same_records(records, json.loads((tmp_path / "1" / "navigation.json").read_text()))
     keys = {"agent", "miss_mode", "miss_rate", "episodes", "success_rate", "collision_rate", "timeout_rate",
             "nav_time_s", "path_length_m", "min_distance_m", "discomfort_freq"}
     assert records and all(keys <= set(r) for r in records)
     for r in records:
         assert r["success_rate"] + r["collision_rate"] + r["timeout_rate"] == pytest.approx(1.0)
-    assert (tmp_path / "navigation_robustness.png").exists()
+    assert (tmp_path / "2" / "navigation_robustness.png").exists()
 
 
 def test_slope_and_table():

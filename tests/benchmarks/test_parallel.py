@@ -1,0 +1,35 @@
+import pytest
+
+from benchmarks.parallel import run_jobs, usable_cores
+
+
+def square_and_mode(x: int) -> tuple[int, int, bool]:
+    import torch
+
+    from agents.evaluate import flushes_denormals
+
+    return x * x, torch.get_num_threads(), flushes_denormals()
+
+
+def test_results_in_job_order_with_the_callers_settings():
+    pytest.importorskip("torch")
+    import torch
+
+    jobs = [3, 1, 4, 1, 5]
+    was = torch.get_num_threads()
+    torch.set_flush_denormal(True)
+    try:
+        here = run_jobs(square_and_mode, jobs, workers=1, threads=None)
+        there = run_jobs(square_and_mode, jobs, workers=2, threads=1, cost=lambda x: x)  # dearest sent first
+    finally:
+        torch.set_flush_denormal(False)
+    assert [r[0] for r in here] == [r[0] for r in there] == [9, 1, 16, 1, 25]
+    assert {r[1] for r in there} == {1}  # the thread count asked for
+    assert all(r[2] for r in there)  # the caller's float mode travelled to the spawned workers
+    assert torch.get_num_threads() == was  # workers=1 with threads=None leaves this process alone
+
+
+def test_bad_workers():
+    with pytest.raises(ValueError, match="workers"):
+        run_jobs(square_and_mode, [1], workers=0)
+    assert usable_cores() >= 1
