@@ -98,32 +98,43 @@ def ppo_comparison(per_episode: dict, rates) -> str:
     """Issue 5's check, seed for seed (k-th shipped seed of each): does a forecast policy
     (:data:`FORECAST_POLICIES`) collide less than ``ppo_past``? McNemar on the paired episodes,
     the relative reduction, and the share of the gap to ``ppo_oracle`` that is closed:
-    (past - forecast) / (past - oracle) (:func:`agents.compare.compare`). Absolute rates stand beside both."""
-    import math
-
+    (past - forecast) / (past - oracle) (:func:`agents.compare.compare`). Absolute rates stand beside both.
+    Where a policy has several seeds, a last row per rate pools them (:func:`agents.compare.pooled`)."""
     from agents import seeds_of
-    from agents.compare import compare
+    from agents.compare import compare, pooled
 
     lines = []
     for name in FORECAST_POLICIES:
-        for fc, past, orc in zip(seeds_of(name), seeds_of("ppo_past"), seeds_of("ppo_oracle")):
+        trios = list(zip(seeds_of(name), seeds_of("ppo_past"), seeds_of("ppo_oracle")))
+        by_rate: dict[float, list[dict]] = {r: [] for r in rates}
+        for fc, past, orc in trios:
             for r in rates:
                 if not all((stem, r) in per_episode for stem in (fc, past, orc)):
                     continue
                 res = compare(per_episode[(fc, r)], per_episode[(past, r)], per_episode[(orc, r)])
-                c, p, o = (res[k]["collision_rate"] for k in ("a", "b", "oracle"))
-                t = res["collisions"]
-                rel = "n/a (past 0)" if math.isnan(res["collision_reduction"]) else f"{res['collision_reduction']:+.1%}"
-                gap = "n/a (oracle no better)" if math.isnan(res["gap_closed"]) else f"{res['gap_closed']:+.1%}"
-                lines.append(f"| {fc} / {past} / {orc} | {r:.1f} | {c:.3f} | {p:.3f} | {o:.3f} | "
-                             f"{t['a_only']} / {t['b_only']} | {t['p_value']:.3g} | {rel} | {gap} |")
+                by_rate[r].append(res)
+                lines.append(_comparison_row(f"{fc} / {past} / {orc}", r, res))
+        for r, results in by_rate.items():
+            if len(results) > 1:
+                lines.append(_comparison_row(f"{name}: {len(results)} seeds pooled", r, pooled(results)))
     if not lines:
         return ""
     return ("\nForecasts in a learned policy (issue 5): each forecast policy against `ppo_past`, the same training "
             "seed, paired episodes; reduction = (past - forecast) / past, gap closed = (past - forecast) / "
-            "(past - oracle):\n\n"
+            "(past - oracle); pooled rows sum the seeds' discordant episodes under one exact test:\n\n"
             "| forecast / past / oracle | miss rate | collision forecast | past | oracle | discordant (forecast only / "
             "past only) | p | reduction | gap closed |\n|---|---|---|---|---|---|---|---|---|\n" + "\n".join(lines) + "\n")
+
+
+def _comparison_row(label: str, rate: float, res: dict) -> str:
+    import math
+
+    c, p, o = (res[k]["collision_rate"] for k in ("a", "b", "oracle"))
+    t = res["collisions"]
+    rel = "n/a (past 0)" if math.isnan(res["collision_reduction"]) else f"{res['collision_reduction']:+.1%}"
+    gap = "n/a (oracle no better)" if math.isnan(res["gap_closed"]) else f"{res['gap_closed']:+.1%}"
+    return (f"| {label} | {rate:.1f} | {c:.3f} | {p:.3f} | {o:.3f} | {t['a_only']} / {t['b_only']} | "
+            f"{t['p_value']:.3g} | {rel} | {gap} |")
 
 
 def plot_navigation(records: list[dict], path) -> None:

@@ -101,6 +101,10 @@ def test_ppo_comparison_reports_reduction_and_gap_closed():
     assert rows and "| 0 / 3 |" in rows[0] and "+37.5%" in rows[0] and "+50.0%" in rows[0]
     rows = [line for line in table.splitlines() if line.startswith(f"| {stems['ppo_crowdmac_tracks'][0]} ")]
     assert rows and "| 0 / 4 |" in rows[0] and "+50.0%" in rows[0] and "+66.7%" in rows[0]  # 0.4 against 0.8
+    if len(stems["ppo_crowdmac"]) > 1:  # every seed alike here: pooled, the discordant counts add up
+        k = len(stems["ppo_crowdmac"])
+        pooled_row = [line for line in table.splitlines() if line.startswith(f"| ppo_crowdmac: {k} seeds pooled ")]
+        assert pooled_row and f"| 0 / {3 * k} |" in pooled_row[0] and "+37.5%" in pooled_row[0]
     worse = {k: (v if k[0] not in stems["ppo_oracle"] else per_episode[(stems["ppo_past"][0], 0.3)])
              for k, v in per_episode.items()}  # an oracle that collides as often as past: no gap to close
     rows = [line for line in ppo_comparison(worse, [0.3]).splitlines() if line.startswith(f"| {stems['ppo_crowdmac'][0]} ")]
