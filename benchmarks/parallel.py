@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
-import sys
 from typing import Any, Callable, Sequence
 
 
@@ -29,8 +28,7 @@ def usable_cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _init_worker(threads: int | None, flush_denormal: bool, path: list[str]) -> None:
-    sys.path[:] = path  # benchmarks/ scripts put the repository root on sys.path themselves
+def _init_worker(threads: int | None, flush_denormal: bool) -> None:
     try:
         import torch
     except ImportError:  # pragma: no cover
@@ -45,14 +43,19 @@ def run_jobs(fn: Callable[[Any], Any], jobs: Sequence[Any], workers: int, thread
              desc: str = "jobs", cost: Callable[[Any], float] | None = None, unit: str = "job") -> list[Any]:
     """``[fn(job) for job in jobs]``, over ``workers`` spawned processes when ``workers`` > 1.
 
-    ``fn`` must be a module-level function and the jobs picklable. ``cost`` (optional) estimates
-    a job's run time: the dearest are sent first so that no long job is left for the end while
-    the other processes idle; the results are still returned in the jobs' order. With
-    ``workers`` <= 1 (or a single job) everything runs here, in order, as a plain loop.
+    ``fn`` must be a module-level function and the jobs picklable. ``threads`` is each worker's
+    torch thread count. ``cost`` (optional) estimates a job's run time: the dearest are sent
+    first so that no long job is left for the end while the other processes idle; the results
+    are still returned in the jobs' order. An exception in a job is raised here, and a worker
+    that dies (killed for memory, say) raises ``BrokenProcessPool`` instead of hanging the run.
+    With ``workers`` <= 1 (or a single job) everything runs here, in order, as a plain loop,
+    and this process's thread count is left as it is.
     """
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
     from tqdm import tqdm
 
-    from agents.evaluate import flushes_denormals  # a numpy-only helper; agents needs no SB3 for it
+    from agents.evaluate import flushes_denormals  # the float mode test lives beside the evaluator's workers
 
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
@@ -61,17 +64,12 @@ def run_jobs(fn: Callable[[Any], Any], jobs: Sequence[Any], workers: int, thread
         return [fn(job) for job in tqdm(jobs, desc=desc, unit=unit)]
     order = sorted(range(len(jobs)), key=lambda i: -cost(jobs[i])) if cost else list(range(len(jobs)))
     results: list[Any] = [None] * len(jobs)
+    n = min(workers, len(jobs))
     ctx = mp.get_context("spawn")  # torch's thread pools do not survive a fork
-    init = (threads, flushes_denormals(), list(sys.path))
-    with ctx.Pool(min(workers, len(jobs)), _init_worker, init) as pool:
-        bar = tqdm(total=len(jobs), desc=f"{desc} ({min(workers, len(jobs))} processes)", unit=unit)
-        for i, res in pool.imap_unordered(_indexed, [(fn, i, jobs[i]) for i in order]):
-            results[i] = res
+    with ProcessPoolExecutor(n, mp_context=ctx, initializer=_init_worker, initargs=(threads, flushes_denormals())) as pool, \
+            tqdm(total=len(jobs), desc=f"{desc} ({n} processes)", unit=unit) as bar:
+        futures = {pool.submit(fn, jobs[i]): i for i in order}  # the executor starts them in this order
+        for future in as_completed(futures):
+            results[futures[future]] = future.result()
             bar.update(1)
-        bar.close()
     return results
-
-
-def _indexed(task: tuple[Callable[[Any], Any], int, Any]) -> tuple[int, Any]:
-    fn, i, job = task
-    return i, fn(job)

@@ -219,8 +219,9 @@ def main(argv: list[str] | None = None) -> None:
                    help="torch threads (1: small tensors, and robust when other jobs share the CPU)")
     p.add_argument("--episodes", type=int, default=None, help="navigation episodes per setting")
     p.add_argument("--workers", type=int, default=None,
-                   help="processes that run the settings and evaluations side by side (default: one per usable "
-                        "core; each job computes what it would alone, see benchmarks/parallel.py)")
+                   help="processes that run the forecast settings and navigation evaluations side by side, one "
+                        "job each (default: one per usable core; each job computes what it would alone, see "
+                        "benchmarks/parallel.py); an evaluation's episodes are not split")
     p.add_argument("--out", default="results/robustness", help="output folder")
     p.add_argument("--sim-scenes", nargs="*", default=list(SIM_SCENES))
     p.add_argument("--eth-scenes", nargs="*", default=list(ETH_SCENES))

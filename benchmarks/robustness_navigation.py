@@ -19,18 +19,19 @@ POLICY_SEEDS_COMPARED = ("ppo_past", *FORECAST_POLICIES, "ppo_oracle")  # every 
 DEFAULT_EPISODES = 20  # per (agent, miss rate) in the 5-minute default run; --episodes 500 for the protocol
 
 
-def evaluation_job(job: tuple) -> tuple[dict, list[dict]]:
-    """One (agent, miss rate) -> (record, per-episode list): a job of :func:`benchmarks.parallel.run_jobs`."""
+def evaluation_job(job: tuple[str, float, int, int | None]) -> tuple[dict, list[dict]]:
+    """(agent, miss rate, episodes, torch threads) -> (record, per-episode list): a job of
+    :func:`benchmarks.parallel.run_jobs`."""
     from agents.evaluate import evaluate
 
     name, rate, episodes, threads = job
     return evaluate(name, episodes=episodes, miss_rate=rate, progress=False, return_episodes=True, threads=threads)
 
 
-def _evaluation_cost(job: tuple) -> float:
+def _evaluation_cost(job: tuple[str, float, int, int | None]) -> float:
     """A rough guess of a job's run time, only to send the slow ones first: a CrowdMAC forecast per
-    step costs ~10x a whole step without one (batch 1, fp32)."""
-    return 10.0 if "crowdmac" in job[0] else 1.0
+    step costs ~10x a whole step without one (batch 1, fp32). ``forecast_mpc`` is CrowdMAC's planner."""
+    return 10.0 if "crowdmac" in job[0] or job[0] == "forecast_mpc" else 1.0
 
 
 def navigation_records(args) -> list[dict]:

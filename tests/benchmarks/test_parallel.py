@@ -33,3 +33,26 @@ def test_bad_workers():
     with pytest.raises(ValueError, match="workers"):
         run_jobs(square_and_mode, [1], workers=0)
     assert usable_cores() >= 1
+
+
+def fail_on_two(x: int) -> int:
+    if x == 2:
+        raise ValueError("job 2 is bad")
+    return x
+
+
+def die_on_two(x: int) -> int:
+    import os
+
+    if x == 2:
+        os._exit(3)  # a worker killed mid-job (out of memory, say)
+    return x
+
+
+def test_a_failing_job_raises_and_a_dead_worker_does_not_hang():
+    from concurrent.futures.process import BrokenProcessPool
+
+    with pytest.raises(ValueError, match="job 2 is bad"):
+        run_jobs(fail_on_two, [1, 2, 3], workers=2)
+    with pytest.raises(BrokenProcessPool):
+        run_jobs(die_on_two, [1, 2, 3], workers=2)
