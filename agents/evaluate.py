@@ -208,9 +208,9 @@ def run_episodes_parallel(agent: Any, seeds: Sequence[int], workers: int, miss_r
 
     Why: an episode depends only on its seed (the env is reset with it, the robot is the same
     deterministic agent, forecasters and planners draw nothing at random), so which process runs
-    it does not matter. Outcomes and step counts are the same; the float metrics can differ in
-    the last bits (a min gap once differed by 1 ulp, on a fresh clone's cold numba cache). Each worker is spawned (torch's thread pools do not survive
-    a fork) and loads the agent once; ``agent`` must then be a name, a path or a picklable object.
+    it does not matter. Outcomes, step counts and metrics are the same (a min gap once differed by
+    1 ulp between processes, from the numba cache; ``crowdnav_env.social_force`` fixed that). Each
+    worker is spawned (torch's thread pools do not survive a fork) and loads the agent once; ``agent`` must then be a name, a path or a picklable object.
     Seeds go out in small contiguous chunks so that the workers finish together. A fresh process
     does not inherit the float mode, so a worker flushes denormals when this process does
     (``benchmarks/robustness.py`` sets it) and computes what this process would.

@@ -8,9 +8,11 @@ start-up (torch, numba, SB3 imports) once instead of once per evaluation.
 A job computes what it would in the calling process: the same inputs, the same torch thread
 count, and the caller's float mode (a spawned process does not inherit flushed denormals). The
 jobs' random draws all come from seeds inside the job, so which process runs it does not matter.
-The one known difference: the env's numba kernels (``fastmath``, cached) once gave a float 1 ulp
-apart between a process that compiled them and one that loaded them from a cold cache, so
-compare floats from different processes to ~1e-12, not bit for bit.
+Processes used to differ in one way: a numba kernel loaded from the cache could compute a
+pedestrian position 1 ulp away from the same kernel compiled in the process, and the gap could
+grow over an episode. ``crowdnav_env.social_force`` now inlines its nested kernels, and a test
+checks that a compiling and a cache-loading process give the same episode to the bit. The tests
+of this module's callers still compare floats to 1e-12, a margin for what no run has shown.
 """
 
 from __future__ import annotations

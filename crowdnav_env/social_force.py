@@ -6,6 +6,13 @@ pedestrians (anisotropic: people react more to those ahead) and from walls. pymu
 the velocities and resolves the remaining contacts, so bodies never overlap however the forces
 are tuned. Kernels are numba-compiled because at 8 substeps per env step the per-call overhead of
 numpy dominates at the crowd sizes used here (DESIGN §10).
+
+A kernel that another kernel calls is ``inline="always"``: numba then compiles it into each
+caller, under the caller's flags (so the callers are ``fastmath`` too). Why: with ordinary calls,
+a caller loaded from numba's cache ran its ``fastmath`` callee differently from a freshly compiled
+one, so the same seed gave pedestrian positions 1 ulp apart depending on whether the cache was
+warm and what the process had called before (a test runs both). Keep such callees in this file:
+numba's cache notices edits to the caller's file only.
 """
 
 from __future__ import annotations
@@ -25,7 +32,7 @@ INTERACTION_CUTOFF_M = 3.0
 MAX_SPEED_FACTOR = 1.3  # speed cap as a multiple of the preferred speed
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=True, inline="always")
 def _closest_on_segment(px, py, x1, y1, x2, y2):
     dx = x2 - x1
     dy = y2 - y1
@@ -37,7 +44,7 @@ def _closest_on_segment(px, py, x1, y1, x2, y2):
     return x1 + t * dx, y1 + t * dy
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=True, inline="always")
 def social_force_velocities(
     pos: np.ndarray,  # (N, 2) m
     vel: np.ndarray,  # (N, 2) m/s
@@ -151,7 +158,7 @@ def robot_gaps(
     return best
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=True, inline="always")
 def push_out_of_walls(pos: np.ndarray, radius_m: float, walls: np.ndarray) -> None:
     """Move a circle at ``pos`` (2,) out of any wall segment it penetrates (in place)."""
     for _ in range(2):
@@ -176,7 +183,7 @@ def push_out_of_walls(pos: np.ndarray, radius_m: float, walls: np.ndarray) -> No
                     pos[1] = cy + dy / d * radius_m
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=True)
 def substep_velocities(
     state: np.ndarray,  # (B, 4) x, y, vx, vy of every body in pymunk's native order
     rows: np.ndarray,  # (N,) native row of each pedestrian
@@ -241,7 +248,7 @@ def rasterize_kernel(uv: np.ndarray, mass: np.ndarray, height: int, width: int, 
                 out[r, c] += wr * gu[c]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=True)
 def robot_path_kernel(
     start: np.ndarray,  # (2,) m
     heading_rad: float,

@@ -162,8 +162,8 @@ def test_workers_give_the_same_episodes_in_seed_order():
     two = evaluate("reactive", 5, 0.3, seeds=range(1000, 1005), progress=False, return_episodes=True, workers=2)
     exact = ("seed", "outcome", "steps", "discomfort_steps")
     assert [{k: e[k] for k in exact} for e in two[1]] == [{k: e[k] for k in exact} for e in one[1]]
-    # the float metrics to the last bits: on a cold numba cache (fresh clone, CI) one min gap once
-    # differed by 1 ulp between the processes
+    # the float metrics to 1e-12: a min gap once differed by 1 ulp between processes (numba's cache,
+    # fixed in crowdnav_env.social_force); the margin stays for what no run has shown
     for a, b in zip(two[1], one[1]):
         for key in ("path_length_m", "min_gap_m"):
             assert a[key] == pytest.approx(b[key], rel=1e-12, abs=1e-12)

@@ -284,3 +284,30 @@ def test_vector_constant_velocity_matches_single_env():
     for _ in range(3):
         *_, trunc, _ = venv.step(np.zeros((1, 2), np.float32))
     assert trunc[0]
+
+
+def test_same_episode_whether_numba_compiles_or_loads_its_cache(tmp_path):
+    """The same seed gives the same pedestrians, to the bit, in a process that compiles the env's
+    numba kernels and in one that loads them from the cache. (Before the nested kernels were
+    inlined, a cached caller could run its fastmath callee differently: positions 1 ulp apart.)"""
+    import subprocess
+    import sys
+
+    code = ("import hashlib, numpy as np\n"
+            "from crowdnav_env import CrowdNavEnv\n"
+            "env, h = CrowdNavEnv(scenario='crossing', miss_rate=0.3), hashlib.md5()\n"
+            "for seed in (0, 1):\n"
+            "    obs, _ = env.reset(seed=seed)\n"
+            "    for _ in range(30):\n"
+            "        g = obs['robot'][:2]\n"
+            "        obs, _, term, trunc, info = env.step(g / max(1e-6, float(np.hypot(*g))))\n"
+            "        h.update(np.float64(info['min_distance']).tobytes())\n"
+            "        h.update(np.concatenate(env.true_future_positions(2)).tobytes())\n"
+            "        if term or trunc: break\n"
+            "print(h.hexdigest())\n")
+    env = {"NUMBA_CACHE_DIR": str(tmp_path), "PATH": "/usr/bin:/bin"}
+    runs = [subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+            for _ in range(2)]  # the first compiles into an empty cache, the second loads it
+    assert all(r.returncode == 0 for r in runs), runs[0].stderr + runs[1].stderr
+    assert any(tmp_path.rglob("*.nbi")), "the first run wrote no numba cache"
+    assert runs[0].stdout == runs[1].stdout
