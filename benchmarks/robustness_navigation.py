@@ -16,7 +16,7 @@ NAV_RATES = (0.0, 0.3, 0.5)
 QUICK_NAV_RATES = (0.0, 0.3)
 FORECAST_POLICIES = ("ppo_crowdmac", "ppo_crowdmac_tracks")  # each compared with ppo_past, seed for seed
 POLICY_SEEDS_COMPARED = ("ppo_past", *FORECAST_POLICIES, "ppo_oracle")  # every shipped seed is evaluated
-DEFAULT_EPISODES = 20  # per (agent, miss rate) in the 5-minute default run; --episodes 500 for the protocol
+DEFAULT_EPISODES = 20  # per (agent, miss rate) in the default run (its time: README); --episodes 500 for the protocol
 
 
 def evaluation_job(job: tuple[str, float, int, int | None]) -> tuple[dict, list[dict]]:
@@ -106,9 +106,8 @@ def ppo_comparison(per_episode: dict, rates) -> str:
 
     lines = []
     for name in FORECAST_POLICIES:
-        trios = list(zip(seeds_of(name), seeds_of("ppo_past"), seeds_of("ppo_oracle")))
         by_rate: dict[float, list[dict]] = {r: [] for r in rates}
-        for fc, past, orc in trios:
+        for fc, past, orc in zip(seeds_of(name), seeds_of("ppo_past"), seeds_of("ppo_oracle")):
             for r in rates:
                 if not all((stem, r) in per_episode for stem in (fc, past, orc)):
                     continue
