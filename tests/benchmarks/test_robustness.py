@@ -40,8 +40,8 @@ def test_more_misses_never_help_persistence(quick_run):
 
 
 def same_records(a, b) -> bool:
-    """Equal records (lists, dicts, values), floats to 1e-12: results from different processes can
-    differ in the last bit (benchmarks/parallel.py)."""
+    """Equal records (lists, dicts, values), floats to 1e-12: a margin for results from different
+    processes, which have been bit-identical since the numba fix (benchmarks/parallel.py)."""
     if isinstance(a, float) or isinstance(b, float):
         return a == pytest.approx(b, rel=1e-12, abs=1e-15, nan_ok=True)
     if isinstance(a, dict):
