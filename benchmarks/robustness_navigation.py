@@ -50,7 +50,7 @@ def navigation_records(args) -> list[dict]:
     stems = {} if args.quick else {name: seeds_of(name) for name in POLICY_SEEDS_COMPARED if name in names}
     evals = [(name, rate) for name in names for rate in rates]
     evals += [(stem, rate) for seeds in stems.values() for rate in rates for stem in seeds[1:]]
-    results = run_jobs(evaluation_job, [(n, r, episodes, args.threads) for n, r in evals], getattr(args, "workers", 1),
+    results = run_jobs(evaluation_job, [(n, r, episodes, args.threads) for n, r in evals], args.workers,
                        args.threads, desc="navigation robustness", unit="evaluation", cost=_evaluation_cost)
     records = [rec for rec, _ in results]
     per_episode = {key: eps for key, (_, eps) in zip(evals, results)}
