@@ -67,6 +67,18 @@ def _shipped_forecaster(name: str) -> str | None:
     return meta.get("forecaster") if meta.get("obs", {}).get("mode") == "forecast" else None
 
 
+def forecaster_of(name: str) -> str | None:
+    """The forecaster agent ``name`` (planner, shipped base name or seed stem) makes its env with,
+    read from its definition or sidecar without loading a policy."""
+    if name in PLANNERS or name.startswith("forecast_mpc_"):
+        from .planners import make_planner
+
+        return make_planner(name).forecaster
+    if name in shipped() or seeds_of(name):
+        return _shipped_forecaster(name)
+    raise ValueError(f"unknown agent {name!r}: not a planner and not shipped ({shipped()})")
+
+
 def seeds_of(name: str) -> list[str]:
     """Shipped files of agent ``name`` across training seeds: ``["ppo_past_s0", "ppo_past_s1"]``."""
     mine = [s for s in shipped() if _split_seed(s)[0] == name and _split_seed(s)[1] is not None]
@@ -94,4 +106,4 @@ def load(name: str) -> Any:
                      f"not shipped ({shipped()}), and no such file")
 
 
-__all__ = ["load", "available", "seeds_of", "shipped", "PLANNERS", "TRAINED_DIR"]
+__all__ = ["load", "available", "forecaster_of", "seeds_of", "shipped", "PLANNERS", "TRAINED_DIR"]

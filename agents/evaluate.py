@@ -149,33 +149,38 @@ def run_episodes(agent: Any, seeds: Iterable[int], miss_rate: float, miss_mode: 
         it = tqdm(seeds, desc=f"{getattr(agent, 'name', 'agent')} miss={miss_rate}", leave=False, file=sys.stderr)
     episodes, frames = [], []
     for i, seed in enumerate(it):
-        obs, info = env.reset(seed=int(seed))
-        agent.reset()
-        record = video is not None and i < video_episodes
-        if record:
-            frames.append(env.render())
-        pos = obs["robot"][4:6].astype(np.float64)
-        path, steps, discomfort, min_gap = 0.0, 0, 0, np.inf
-        while True:
-            obs, _, terminated, truncated, info = env.step(agent.predict(obs))
-            new = obs["robot"][4:6].astype(np.float64)
-            path += float(np.hypot(*(new - pos)))
-            pos = new
-            steps += 1
-            discomfort += int(info["min_distance"] < DISCOMFORT_M)
-            min_gap = min(min_gap, info["min_distance"])
-            if record:
-                frames.append(env.render())
-            if terminated or truncated:
-                break
-        outcome = "success" if info["is_success"] else "collision" if info["collision"] else "timeout"
-        episodes.append({"seed": int(seed), "outcome": outcome, "steps": steps, "path_length_m": path,
-                         "min_gap_m": float(min_gap), "discomfort_steps": discomfort})
+        episodes.append(run_episode(env, agent, int(seed), frames if video is not None and i < video_episodes else None))
     if video is not None and frames:
         from crowdnav_env.rendering import write_video
 
         write_video(frames, video, fps=env.metadata["render_fps"])
     return episodes
+
+
+def run_episode(env: CrowdNavEnv, agent: Any, seed: int, frames: list | None = None) -> dict[str, Any]:
+    """One episode of ``agent`` in ``env`` from ``seed`` -> its record (seed, outcome, steps, path
+    length, min gap, discomfort steps); rendered frames are appended to ``frames`` when given."""
+    obs, info = env.reset(seed=int(seed))
+    agent.reset()
+    if frames is not None:
+        frames.append(env.render())
+    pos = obs["robot"][4:6].astype(np.float64)
+    path, steps, discomfort, min_gap = 0.0, 0, 0, np.inf
+    while True:
+        obs, _, terminated, truncated, info = env.step(agent.predict(obs))
+        new = obs["robot"][4:6].astype(np.float64)
+        path += float(np.hypot(*(new - pos)))
+        pos = new
+        steps += 1
+        discomfort += int(info["min_distance"] < DISCOMFORT_M)
+        min_gap = min(min_gap, info["min_distance"])
+        if frames is not None:
+            frames.append(env.render())
+        if terminated or truncated:
+            break
+    outcome = "success" if info["is_success"] else "collision" if info["collision"] else "timeout"
+    return {"seed": int(seed), "outcome": outcome, "steps": steps, "path_length_m": path,
+            "min_gap_m": float(min_gap), "discomfort_steps": discomfort}
 
 
 _WORKER: dict[str, Any] = {}  # one evaluation worker's agent and episode arguments (spawned process)

@@ -19,19 +19,42 @@ POLICY_SEEDS_COMPARED = ("ppo_past", *FORECAST_POLICIES, "ppo_oracle")  # every 
 DEFAULT_EPISODES = 20  # per (agent, miss rate) in the default run (its time: README); --episodes 500 for the protocol
 
 
-def evaluation_job(job: tuple[str, float, int, int | None]) -> tuple[dict, list[dict]]:
-    """(agent, miss rate, episodes, torch threads) -> (record, per-episode list): a job of
-    :func:`benchmarks.parallel.run_jobs`."""
+def evaluation_job(job: tuple[tuple[str, ...], float, int, int | None]) -> list[tuple[dict, list[dict]]]:
+    """(agent names, miss rate, episodes, torch threads) -> one (record, per-episode list) per agent:
+    a job of :func:`benchmarks.parallel.run_jobs`. Several names read one forecaster and share its
+    forecasts (:mod:`agents.shared_evaluation`); each gets the episodes it would get alone."""
     from agents.evaluate import evaluate
+    from agents.shared_evaluation import evaluate_sharing_forecasts
 
-    name, rate, episodes, threads = job
-    return evaluate(name, episodes=episodes, miss_rate=rate, progress=False, return_episodes=True, threads=threads)
+    names, rate, episodes, threads = job
+    if len(names) == 1:
+        return [evaluate(names[0], episodes=episodes, miss_rate=rate, progress=False, return_episodes=True,
+                         threads=threads)]
+    return evaluate_sharing_forecasts(names, episodes=episodes, miss_rate=rate, progress=False, threads=threads)
 
 
-def _evaluation_cost(job: tuple[str, float, int, int | None]) -> float:
+def evaluation_jobs(evals: list[tuple[str, float]], episodes: int, threads: int | None) -> list[tuple]:
+    """The (agent, miss rate) evaluations as jobs: agents that read the same forecaster at the same
+    rate form one job (the oracle reads the simulator and is not shared), every other agent is a
+    job of its own. Why: a learned forecast is most of an evaluation's time (see
+    :func:`_evaluation_cost`), and each is then computed once for up to four agents."""
+    from agents import forecaster_of
+
+    groups: dict[tuple, list[str]] = {}
+    for name, rate in evals:
+        fc = forecaster_of(name)
+        key = ("forecaster", fc, rate) if fc not in (None, "oracle") else ("agent", name, rate)
+        groups.setdefault(key, []).append(name)
+    return [(tuple(names), key[2], episodes, threads) for key, names in groups.items()]
+
+
+def _evaluation_cost(job: tuple[tuple[str, ...], float, int, int | None]) -> float:
     """A rough guess of a job's run time, only to send the slow ones first: a CrowdMAC forecast per
-    step costs ~10x a whole step without one (batch 1, fp32). ``forecast_mpc`` is CrowdMAC's planner."""
-    return 10.0 if "crowdmac" in job[0] or job[0] == "forecast_mpc" else 1.0
+    step costs ~10x a whole step without one (batch 1, fp32), and a shared job computes it once."""
+    from agents import forecaster_of
+
+    learned = any((forecaster_of(name) or "").startswith("crowdmac") for name in job[0])
+    return len(job[0]) + (10.0 if learned else 0.0)
 
 
 def navigation_records(args) -> list[dict]:
@@ -50,10 +73,12 @@ def navigation_records(args) -> list[dict]:
     stems = {} if args.quick else {name: seeds_of(name) for name in POLICY_SEEDS_COMPARED if name in names}
     evals = [(name, rate) for name in names for rate in rates]
     evals += [(stem, rate) for seeds in stems.values() for rate in rates for stem in seeds[1:]]
-    results = run_jobs(evaluation_job, [(n, r, episodes, args.threads) for n, r in evals], args.workers,
-                       args.threads, desc="navigation robustness", unit="evaluation", cost=_evaluation_cost)
-    records = [rec for rec, _ in results]
-    per_episode = {key: eps for key, (_, eps) in zip(evals, results)}
+    jobs = evaluation_jobs(evals, episodes, args.threads)
+    done = run_jobs(evaluation_job, jobs, args.workers, args.threads, desc="navigation robustness", unit="job",
+                    cost=_evaluation_cost)
+    by_key = {(name, job[1]): result for job, results in zip(jobs, done) for name, result in zip(job[0], results)}
+    records = [by_key[key][0] for key in evals]
+    per_episode = {key: by_key[key][1] for key in evals}
     for name, seeds in stems.items():
         for rate in rates if seeds else ():
             per_episode[(seeds[0], rate)] = per_episode[(name, rate)]

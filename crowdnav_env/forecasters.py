@@ -115,6 +115,12 @@ class MemoForecaster:
         self._memo: dict[bytes, np.ndarray] = {}
         self.bytes = self.hits = self.misses = 0
 
+    def forget(self) -> None:
+        """Drop every remembered answer (the counts stay): a caller that knows no sample will come
+        back, e.g. ``agents.shared_evaluation`` after each seed, keeps memory to one episode's."""
+        self._memo.clear()
+        self.bytes = 0
+
     def __call__(self, past: np.ndarray) -> np.ndarray:
         if self.needs_points:
             raise ValueError(f"{self.name!r} forecasts from the detector's points: call forecast_with_points(past, points)")

@@ -110,3 +110,20 @@ def test_ppo_comparison_reports_reduction_and_gap_closed():
     rows = [line for line in ppo_comparison(worse, [0.3]).splitlines() if line.startswith(f"| {stems['ppo_crowdmac'][0]} ")]
     assert "n/a (oracle no better)" in rows[0] and "nan" not in rows[0]
     assert ppo_comparison({}, [0.3]) == ""
+
+
+def test_navigation_jobs_share_a_forecaster_per_rate():
+    from benchmarks.robustness_navigation import _evaluation_cost, evaluation_jobs
+
+    names = ("straight", "forecast_mpc_crowdmac_refined", "ppo_crowdmac", "ppo_crowdmac_s1", "ppo_oracle",
+             "forecast_mpc_oracle", "forecast_mpc_constant_velocity")
+    evals = [(n, r) for n in names for r in (0.0, 0.3)]
+    jobs = evaluation_jobs(evals, 5, 1)
+    refined = ("forecast_mpc_crowdmac_refined", "ppo_crowdmac", "ppo_crowdmac_s1")  # all read crowdmac_refined
+    assert sorted((job[0], job[1]) for job in jobs) == sorted(
+        [(refined, r) for r in (0.0, 0.3)]
+        + [((n,), r) for n in ("straight", "ppo_oracle", "forecast_mpc_oracle", "forecast_mpc_constant_velocity")
+           for r in (0.0, 0.3)])  # the oracle reads the simulator: never shared
+    assert all(job[2:] == (5, 1) for job in jobs)
+    assert sorted((n, job[1]) for job in jobs for n in job[0]) == sorted(evals)  # each evaluation once
+    assert _evaluation_cost((refined, 0.0, 5, 1)) > _evaluation_cost((("forecast_mpc_oracle",), 0.0, 5, 1))

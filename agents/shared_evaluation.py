@@ -1,0 +1,65 @@
+"""Evaluate several agents that read the same forecaster, computing each forecast once.
+
+Why: with the robot invisible (the default) and ``iid`` / ``track`` misses, the maps a seed shows
+at step t do not depend on what the robot does, so every agent driven by, say, refined CrowdMAC
+asks for the same forecasts on that seed until its episode ends. In ``benchmarks/robustness.py``
+four agents share each CrowdMAC variant, and a batch-1 CrowdMAC forecast costs ~10 whole env
+steps (fp32, 2-core CPU). The agents run seed by seed behind one
+:class:`~crowdnav_env.forecasters.MemoForecaster`, which answers a map sequence it has seen from
+memory and forgets everything after each seed (memory stays at one episode's forecasts).
+
+Exact, not approximate: the memo is keyed by a digest of the forecaster's input, and a miss is
+forecast at batch 1 as the env would, so each agent's episodes are the ones
+:func:`agents.evaluate.evaluate` gives it alone (tested). Where the maps do depend on the robot
+(``occlusion`` misses, a visible robot) the memo simply hits less often.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any, Sequence
+
+from crowdnav_env.env import CrowdNavEnv
+from crowdnav_env.forecasters import MemoForecaster, is_oracle, resolve_forecaster
+
+from .evaluate import TEST_SEEDS, resolve_agent, run_episode, set_threads, summarise
+
+
+def evaluate_sharing_forecasts(agents: Sequence[str | Path | Any], episodes: int = 500, miss_rate: float = 0.0,
+                               miss_mode: str = "iid", scenario: str = "crossing", seeds: Sequence[int] | None = None,
+                               progress: bool = True, threads: int | None = 1,
+                               ) -> list[tuple[dict[str, Any], list[dict[str, Any]]]]:
+    """``(record, per-episode list)`` per agent, in order, as :func:`agents.evaluate.evaluate`
+    with ``return_episodes=True`` gives each alone. Every agent must read the same forecaster,
+    one that can be remembered (not the oracle, which reads the simulator)."""
+    if not agents:
+        raise ValueError("no agents to evaluate")
+    loaded = [resolve_agent(a) for a in agents]
+    if threads is not None:  # after loading: PolicyAgent.load sets 1 thread for itself
+        set_threads(threads)
+    names = [a if isinstance(a, str) else getattr(obj, "name", type(obj).__name__)  # as evaluate() names them
+             for a, obj in zip(agents, loaded)]
+    specs = {getattr(obj, "forecaster", None) for obj in loaded}
+    if len(specs) != 1 or None in specs:
+        raise ValueError(f"agents {names} do not all read one forecaster (they read {sorted(map(str, specs))})")
+    (spec,) = specs
+    inner = resolve_forecaster(spec)
+    if is_oracle(inner):
+        raise ValueError(f"agents {names} read {spec!r}, which needs the simulator and cannot be shared")
+    memo = MemoForecaster(inner)
+    env = CrowdNavEnv(scenario=scenario, miss_rate=miss_rate, miss_mode=miss_mode, forecaster=memo)
+    seeds = list(TEST_SEEDS if seeds is None else seeds)
+    if episodes > len(seeds):
+        raise ValueError(f"{episodes} episodes requested but only {len(seeds)} seeds given")
+    it = seeds[:episodes]
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(it, desc=f"{len(loaded)} agents on {spec} miss={miss_rate}", leave=False, file=sys.stderr)
+    runs: list[list[dict[str, Any]]] = [[] for _ in loaded]
+    for seed in it:
+        for agent, eps in zip(loaded, runs):
+            eps.append(run_episode(env, agent, int(seed)))
+        memo.forget()  # the next seed's maps differ from this one's
+    return [(summarise(eps, name, miss_rate, miss_mode), eps) for name, eps in zip(names, runs)]

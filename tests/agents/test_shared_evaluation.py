@@ -1,0 +1,90 @@
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import agents
+from agents.evaluate import evaluate
+from agents.planners import FORECAST_TUNED, SamplingMPC, StraightPlanner
+from agents.shared_evaluation import evaluate_sharing_forecasts
+from crowdnav_env.baselines import ConstantVelocityForecaster
+from crowdnav_env.forecasters import MemoForecaster, PersistenceForecaster
+
+
+class CountingPersistence(PersistenceForecaster):
+    """Persistence that counts the samples it is asked to forecast."""
+
+    def __init__(self):
+        self.samples = 0
+
+    def __call__(self, past):
+        self.samples += len(past)
+        return super().__call__(past)
+
+
+def two_planners(forecaster):
+    """Two planners that read ``forecaster`` and drive differently (so their episodes differ)."""
+    return [SamplingMPC(FORECAST_TUNED, forecaster=forecaster, name="mpc_a"),
+            SamplingMPC(replace(FORECAST_TUNED, speeds=(0.5,), threshold=0.9), forecaster=forecaster, name="mpc_b")]
+
+
+def test_shared_forecasts_give_each_agent_its_own_episodes_and_are_computed_once():
+    seeds = [1000, 1001, 1002]
+    alone_fc = CountingPersistence()
+    alone = [evaluate(a, episodes=3, miss_rate=0.3, seeds=seeds, progress=False, return_episodes=True)
+             for a in two_planners(alone_fc)]
+    shared_fc = CountingPersistence()
+    shared = evaluate_sharing_forecasts(two_planners(shared_fc), episodes=3, miss_rate=0.3, seeds=seeds,
+                                        progress=False)
+    assert json.dumps(shared) == json.dumps(alone)  # records and episodes, bit for bit
+    assert [rec["agent"] for rec, _ in shared] == ["mpc_a", "mpc_b"]
+    assert alone[0][1] != alone[1][1]  # the two agents really drove differently
+    # the shorter of each seed's two episodes was forecast once, not twice
+    steps = np.array([[e["steps"] for e in eps] for _, eps in alone])  # (agents, seeds)
+    assert shared_fc.samples == steps.max(0).sum() + len(seeds)  # + each reset's forecast
+    assert alone_fc.samples == steps.sum() + 2 * len(seeds)
+
+
+def test_shared_forecasts_from_points_match_too():
+    """A forecaster that reads the detector's points (constant velocity) is shared exactly as well."""
+    seeds = [1003, 1004]
+    alone = [evaluate(a, episodes=2, miss_rate=0.3, seeds=seeds, progress=False, return_episodes=True)
+             for a in two_planners("constant_velocity")]
+    shared = evaluate_sharing_forecasts(two_planners("constant_velocity"), episodes=2, miss_rate=0.3, seeds=seeds,
+                                        progress=False)
+    assert json.dumps(shared) == json.dumps(alone)
+
+
+def test_shared_evaluation_refuses_what_it_cannot_share():
+    with pytest.raises(ValueError, match="no agents"):
+        evaluate_sharing_forecasts([], episodes=1)
+    with pytest.raises(ValueError, match="one forecaster"):
+        evaluate_sharing_forecasts([two_planners("persistence")[0], StraightPlanner()], episodes=1)
+    with pytest.raises(ValueError, match="one forecaster"):
+        evaluate_sharing_forecasts([two_planners("persistence")[0], two_planners("constant_velocity")[0]], episodes=1)
+    with pytest.raises(ValueError, match="simulator"):
+        evaluate_sharing_forecasts(two_planners("oracle"), episodes=1)
+    with pytest.raises(ValueError, match="only 2 seeds"):
+        evaluate_sharing_forecasts(two_planners("persistence"), episodes=3, seeds=[1, 2])
+
+
+def test_memo_forget_drops_answers_but_keeps_counts():
+    memo = MemoForecaster(ConstantVelocityForecaster())
+    past = np.random.default_rng(0).random((2, 8, 80, 80), dtype=np.float32)
+    points = [[np.zeros((0, 2))] * 8] * 2
+    first = memo.forecast_with_points(past, points)
+    memo.forget()
+    assert memo.bytes == 0 and memo.misses == 2
+    np.testing.assert_array_equal(memo.forecast_with_points(past, points), first)
+    assert memo.misses == 4 and memo.hits == 0
+
+
+def test_forecaster_of_reads_definitions_without_loading():
+    assert agents.forecaster_of("straight") is None
+    assert agents.forecaster_of("forecast_mpc") == "crowdmac"
+    assert agents.forecaster_of("forecast_mpc_constant_velocity") == "constant_velocity"
+    for name in agents.shipped():
+        assert agents.forecaster_of(name) == agents.load(name).forecaster
+    with pytest.raises(ValueError, match="unknown agent"):
+        agents.forecaster_of("no_such_agent")
