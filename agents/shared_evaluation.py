@@ -4,9 +4,11 @@ Why: with the robot invisible (the default) and ``iid`` / ``track`` misses, the 
 at step t do not depend on what the robot does, so every agent driven by, say, refined CrowdMAC
 asks for the same forecasts on that seed until its episode ends. In ``benchmarks/robustness.py``
 four agents share each CrowdMAC variant, and a batch-1 CrowdMAC forecast costs ~10 whole env
-steps (fp32, 2-core CPU). The agents run seed by seed behind one
-:class:`~crowdnav_env.forecasters.MemoForecaster`, which answers a map sequence it has seen from
-memory and forgets everything after each seed (memory stays at one episode's forecasts).
+steps (fp32, 2-core CPU). The agents run seed by seed, each forecaster behind a
+:class:`~crowdnav_env.forecasters.MemoForecaster` that answers a map sequence it has seen from
+memory and forgets everything after each seed (memory stays at one episode's forecasts). The
+CrowdMAC variants (plain, refined, tracks) also share one base model and its answers
+(``crowdmac.shared_base``), so the transformer runs once per map sequence for all of them.
 
 Exact, not approximate: the memo is keyed by a digest of the forecaster's input, and a miss is
 forecast at batch 1 as the env would, so each agent's episodes are the ones
@@ -31,8 +33,9 @@ def evaluate_sharing_forecasts(agents: Sequence[str | Path | Any], episodes: int
                                progress: bool = True, threads: int | None = 1,
                                ) -> list[tuple[dict[str, Any], list[dict[str, Any]]]]:
     """``(record, per-episode list)`` per agent, in order, as :func:`agents.evaluate.evaluate`
-    with ``return_episodes=True`` gives each alone. Every agent must read the same forecaster,
-    one that can be remembered (not the oracle, which reads the simulator)."""
+    with ``return_episodes=True`` gives each alone. Every agent must read a forecaster that can be
+    remembered (not the oracle, which reads the simulator); agents on the same one share its
+    answers, and CrowdMAC's variants also share their base model's (``crowdmac.shared_base``)."""
     if not agents:
         raise ValueError("no agents to evaluate")
     loaded = [resolve_agent(a) for a in agents]
@@ -40,15 +43,17 @@ def evaluate_sharing_forecasts(agents: Sequence[str | Path | Any], episodes: int
         set_threads(threads)
     names = [a if isinstance(a, str) else getattr(obj, "name", type(obj).__name__)  # as evaluate() names them
              for a, obj in zip(agents, loaded)]
-    specs = {getattr(obj, "forecaster", None) for obj in loaded}
-    if len(specs) != 1 or None in specs:
-        raise ValueError(f"agents {names} do not all read one forecaster (they read {sorted(map(str, specs))})")
-    (spec,) = specs
-    inner = resolve_forecaster(spec)
-    if is_oracle(inner):
-        raise ValueError(f"agents {names} read {spec!r}, which needs the simulator and cannot be shared")
-    memo = MemoForecaster(inner)
-    env = CrowdNavEnv(scenario=scenario, miss_rate=miss_rate, miss_mode=miss_mode, forecaster=memo)
+    envs: dict[Any, CrowdNavEnv] = {}  # forecaster spec -> an env whose forecaster is its memo
+    for name, obj in zip(names, loaded):
+        spec = getattr(obj, "forecaster", None)
+        if spec is None:
+            raise ValueError(f"agent {name!r} reads no forecaster: evaluate it with agents.evaluate.evaluate")
+        if spec not in envs:
+            inner = resolve_forecaster(spec)
+            if is_oracle(inner):
+                raise ValueError(f"agent {name!r} reads {spec!r}, which needs the simulator and cannot be shared")
+            envs[spec] = CrowdNavEnv(scenario=scenario, miss_rate=miss_rate, miss_mode=miss_mode,
+                                     forecaster=MemoForecaster(inner))
     seeds = list(TEST_SEEDS if seeds is None else seeds)
     if episodes > len(seeds):
         raise ValueError(f"{episodes} episodes requested but only {len(seeds)} seeds given")
@@ -56,10 +61,11 @@ def evaluate_sharing_forecasts(agents: Sequence[str | Path | Any], episodes: int
     if progress:
         from tqdm import tqdm
 
-        it = tqdm(it, desc=f"{len(loaded)} agents on {spec} miss={miss_rate}", leave=False, file=sys.stderr)
+        it = tqdm(it, desc=f"{len(loaded)} agents sharing forecasts, miss={miss_rate}", leave=False, file=sys.stderr)
     runs: list[list[dict[str, Any]]] = [[] for _ in loaded]
     for seed in it:
         for agent, eps in zip(loaded, runs):
-            eps.append(run_episode(env, agent, int(seed)))
-        memo.forget()  # the next seed's maps differ from this one's
+            eps.append(run_episode(envs[agent.forecaster], agent, int(seed)))
+        for env in envs.values():
+            env.forecaster.forget()  # the next seed's maps differ from this one's
     return [(summarise(eps, name, miss_rate, miss_mode), eps) for name, eps in zip(names, runs)]

@@ -108,15 +108,15 @@ def load_learned(kind: str, weights: str):
         if kind == "crowdmac":
             import crowdmac
 
-            return crowdmac.load_pretrained(weights), None
+            return crowdmac.load_pretrained(weights, share_base=True), None
         if kind == "crowdmac_refined":  # the conv refinement head (crowdmac.refine): sim only
             import crowdmac
 
-            return crowdmac.load_pretrained(weights, refined=True), None
+            return crowdmac.load_pretrained(weights, refined=True, share_base=True), None
         if kind == "crowdmac_tracks":  # the refinement head that also reads a tracker's forecast: sim only
             import crowdmac
 
-            return crowdmac.load_pretrained(weights, tracks=True), None
+            return crowdmac.load_pretrained(weights, tracks=True, share_base=True), None
         if kind == "crowdmac_nomask":
             import crowdmac
 

@@ -19,51 +19,75 @@ POLICY_SEEDS_COMPARED = ("ppo_past", *FORECAST_POLICIES, "ppo_oracle")  # every 
 DEFAULT_EPISODES = 20  # per (agent, miss rate) in the default run (its time: README); --episodes 500 for the protocol
 
 
-def evaluation_job(job: tuple[tuple[str, ...], float, int, int | None]) -> list[tuple[dict, list[dict]]]:
-    """(agent names, miss rate, episodes, torch threads) -> one (record, per-episode list) per agent:
-    a job of :func:`benchmarks.parallel.run_jobs`. Several names read one forecaster and share its
-    forecasts (:mod:`agents.shared_evaluation`); each gets the episodes it would get alone."""
+SEEDS_PER_SHARED_JOB = 10  # a shared job's seeds: enough to load its agents once, few enough to keep both cores busy
+_AGENTS: dict[str, object] = {}  # this process's loaded agents (a worker runs many jobs)
+
+
+def evaluation_job(job: tuple[tuple[str, ...], float, tuple[int, ...], int | None]) -> list[list[dict]]:
+    """(agent names, miss rate, seeds, torch threads) -> each agent's per-episode list: a job of
+    :func:`benchmarks.parallel.run_jobs`. Several names share their forecasts
+    (:mod:`agents.shared_evaluation`); each gets the episodes it would get alone."""
+    from agents import load
     from agents.evaluate import evaluate
     from agents.shared_evaluation import evaluate_sharing_forecasts
 
-    names, rate, episodes, threads = job
+    names, rate, seeds, threads = job
     if len(names) == 1:
-        return [evaluate(names[0], episodes=episodes, miss_rate=rate, progress=False, return_episodes=True,
-                         threads=threads)]
-    return evaluate_sharing_forecasts(names, episodes=episodes, miss_rate=rate, progress=False, threads=threads)
+        return [evaluate(names[0], episodes=len(seeds), miss_rate=rate, seeds=seeds, progress=False,
+                         return_episodes=True, threads=threads)[1]]
+    for name in names:
+        if name not in _AGENTS:
+            _AGENTS[name] = load(name)
+    agents = [_AGENTS[name] for name in names]  # planners and policies reset themselves per episode
+    return [eps for _, eps in evaluate_sharing_forecasts(agents, episodes=len(seeds), miss_rate=rate, seeds=seeds,
+                                                         progress=False, threads=threads)]
 
 
-def evaluation_jobs(evals: list[tuple[str, float]], episodes: int, threads: int | None) -> list[tuple]:
-    """The (agent, miss rate) evaluations as jobs: agents that read the same forecaster at the same
-    rate form one job (the oracle reads the simulator and is not shared), every other agent is a
-    job of its own. Why: a learned forecast is most of an evaluation's time (see
-    :func:`_evaluation_cost`), and each is then computed once for up to four agents."""
+def forecast_family(forecaster: str | None) -> str | None:
+    """Which agents share work in one job: those on one forecaster, and all of CrowdMAC's variants
+    together (they share a base model, ``crowdmac.shared_base``); None for agents that read no
+    forecaster or the oracle (it reads the simulator)."""
+    if forecaster in (None, "oracle"):
+        return None
+    return "crowdmac" if forecaster.startswith("crowdmac") else forecaster
+
+
+def evaluation_jobs(evals: list[tuple[str, float]], seeds: list[int], threads: int | None) -> list[tuple]:
+    """The (agent, miss rate) evaluations as jobs. Agents of one :func:`forecast_family` at one rate
+    form jobs of :data:`SEEDS_PER_SHARED_JOB` seeds each; every other agent is a job of its own over
+    every seed. Why: a learned forecast is most of an evaluation's time (see
+    :func:`_evaluation_cost`), and each is then computed once for up to nine agents."""
     from agents import forecaster_of
 
     groups: dict[tuple, list[str]] = {}
     for name, rate in evals:
-        fc = forecaster_of(name)
-        key = ("forecaster", fc, rate) if fc not in (None, "oracle") else ("agent", name, rate)
-        groups.setdefault(key, []).append(name)
-    return [(tuple(names), key[2], episodes, threads) for key, names in groups.items()]
+        family = forecast_family(forecaster_of(name))
+        groups.setdefault(("agent", name, rate) if family is None else ("family", family, rate), []).append(name)
+    jobs = []
+    for key, names in groups.items():
+        size = len(seeds) if len(names) == 1 else SEEDS_PER_SHARED_JOB
+        jobs += [(tuple(names), key[2], tuple(seeds[i:i + size]), threads) for i in range(0, len(seeds), size)]
+    return jobs
 
 
-def _evaluation_cost(job: tuple[tuple[str, ...], float, int, int | None]) -> float:
+def _evaluation_cost(job: tuple[tuple[str, ...], float, tuple[int, ...], int | None]) -> float:
     """A rough guess of a job's run time, only to send the slow ones first: a CrowdMAC forecast per
     step costs ~10x a whole step without one (batch 1, fp32), and a shared job computes it once."""
     from agents import forecaster_of
 
     learned = any((forecaster_of(name) or "").startswith("crowdmac") for name in job[0])
-    return len(job[0]) + (10.0 if learned else 0.0)
+    return len(job[2]) * (len(job[0]) + (10.0 if learned else 0.0))
 
 
 def navigation_records(args) -> list[dict]:
     from agents import available, seeds_of
-    from agents.evaluate import paired_collision_test
+    from agents.evaluate import TEST_SEEDS, paired_collision_test, summarise
     from benchmarks.parallel import run_jobs
 
     rates = QUICK_NAV_RATES if args.quick else NAV_RATES
     episodes = args.episodes or (4 if args.quick else (500 if args.full else DEFAULT_EPISODES))
+    if not 1 <= episodes <= len(TEST_SEEDS):
+        raise ValueError(f"--episodes {episodes}: the navigation part has {len(TEST_SEEDS)} test seeds")
     names = available()
     if args.quick:
         names = [n for n in names if n in ("straight", "reactive", "forecast_mpc_oracle")]
@@ -73,12 +97,14 @@ def navigation_records(args) -> list[dict]:
     stems = {} if args.quick else {name: seeds_of(name) for name in POLICY_SEEDS_COMPARED if name in names}
     evals = [(name, rate) for name in names for rate in rates]
     evals += [(stem, rate) for seeds in stems.values() for rate in rates for stem in seeds[1:]]
-    jobs = evaluation_jobs(evals, episodes, args.threads)
+    jobs = evaluation_jobs(evals, list(TEST_SEEDS)[:episodes], args.threads)
     done = run_jobs(evaluation_job, jobs, args.workers, args.threads, desc="navigation robustness", unit="job",
                     cost=_evaluation_cost)
-    by_key = {(name, job[1]): result for job, results in zip(jobs, done) for name, result in zip(job[0], results)}
-    records = [by_key[key][0] for key in evals]
-    per_episode = {key: by_key[key][1] for key in evals}
+    per_episode: dict[tuple[str, float], list[dict]] = {key: [] for key in evals}
+    for job, episode_lists in zip(jobs, done):  # jobs of one group come in seed order
+        for name, eps in zip(job[0], episode_lists):
+            per_episode[(name, job[1])] += eps
+    records = [summarise(per_episode[(name, rate)], name, rate, "iid") for name, rate in evals]
     for name, seeds in stems.items():
         for rate in rates if seeds else ():
             per_episode[(seeds[0], rate)] = per_episode[(name, rate)]

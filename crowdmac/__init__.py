@@ -32,14 +32,16 @@ def refiner_path(name: str, tracks: bool = False):
     return w.with_name(w.stem + ("_refiner_tracks" if tracks else "_refiner") + ".safetensors")
 
 
-def load_pretrained(name: str = "sim", refined: bool = False, tracks: bool = False,
+def load_pretrained(name: str = "sim", refined: bool = False, tracks: bool = False, share_base: bool = False,
                     **kwargs) -> CrowdMACForecaster:
     """A ready forecaster from shipped weights; kwargs go to :class:`CrowdMACForecaster`.
 
     ``refined``: add the shipped convolutional refinement head (``crowdmac.refine``, an extension
     of the paper's model; ``sim`` only). ``tracks``: the refinement head that also reads a coasting
     constant-velocity forecast of the detections (implies ``refined``; the forecaster then wants
-    the detector's points, see :meth:`CrowdMACForecaster.forecast_with_points`)."""
+    the detector's points, see :meth:`CrowdMACForecaster.forecast_with_points`). ``share_base``:
+    every forecaster of this process loaded so from weights ``name`` (at one dtype) runs one model
+    and computes each base forecast once (``crowdmac.shared_base``; the same numbers)."""
     refiner = None
     if refined or tracks:
         from crowdmac.refine import load_refiner  # noqa: PLC0415
@@ -51,8 +53,15 @@ def load_pretrained(name: str = "sim", refined: bool = False, tracks: bool = Fal
         if base != name:
             raise ValueError(f"{path.name} refines {base!r}, not {name!r}")
     suffix = "+refiner+tracks" if tracks else "+refiner" if refined else ""
-    return CrowdMACForecaster(load_weights(weights_path(name)), name=f"crowdmac/{name}{suffix}", refiner=refiner,
-                              **kwargs)
+    if not share_base:
+        return CrowdMACForecaster(load_weights(weights_path(name)), name=f"crowdmac/{name}{suffix}", refiner=refiner,
+                                  **kwargs)
+    from crowdmac.forecaster import default_dtype  # noqa: PLC0415
+    from crowdmac.shared_base import shared_base  # noqa: PLC0415
+
+    kwargs["dtype"] = kwargs.get("dtype") or default_dtype()
+    base = shared_base(weights_path(name), load_weights, kwargs["dtype"])
+    return CrowdMACForecaster(base.model, name=f"crowdmac/{name}{suffix}", refiner=refiner, base=base, **kwargs)
 
 
 __all__ = ["ABLATIONS", "CONFIGS", "PRETRAINED", "CrowdMAC", "CrowdMACConfig", "CrowdMACForecaster",

@@ -14,6 +14,7 @@ import numpy as np
 import torch
 
 from crowdmac.model import CrowdMAC, CrowdMACConfig, future_mask
+from crowdmac.shared_base import SharedBase
 from crowdnav_env.forecasters import check_past
 
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
@@ -148,13 +149,21 @@ class CrowdMACForecaster:
         max_batch: chunk size for very large batches.
         refiner: optional :class:`crowdmac.refine.ConvRefiner` trained on top of ``model`` (needs a
             denoising model, ``visible_weight`` > 0): it redraws the forecast at full resolution.
+        base: optional :class:`crowdmac.shared_base.SharedBase` holding ``model``, shared with other
+            forecasters on the same weights so that each base forecast is computed once.
     """
 
     def __init__(self, model: CrowdMAC, dtype: torch.dtype | None = None, mass: str = "none",
-                 max_batch: int = 64, name: str = "crowdmac", refiner: torch.nn.Module | None = None) -> None:
+                 max_batch: int = 64, name: str = "crowdmac", refiner: torch.nn.Module | None = None,
+                 base: "SharedBase | None" = None) -> None:
         dtype = default_dtype() if dtype is None else dtype
         if mass not in ("none", "last"):
             raise ValueError(f"mass must be 'none' or 'last', got {mass!r}")
+        if base is not None and (base.model is not model or base.dtype != dtype):
+            raise ValueError("a SharedBase must hold this forecaster's model at its dtype")
+        self.base = base
+        if base is not None:
+            base.attach(self)
         self.model = model.eval().to(dtype)
         self.cfg = model.cfg
         self.dtype, self.mass, self.max_batch, self.name = dtype, mass, max_batch, name
@@ -185,10 +194,15 @@ class CrowdMACForecaster:
         """Torch in, torch out (no validation): (B, 8, H, W) [+ tracker forecast (B, 12, H, W)] -> (B, 12, H, W)."""
         with torch.inference_mode():
             x = past.to(self.dtype)
-            if self.refiner is None:
-                out = self.model.forecast(x)  # (B, 12, H, W) float32
+            if self.base is not None:  # the same call for every variant, remembered while shared
+                fut, dec = self.base.forecast(past)  # (B, 12, H, W), (B, 8, H, W) float32
+            elif self.refiner is not None:
+                fut, dec = self.model.forecast(x, observed=True)
             else:
-                fut, dec = self.model.forecast(x, observed=True)  # (B, 12, H, W), (B, 8, H, W)
+                fut = self.model.forecast(x)
+            if self.refiner is None:
+                out = fut  # (B, 12, H, W) float32
+            else:
                 trk = None if tracks is None else tracks.to(self.dtype)
                 out = self.refiner(x, dec.to(self.dtype), fut.to(self.dtype), trk).float()  # (B, 12, H, W)
         if self.mass == "last":

@@ -196,7 +196,8 @@ def _crowdmac(refined: bool = False, tracks: bool = False) -> Forecaster:
     except ImportError as exc:  # pragma: no cover - depends on the install
         raise ValueError(f"forecaster={name!r} needs torch and the crowdmac package "
                          "(pip install -e '.[forecast]')") from exc
-    return crowdmac.load_pretrained("sim", refined=refined, tracks=tracks)
+    # one model behind the three variants of a process (crowdmac.shared_base: the same numbers)
+    return crowdmac.load_pretrained("sim", refined=refined, tracks=tracks, share_base=True)
 
 
 def _lazy(module: str, attr: str) -> Callable[[], Forecaster]:

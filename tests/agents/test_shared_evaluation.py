@@ -46,23 +46,22 @@ def test_shared_forecasts_give_each_agent_its_own_episodes_and_are_computed_once
     assert alone_fc.samples == steps.sum() + 2 * len(seeds)
 
 
-def test_shared_forecasts_from_points_match_too():
-    """A forecaster that reads the detector's points (constant velocity) is shared exactly as well."""
+def test_shared_forecasts_from_points_and_of_several_forecasters_match_too():
+    """A forecaster that reads the detector's points (constant velocity) is shared exactly as well,
+    and agents on different forecasters can be evaluated in one call."""
     seeds = [1003, 1004]
+    agents_of = lambda: two_planners("constant_velocity") + two_planners("persistence")[:1]  # noqa: E731
     alone = [evaluate(a, episodes=2, miss_rate=0.3, seeds=seeds, progress=False, return_episodes=True)
-             for a in two_planners("constant_velocity")]
-    shared = evaluate_sharing_forecasts(two_planners("constant_velocity"), episodes=2, miss_rate=0.3, seeds=seeds,
-                                        progress=False)
+             for a in agents_of()]
+    shared = evaluate_sharing_forecasts(agents_of(), episodes=2, miss_rate=0.3, seeds=seeds, progress=False)
     assert json.dumps(shared) == json.dumps(alone)
 
 
 def test_shared_evaluation_refuses_what_it_cannot_share():
     with pytest.raises(ValueError, match="no agents"):
         evaluate_sharing_forecasts([], episodes=1)
-    with pytest.raises(ValueError, match="one forecaster"):
+    with pytest.raises(ValueError, match="reads no forecaster"):
         evaluate_sharing_forecasts([two_planners("persistence")[0], StraightPlanner()], episodes=1)
-    with pytest.raises(ValueError, match="one forecaster"):
-        evaluate_sharing_forecasts([two_planners("persistence")[0], two_planners("constant_velocity")[0]], episodes=1)
     with pytest.raises(ValueError, match="simulator"):
         evaluate_sharing_forecasts(two_planners("oracle"), episodes=1)
     with pytest.raises(ValueError, match="only 2 seeds"):

@@ -112,18 +112,21 @@ def test_ppo_comparison_reports_reduction_and_gap_closed():
     assert ppo_comparison({}, [0.3]) == ""
 
 
-def test_navigation_jobs_share_a_forecaster_per_rate():
-    from benchmarks.robustness_navigation import _evaluation_cost, evaluation_jobs
+def test_navigation_jobs_share_a_forecaster_family_per_rate():
+    from benchmarks.robustness_navigation import SEEDS_PER_SHARED_JOB, _evaluation_cost, evaluation_jobs
 
-    names = ("straight", "forecast_mpc_crowdmac_refined", "ppo_crowdmac", "ppo_crowdmac_s1", "ppo_oracle",
-             "forecast_mpc_oracle", "forecast_mpc_constant_velocity")
+    names = ("straight", "forecast_mpc_crowdmac_refined", "ppo_crowdmac", "ppo_crowdmac_s1", "forecast_mpc",
+             "ppo_oracle", "forecast_mpc_oracle", "forecast_mpc_constant_velocity")
     evals = [(n, r) for n in names for r in (0.0, 0.3)]
-    jobs = evaluation_jobs(evals, 5, 1)
-    refined = ("forecast_mpc_crowdmac_refined", "ppo_crowdmac", "ppo_crowdmac_s1")  # all read crowdmac_refined
-    assert sorted((job[0], job[1]) for job in jobs) == sorted(
-        [(refined, r) for r in (0.0, 0.3)]
-        + [((n,), r) for n in ("straight", "ppo_oracle", "forecast_mpc_oracle", "forecast_mpc_constant_velocity")
-           for r in (0.0, 0.3)])  # the oracle reads the simulator: never shared
-    assert all(job[2:] == (5, 1) for job in jobs)
-    assert sorted((n, job[1]) for job in jobs for n in job[0]) == sorted(evals)  # each evaluation once
-    assert _evaluation_cost((refined, 0.0, 5, 1)) > _evaluation_cost((("forecast_mpc_oracle",), 0.0, 5, 1))
+    seeds = list(range(1000, 1000 + SEEDS_PER_SHARED_JOB + 3))
+    jobs = evaluation_jobs(evals, seeds, 1)
+    crowdmac = ("forecast_mpc_crowdmac_refined", "ppo_crowdmac", "ppo_crowdmac_s1", "forecast_mpc")  # one base model
+    first, rest = tuple(seeds[:SEEDS_PER_SHARED_JOB]), tuple(seeds[SEEDS_PER_SHARED_JOB:])
+    assert sorted(job[:3] for job in jobs) == sorted(
+        [(crowdmac, r, part) for r in (0.0, 0.3) for part in (first, rest)]
+        + [((n,), r, tuple(seeds)) for n in ("straight", "ppo_oracle", "forecast_mpc_oracle",
+                                              "forecast_mpc_constant_velocity") for r in (0.0, 0.3)])  # oracle: alone
+    assert all(job[3] == 1 for job in jobs)
+    episodes = sorted((n, job[1], s) for job in jobs for n in job[0] for s in job[2])
+    assert episodes == sorted((n, r, s) for n, r in evals for s in seeds)  # each episode once
+    assert _evaluation_cost((crowdmac, 0.0, first, 1)) > _evaluation_cost((("forecast_mpc_oracle",), 0.0, first, 1))

@@ -1,0 +1,101 @@
+"""One CrowdMAC model behind several forecasters, each base forecast computed once.
+
+``crowdmac_refined`` and ``crowdmac_tracks`` are heads on top of the plain ``sim`` model: all three
+first run the same transformer on the same past maps, and that pass is about 55 ms of a batch-1
+forecast in fp32 (the heads 35-40 ms). Where one process asks two or three of them about the same
+maps -- the forecast part of ``benchmarks/robustness.py`` (every forecaster on every window), its
+navigation part (agents on each variant replaying a seed, ``agents.shared_evaluation``) -- the
+transformer's answer for an input is remembered and handed to the others.
+
+Exact by construction: the key is a digest of the whole input batch (its shape and float32 bytes),
+so an answer is reused only for the very batch it was computed on, and every variant takes the
+plain future from the same ``forecast(x, observed=True)`` call (tested equal to ``forecast(x)``).
+Nothing is remembered while only one forecaster uses the model (training, a single env).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import weakref
+from collections import OrderedDict
+from pathlib import Path
+
+import torch
+
+from crowdmac.model import CrowdMAC
+
+_SHARED: "weakref.WeakValueDictionary[tuple[str, torch.dtype], SharedBase]" = weakref.WeakValueDictionary()
+
+
+class SharedBase:
+    """A CrowdMAC model in inference mode with the (future, decoded past) of its latest input batches.
+
+    ``max_bytes`` bounds the remembered tensors; the least recently used go first. Sized for the
+    navigation benchmark, where one agent plays a whole episode (up to ~75 batch-1 steps of 0.5 MB)
+    before the next replays it."""
+
+    def __init__(self, model: CrowdMAC, dtype: torch.dtype, max_bytes: int = 256 << 20):
+        self.model = model.eval().to(dtype)
+        self.dtype, self.max_bytes = dtype, int(max_bytes)
+        self._users: "weakref.WeakSet[object]" = weakref.WeakSet()
+        self._answers: OrderedDict[bytes, tuple[torch.Tensor, torch.Tensor]] = OrderedDict()
+        self.bytes = self.hits = self.misses = 0
+
+    def __getstate__(self) -> dict:  # a copy (pickle, deepcopy) starts unshared and remembers nothing
+        return {k: v for k, v in self.__dict__.items() if k not in ("_users", "_answers")} | {"bytes": 0}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._users, self._answers = weakref.WeakSet(), OrderedDict()
+
+    def attach(self, user: object) -> None:
+        """Count ``user`` (a forecaster) among those sharing the model; remembering starts at two."""
+        self._users.add(user)
+
+    @property
+    def users(self) -> int:
+        return len(self._users)
+
+    def forecast(self, past: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """past (B, 8, H, W) float32 -> (future (B, 12, H, W), decoded past (B, 8, H, W)), float32;
+        the caller's own tensors (a remembered answer is cloned)."""
+        x = past.to(self.dtype)
+        if self.users < 2:
+            return self.model.forecast(x, observed=True)
+        key = _digest(past)
+        got = self._answers.get(key)
+        if got is not None:
+            self.hits += 1
+            self._answers.move_to_end(key)
+            return got[0].clone(), got[1].clone()
+        self.misses += 1
+        fut, dec = self.model.forecast(x, observed=True)
+        size = fut.nbytes + dec.nbytes
+        if size <= self.max_bytes:
+            self._answers[key] = (fut.clone(), dec.clone())
+            self.bytes += size
+            while self.bytes > self.max_bytes:
+                _, (f, d) = self._answers.popitem(last=False)
+                self.bytes -= f.nbytes + d.nbytes
+        return fut, dec
+
+
+def _digest(past: torch.Tensor) -> bytes:
+    arr = past.detach().to(torch.float32).contiguous().numpy()
+    h = hashlib.sha256(str(tuple(arr.shape)).encode())
+    h.update(arr)
+    return h.digest()[:16]
+
+
+def shared_base(weights: str | Path, load, dtype: torch.dtype) -> SharedBase:
+    """The process's :class:`SharedBase` for ``weights`` at ``dtype``, built with ``load(weights)``
+    the first time. Held only while a forecaster uses it."""
+    key = (str(Path(weights).resolve()), dtype)
+    base = _SHARED.get(key)
+    if base is None:
+        base = SharedBase(load(weights), dtype)
+        _SHARED[key] = base
+    return base
+
+
+__all__ = ["SharedBase", "shared_base"]
