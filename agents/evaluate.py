@@ -303,18 +303,21 @@ def evaluate(agent_name_or_obj: Any, episodes: int = 500, miss_rate: float = 0.0
     return (rec, eps) if return_episodes else rec
 
 
-def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
+def main(argv: Sequence[str] | None = None) -> dict[str, Any] | list[dict[str, Any]]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    ap.add_argument("--agent", required=True, help="planner name, shipped agent name, or path to an SB3 .zip")
+    ap.add_argument("--agent", required=True, nargs="+",
+                    help="planner name, shipped agent name, or path to an SB3 .zip; several agents that all drive "
+                         "on forecasts share each forecast (agents.shared_evaluation, the same episodes)")
     ap.add_argument("--episodes", type=int, default=500)
     ap.add_argument("--miss-rate", type=float, default=0.0)
     ap.add_argument("--miss-mode", default="iid", help="iid | track | occlusion")
     ap.add_argument("--scenario", default="crossing")
     ap.add_argument("--seeds", default=None, help="A-B inclusive (default 1000-1499, the test seeds)")
     ap.add_argument("--forecaster", default=None, help="override the forecaster of an agent that uses one")
-    ap.add_argument("--json", default=None, help="write the record here")
-    ap.add_argument("--per-episode", default=None, help="write per-episode outcomes here (for paired tests)")
+    ap.add_argument("--json", default=None, help="write the record here ({agent} in the path: one file per agent)")
+    ap.add_argument("--per-episode", default=None,
+                    help="write per-episode outcomes here, for paired tests ({agent} in the path: one file per agent)")
     ap.add_argument("--video", default=None, help="write the first 3 episodes as .mp4/.gif")
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--threads", type=int, default=1,
@@ -324,16 +327,33 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
                     help="processes to spread the episodes over (one per core; the same outcomes of the same seeds)")
     a = ap.parse_args(argv)
     seeds = parse_seeds(a.seeds) if a.seeds else None
-    rec, eps = evaluate(a.agent, a.episodes, a.miss_rate, a.miss_mode, a.scenario, seeds, a.forecaster,
-                        progress=not a.no_progress, return_episodes=True, video=a.video, threads=a.threads,
-                        workers=a.workers)
-    text = json.dumps(rec, indent=2)
-    print(text)
-    for path, obj in ((a.json, rec), (a.per_episode, eps)):
-        if path:
-            Path(path).parent.mkdir(parents=True, exist_ok=True)
-            Path(path).write_text(json.dumps(obj, indent=2))
-    return rec
+    many = len(a.agent) > 1
+    if many:
+        for flag, path in (("--json", a.json), ("--per-episode", a.per_episode)):
+            if path and "{agent}" not in path:
+                ap.error(f"{flag} {path!r} with several agents: put {{agent}} in the path (one file per agent)")
+        for flag, value in (("--forecaster", a.forecaster), ("--video", a.video)):
+            if value is not None:
+                ap.error(f"{flag} takes one agent")
+        if a.workers != 1:
+            ap.error("--workers splits one agent's episodes; several agents share forecasts in one process")
+        from .shared_evaluation import evaluate_sharing_forecasts
+
+        results = evaluate_sharing_forecasts(a.agent, a.episodes, a.miss_rate, a.miss_mode, a.scenario, seeds,
+                                             progress=not a.no_progress, threads=a.threads)
+    else:
+        results = [evaluate(a.agent[0], a.episodes, a.miss_rate, a.miss_mode, a.scenario, seeds, a.forecaster,
+                            progress=not a.no_progress, return_episodes=True, video=a.video, threads=a.threads,
+                            workers=a.workers)]
+    print(json.dumps([rec for rec, _ in results] if many else results[0][0], indent=2))
+    for rec, eps in results:
+        label = Path(rec["agent"]).stem if rec["agent"].endswith(".zip") else rec["agent"]
+        for path, obj in ((a.json, rec), (a.per_episode, eps)):
+            if path:
+                out = Path(path.replace("{agent}", label.replace("/", "_")))
+                out.parent.mkdir(parents=True, exist_ok=True)
+                out.write_text(json.dumps(obj, indent=2))
+    return [rec for rec, _ in results] if many else results[0][0]
 
 
 if __name__ == "__main__":

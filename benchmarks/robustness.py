@@ -19,7 +19,7 @@ AD_JS against the miss rate (least squares over the rates). Writes ``forecast.js
 ``forecast.md`` and ``forecast_robustness.png`` to ``--out``.
 
 The default run uses an evenly spaced subset of windows (said in the output): 227 s in one
-process on a 2-core bf16 machine, 359 s at 2 workers on a 2-core fp32 one (README). ``--full``
+process on a 2-core bf16 machine, 321 s at 2 workers on a 2-core fp32 one (README). ``--full``
 uses every window; ``--quick`` fewer windows and rates, same code path. Same arguments, same
 numbers, at any ``--workers`` (``benchmarks/parallel.py``).
 """

@@ -87,3 +87,21 @@ def test_forecaster_of_reads_definitions_without_loading():
         assert agents.forecaster_of(name) == agents.load(name).forecaster
     with pytest.raises(ValueError, match="unknown agent"):
         agents.forecaster_of("no_such_agent")
+
+
+def test_evaluate_cli_with_several_agents_writes_one_file_each(tmp_path, capsys):
+    from agents.evaluate import main
+
+    names = ["forecast_mpc_persistence", "forecast_mpc_constant_velocity"]
+    common = ["--episodes", "2", "--seeds", "1000-1001", "--miss-rate", "0.3", "--no-progress"]
+    recs = main(["--agent", *names, *common, "--json", str(tmp_path / "{agent}.json"),
+                 "--per-episode", str(tmp_path / "{agent}.episodes.json")])
+    assert [r["agent"] for r in recs] == names
+    for name, rec in zip(names, recs):
+        alone = main(["--agent", name, *common, "--per-episode", str(tmp_path / "alone.json")])
+        assert (tmp_path / f"{name}.json").read_text() == json.dumps(rec, indent=2) == json.dumps(alone, indent=2)
+        assert (tmp_path / f"{name}.episodes.json").read_text() == (tmp_path / "alone.json").read_text()
+    for bad in (["--json", str(tmp_path / "all.json")], ["--workers", "2"], ["--forecaster", "oracle"]):
+        with pytest.raises(SystemExit):
+            main(["--agent", *names, *common, *bad])
+    assert "{agent}" in capsys.readouterr().err

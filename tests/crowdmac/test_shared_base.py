@@ -63,9 +63,11 @@ def test_shipped_variants_share_one_model_and_give_the_same_forecasts():
         shared = [crowdmac.load_pretrained("sim", share_base=True, **k) for k in ({}, {"refined": True})]
     except (ValueError, FileNotFoundError) as exc:
         pytest.skip(f"no shipped sim weights or refiner ({exc})")
-    assert shared[0].model is shared[1].model and shared[0].base.users == 2
+    base = shared[0].base  # the process's: other live forecasters (the env's named ones) may share it too
+    assert shared[0].model is shared[1].model and shared[1].base is base and base.users >= 2
     past = _maps(2, seed=7)
+    hits, misses = base.hits, base.misses
     for k, f in zip(({}, {"refined": True}), shared):
         np.testing.assert_array_equal(f(past), crowdmac.load_pretrained("sim", **k)(past))
-    assert shared[0].base.hits == 1 and shared[0].base.misses == 1
+    assert (base.hits - hits, base.misses - misses) == (1, 1)
     assert crowdmac.load_pretrained("sim").model is not shared[0].model  # without share_base, a model of its own
