@@ -68,15 +68,25 @@ def _shipped_forecaster(name: str) -> str | None:
 
 
 def forecaster_of(name: str) -> str | None:
-    """The forecaster agent ``name`` (planner, shipped base name or seed stem) makes its env with,
-    read from its definition or sidecar without loading a policy."""
+    """The forecaster agent ``name`` (planner, shipped base name or seed stem, or a saved ``.zip``)
+    makes its env with, read from its definition or sidecar without loading a policy."""
+    import json
+
     if name in PLANNERS or name.startswith("forecast_mpc_"):
         from .planners import make_planner
 
         return make_planner(name).forecaster
     if name in shipped() or seeds_of(name):
         return _shipped_forecaster(name)
-    raise ValueError(f"unknown agent {name!r}: not a planner and not shipped ({shipped()})")
+    path = Path(name)
+    if path.suffix == ".zip" or path.exists():
+        from .policy_agent import meta_path
+
+        if not meta_path(path).exists():
+            raise FileNotFoundError(f"{path} has no {meta_path(path).name} beside it (obs config and forecaster)")
+        meta = json.loads(meta_path(path).read_text())
+        return meta.get("forecaster") if meta.get("obs", {}).get("mode") == "forecast" else None
+    raise ValueError(f"unknown agent {name!r}: not a planner, not shipped ({shipped()}), and no such file")
 
 
 def seeds_of(name: str) -> list[str]:

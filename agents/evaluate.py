@@ -307,8 +307,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any] | list[dict[str, A
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     ap.add_argument("--agent", required=True, nargs="+",
-                    help="planner name, shipped agent name, or path to an SB3 .zip; several agents that all drive "
-                         "on forecasts share each forecast (agents.shared_evaluation, the same episodes)")
+                    help="planner name, shipped agent name, or path to an SB3 .zip; of several agents, those that "
+                         "drive on forecasts (not the oracle) share each forecast (agents.shared_evaluation; the "
+                         "same episodes), the others run alone")
     ap.add_argument("--episodes", type=int, default=500)
     ap.add_argument("--miss-rate", type=float, default=0.0)
     ap.add_argument("--miss-mode", default="iid", help="iid | track | occlusion")
@@ -337,20 +338,23 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any] | list[dict[str, A
                 ap.error(f"{flag} takes one agent")
         if a.workers != 1:
             ap.error("--workers splits one agent's episodes; several agents share forecasts in one process")
-        from .shared_evaluation import evaluate_sharing_forecasts
+        labels = [Path(n).stem if n.endswith(".zip") else n.replace("/", "_") for n in a.agent]
+        if len(set(labels)) < len(labels) and (a.json or a.per_episode):
+            ap.error(f"agents {a.agent} would write to the same {{agent}} file: give distinct names")
+        from .shared_evaluation import evaluate_agents
 
-        results = evaluate_sharing_forecasts(a.agent, a.episodes, a.miss_rate, a.miss_mode, a.scenario, seeds,
-                                             progress=not a.no_progress, threads=a.threads)
+        results = evaluate_agents(a.agent, a.episodes, a.miss_rate, a.miss_mode, a.scenario, seeds,
+                                  progress=not a.no_progress, threads=a.threads)
     else:
         results = [evaluate(a.agent[0], a.episodes, a.miss_rate, a.miss_mode, a.scenario, seeds, a.forecaster,
                             progress=not a.no_progress, return_episodes=True, video=a.video, threads=a.threads,
                             workers=a.workers)]
     print(json.dumps([rec for rec, _ in results] if many else results[0][0], indent=2))
     for rec, eps in results:
-        label = Path(rec["agent"]).stem if rec["agent"].endswith(".zip") else rec["agent"]
+        label = Path(rec["agent"]).stem if rec["agent"].endswith(".zip") else rec["agent"].replace("/", "_")
         for path, obj in ((a.json, rec), (a.per_episode, eps)):
             if path:
-                out = Path(path.replace("{agent}", label.replace("/", "_")))
+                out = Path(path.replace("{agent}", label))
                 out.parent.mkdir(parents=True, exist_ok=True)
                 out.write_text(json.dumps(obj, indent=2))
     return [rec for rec, _ in results] if many else results[0][0]

@@ -69,3 +69,27 @@ def evaluate_sharing_forecasts(agents: Sequence[str | Path | Any], episodes: int
         for env in envs.values():
             env.forecaster.forget()  # the next seed's maps differ from this one's
     return [(summarise(eps, name, miss_rate, miss_mode), eps) for name, eps in zip(names, runs)]
+
+
+def evaluate_agents(agents: Sequence[str | Path | Any], episodes: int = 500, miss_rate: float = 0.0,
+                    miss_mode: str = "iid", scenario: str = "crossing", seeds: Sequence[int] | None = None,
+                    progress: bool = True, threads: int | None = 1) -> list[tuple[dict[str, Any], list[dict[str, Any]]]]:
+    """``(record, per-episode list)`` per agent, in order: the agents that read a forecaster other
+    than the oracle share forecasts (:func:`evaluate_sharing_forecasts`), the others are evaluated
+    alone (:func:`agents.evaluate.evaluate`); each gets the episodes it gets alone either way."""
+    from . import forecaster_of
+    from .evaluate import evaluate
+
+    specs = [forecaster_of(str(a)) if isinstance(a, (str, Path)) else getattr(a, "forecaster", None) for a in agents]
+    shareable = [i for i, spec in enumerate(specs) if spec is not None
+                 and not (spec == "oracle" if isinstance(spec, str) else is_oracle(spec))]
+    out: dict[int, tuple[dict[str, Any], list[dict[str, Any]]]] = {}
+    if shareable:
+        shared = evaluate_sharing_forecasts([agents[i] for i in shareable], episodes, miss_rate, miss_mode, scenario,
+                                            seeds, progress, threads)
+        out.update(zip(shareable, shared))
+    for i, agent in enumerate(agents):
+        if i not in out:
+            out[i] = evaluate(agent, episodes, miss_rate, miss_mode, scenario, seeds, progress=progress,
+                              return_episodes=True, threads=threads)
+    return [out[i] for i in range(len(agents))]

@@ -131,16 +131,19 @@ def load_learned(kind: str, weights: str):
 
 
 def run_forecasters(past, future, points, forecasters: dict, batch: int = 32) -> dict[str, tuple[float, float]]:
+    """(AD_JS, FD_JS) per forecaster; every forecaster sees the same detections (maps or points).
+
+    Batch by batch, every forecaster in turn: CrowdMAC's variants then find each batch's base
+    forecast still remembered (``crowdmac.shared_base``), however many windows there are."""
     from crowdmac.metrics import ad_fd_js
 
     from crowdnav_env.forecasters import run_forecast
 
-    out = {}
-    for name, f in forecasters.items():  # every forecaster sees the same detections (maps or points)
-        pred = np.concatenate([run_forecast(f, past[i:i + batch], points[i:i + batch])
-                               for i in range(0, len(past), batch)])
-        out[name] = ad_fd_js(pred, future)
-    return out
+    preds: dict[str, list[np.ndarray]] = {name: [] for name in forecasters}
+    for i in range(0, len(past), batch):
+        for name, f in forecasters.items():
+            preds[name].append(run_forecast(f, past[i:i + batch], points[i:i + batch]))
+    return {name: ad_fd_js(np.concatenate(p), future) for name, p in preds.items()}
 
 
 _FORECASTERS: dict[tuple[str, str], tuple[object, str | None]] = {}  # this process's loaded forecasters

@@ -52,7 +52,8 @@ def forecast_family(forecaster: str | None) -> str | None:
     return "crowdmac" if forecaster.startswith("crowdmac") else forecaster
 
 
-def evaluation_jobs(evals: list[tuple[str, float]], seeds: list[int], threads: int | None) -> list[tuple]:
+def evaluation_jobs(evals: list[tuple[str, float]], seeds: list[int], threads: int | None
+                    ) -> list[tuple[tuple[str, ...], float, tuple[int, ...], int | None]]:
     """The (agent, miss rate) evaluations as jobs. Agents of one :func:`forecast_family` at one rate
     form jobs of :data:`SEEDS_PER_SHARED_JOB` seeds each; every other agent is a job of its own over
     every seed. Why: a learned forecast is most of an evaluation's time (see
@@ -68,6 +69,25 @@ def evaluation_jobs(evals: list[tuple[str, float]], seeds: list[int], threads: i
         size = len(seeds) if len(names) == 1 else SEEDS_PER_SHARED_JOB
         jobs += [(tuple(names), key[2], tuple(seeds[i:i + size]), threads) for i in range(0, len(seeds), size)]
     return jobs
+
+
+def merge_episodes(evals: list[tuple[str, float]], jobs: list[tuple], done: list[list[list[dict]]]
+                   ) -> dict[tuple[str, float], list[dict]]:
+    """Each (agent, rate)'s episodes from its jobs' results, in seed order (the record's bootstrap
+    interval depends on the order), checked to cover the seeds once each."""
+    per_episode: dict[tuple[str, float], list[dict]] = {key: [] for key in evals}
+    for job, episode_lists in zip(jobs, done):
+        if len(episode_lists) != len(job[0]):
+            raise ValueError(f"a job of {job[0]} returned {len(episode_lists)} episode lists")
+        for name, eps in zip(job[0], episode_lists):
+            if [e["seed"] for e in eps] != list(job[2]):
+                raise ValueError(f"{name} at miss {job[1]}: the episodes do not match the job's seeds")
+            per_episode[(name, job[1])] += eps
+    for (name, rate), eps in per_episode.items():
+        got = [e["seed"] for e in eps]
+        if got != sorted(set(got)):
+            raise ValueError(f"{name} at miss {rate}: seeds out of order or repeated")
+    return per_episode
 
 
 def _evaluation_cost(job: tuple[tuple[str, ...], float, tuple[int, ...], int | None]) -> float:
@@ -100,10 +120,7 @@ def navigation_records(args) -> list[dict]:
     jobs = evaluation_jobs(evals, list(TEST_SEEDS)[:episodes], args.threads)
     done = run_jobs(evaluation_job, jobs, args.workers, args.threads, desc="navigation robustness", unit="job",
                     cost=_evaluation_cost)
-    per_episode: dict[tuple[str, float], list[dict]] = {key: [] for key in evals}
-    for job, episode_lists in zip(jobs, done):  # jobs of one group come in seed order
-        for name, eps in zip(job[0], episode_lists):
-            per_episode[(name, job[1])] += eps
+    per_episode = merge_episodes(evals, jobs, done)
     records = [summarise(per_episode[(name, rate)], name, rate, "iid") for name, rate in evals]
     for name, seeds in stems.items():
         for rate in rates if seeds else ():

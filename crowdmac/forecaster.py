@@ -194,7 +194,7 @@ class CrowdMACForecaster:
         """Torch in, torch out (no validation): (B, 8, H, W) [+ tracker forecast (B, 12, H, W)] -> (B, 12, H, W)."""
         with torch.inference_mode():
             x = past.to(self.dtype)
-            if self.base is not None:  # the same call for every variant, remembered while shared
+            if self.base is not None and self.base.users >= 2:  # one remembered call for every variant
                 fut, dec = self.base.forecast(past)  # (B, 12, H, W), (B, 8, H, W) float32
             elif self.refiner is not None:
                 fut, dec = self.model.forecast(x, observed=True)

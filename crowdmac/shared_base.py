@@ -9,8 +9,12 @@ transformer's answer for an input is remembered and handed to the others.
 
 Exact by construction: the key is a digest of the whole input batch (its shape and float32 bytes),
 so an answer is reused only for the very batch it was computed on, and every variant takes the
-plain future from the same ``forecast(x, observed=True)`` call (tested equal to ``forecast(x)``).
-Nothing is remembered while only one forecaster uses the model (training, a single env).
+plain future from the same ``forecast(x, observed=True)`` call. That equals the plain
+``forecast(x)`` bit for bit (tested on a small model in fp32 and bf16 and on the shipped weights;
+the decoder is the same, only its output layer also runs on the observed tokens), and the
+published runs came out byte-identical with and without sharing (fp32, README).
+While fewer than two live forecasters use the model (training, a single env), each takes its own
+unshared path and nothing is remembered; remembered answers are dropped when the count falls.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import hashlib
 import weakref
 from collections import OrderedDict
 from pathlib import Path
+from typing import Callable
 
 import torch
 
@@ -42,7 +47,8 @@ class SharedBase:
         self.bytes = self.hits = self.misses = 0
 
     def __getstate__(self) -> dict:  # a copy (pickle, deepcopy) starts unshared and remembers nothing
-        return {k: v for k, v in self.__dict__.items() if k not in ("_users", "_answers")} | {"bytes": 0}
+        kept = {k: v for k, v in self.__dict__.items() if k not in ("_users", "_answers")}
+        return kept | {"bytes": 0, "hits": 0, "misses": 0}
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
@@ -54,14 +60,22 @@ class SharedBase:
 
     @property
     def users(self) -> int:
-        return len(self._users)
+        """Live forecasters on the model; below two the remembered answers are dropped."""
+        n = len(self._users)
+        if n < 2 and self._answers:
+            self._answers.clear()
+            self.bytes = 0
+        return n
+
+    @property
+    def remembered(self) -> int:
+        """How many input batches have their answer in memory."""
+        return len(self._answers)
 
     def forecast(self, past: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """past (B, 8, H, W) float32 -> (future (B, 12, H, W), decoded past (B, 8, H, W)), float32;
         the caller's own tensors (a remembered answer is cloned)."""
         x = past.to(self.dtype)
-        if self.users < 2:
-            return self.model.forecast(x, observed=True)
         key = _digest(past)
         got = self._answers.get(key)
         if got is not None:
@@ -87,13 +101,13 @@ def _digest(past: torch.Tensor) -> bytes:
     return h.digest()[:16]
 
 
-def shared_base(weights: str | Path, load, dtype: torch.dtype) -> SharedBase:
+def shared_base(weights: str | Path, load: Callable[[Path], CrowdMAC], dtype: torch.dtype) -> SharedBase:
     """The process's :class:`SharedBase` for ``weights`` at ``dtype``, built with ``load(weights)``
     the first time. Held only while a forecaster uses it."""
     key = (str(Path(weights).resolve()), dtype)
     base = _SHARED.get(key)
     if base is None:
-        base = SharedBase(load(weights), dtype)
+        base = SharedBase(load(Path(weights)), dtype)
         _SHARED[key] = base
     return base
 

@@ -57,6 +57,26 @@ def test_shared_forecasts_from_points_and_of_several_forecasters_match_too():
     assert json.dumps(shared) == json.dumps(alone)
 
 
+def test_each_seed_is_forgotten_after_it_is_played(monkeypatch):
+    forgotten = []
+    monkeypatch.setattr(MemoForecaster, "forget", lambda self: forgotten.append(self.bytes))
+    evaluate_sharing_forecasts(two_planners("constant_velocity") + two_planners("persistence")[:1], episodes=2,
+                               miss_rate=0.3, seeds=[1000, 1001], progress=False)
+    assert len(forgotten) == 2 * 2 and all(b > 0 for b in forgotten)  # per seed, per forecaster, each holding answers
+
+
+def test_crowdmac_variants_share_exactly():
+    """Plain and refined CrowdMAC planners on one base model: the episodes each gets alone."""
+    crowdmac = pytest.importorskip("crowdmac")
+    if not (crowdmac.weights_path("sim").exists() and crowdmac.refiner_path("sim").exists()):
+        pytest.skip("no shipped CrowdMAC sim weights or refiner")
+    names = ["forecast_mpc", "forecast_mpc_crowdmac_refined"]
+    alone = [evaluate(n, episodes=1, miss_rate=0.3, seeds=[1002], progress=False, return_episodes=True)
+             for n in names]
+    assert json.dumps(evaluate_sharing_forecasts(names, episodes=1, miss_rate=0.3, seeds=[1002], progress=False)) \
+        == json.dumps(alone)
+
+
 def test_shared_evaluation_refuses_what_it_cannot_share():
     with pytest.raises(ValueError, match="no agents"):
         evaluate_sharing_forecasts([], episodes=1)
@@ -105,3 +125,9 @@ def test_evaluate_cli_with_several_agents_writes_one_file_each(tmp_path, capsys)
         with pytest.raises(SystemExit):
             main(["--agent", *names, *common, *bad])
     assert "{agent}" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # two saved agents named alike would overwrite each other's files
+        main(["--agent", "a/best.zip", "b/best.zip", *common, "--json", str(tmp_path / "{agent}.json")])
+    assert "same {agent} file" in capsys.readouterr().err
+    mixed = main(["--agent", "straight", names[0], "forecast_mpc_oracle", *common])  # those that cannot share run alone
+    assert [r["agent"] for r in mixed] == ["straight", names[0], "forecast_mpc_oracle"]
+    assert json.dumps(mixed[1]) == json.dumps(recs[0])

@@ -130,3 +130,19 @@ def test_navigation_jobs_share_a_forecaster_family_per_rate():
     episodes = sorted((n, job[1], s) for job in jobs for n in job[0] for s in job[2])
     assert episodes == sorted((n, r, s) for n, r in evals for s in seeds)  # each episode once
     assert _evaluation_cost((crowdmac, 0.0, first, 1)) > _evaluation_cost((("forecast_mpc_oracle",), 0.0, first, 1))
+
+
+def test_merged_episodes_come_back_in_seed_order_and_are_checked():
+    from benchmarks.robustness_navigation import merge_episodes
+
+    evals = [("a", 0.0), ("b", 0.0)]
+    jobs = [(("a", "b"), 0.0, (1000, 1001), 1), (("a", "b"), 0.0, (1002,), 1)]
+    ep = lambda *seeds: [{"seed": s} for s in seeds]  # noqa: E731
+    done = [[ep(1000, 1001), ep(1000, 1001)], [ep(1002), ep(1002)]]
+    assert merge_episodes(evals, jobs, done) == {("a", 0.0): ep(1000, 1001, 1002), ("b", 0.0): ep(1000, 1001, 1002)}
+    with pytest.raises(ValueError, match="do not match"):
+        merge_episodes(evals, jobs, [[ep(1001, 1000), ep(1000, 1001)], done[1]])
+    with pytest.raises(ValueError, match="out of order"):
+        merge_episodes(evals, jobs[::-1], done[::-1])
+    with pytest.raises(ValueError, match="episode lists"):
+        merge_episodes(evals, jobs, [done[0][:1], done[1]])

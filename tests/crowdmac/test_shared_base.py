@@ -22,11 +22,12 @@ def _denoising_model() -> CrowdMAC:
 
 def test_the_plain_future_is_the_one_the_heads_read():
     """Every variant takes its base future from forecast(x, observed=True): it must be forecast(x)."""
-    model = _denoising_model().eval()
-    with torch.inference_mode():
-        for b in (1, 3):
-            x = torch.from_numpy(_maps(b, seed=b))
-            assert torch.equal(model.forecast(x), model.forecast(x, observed=True)[0])
+    for dtype in (torch.float32, torch.bfloat16):
+        model = _denoising_model().eval().to(dtype)
+        with torch.inference_mode():
+            for b in (1, 3):
+                x = torch.from_numpy(_maps(b, seed=b)).to(dtype)
+                assert torch.equal(model.forecast(x), model.forecast(x, observed=True)[0])
 
 
 def test_shared_base_remembers_only_while_shared_and_evicts_oldest():
@@ -40,7 +41,7 @@ def test_shared_base_remembers_only_while_shared_and_evicts_oldest():
     assert base.users == 2
     for p, want in zip(past, alone):
         np.testing.assert_array_equal(a(p), want)
-    assert base.misses == 3 and base.bytes <= base.max_bytes  # the first of the three was evicted
+    assert base.misses == 3 and base.remembered == 2 and base.bytes <= base.max_bytes  # the oldest went
     np.testing.assert_array_equal(b(past[2]), crowdmac.CrowdMACForecaster(model, dtype=torch.float32, mass="last")(past[2]))
     assert base.hits == 1
     b(past[0])
@@ -55,7 +56,7 @@ def test_shared_base_remembers_only_while_shared_and_evicts_oldest():
     np.testing.assert_array_equal(copy(past[1]), b(past[1]))
     del b
     gc.collect()
-    assert base.users == 1
+    assert base.users == 1 and base.remembered == 0  # alone again: nothing kept
 
 
 def test_shipped_variants_share_one_model_and_give_the_same_forecasts():
