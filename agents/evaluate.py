@@ -1,6 +1,9 @@
 """Evaluate an agent or planner with the CrowdNav metrics (DESIGN §9), with 95% CIs.
 
     python -m agents.evaluate --agent forecast_mpc_oracle --episodes 500 --miss-rate 0.3 --json out.json
+    python -m agents.evaluate --agent ppo_crowdmac forecast_mpc_crowdmac_refined --json 'out/{agent}.json'
+
+(several agents: those that drive on forecasts share each one, ``agents.shared_evaluation``).
 
 Episodes use test seeds 1000-1499 unless ``--seeds A-B`` says otherwise, and every agent gets the
 same seeds, so comparisons are paired (the robot is invisible by default, so the crowd of a seed

@@ -57,7 +57,8 @@ def evaluation_jobs(evals: list[tuple[str, float]], seeds: list[int], threads: i
     """The (agent, miss rate) evaluations as jobs. Agents of one :func:`forecast_family` at one rate
     form jobs of :data:`SEEDS_PER_SHARED_JOB` seeds each; every other agent is a job of its own over
     every seed. Why: a learned forecast is most of an evaluation's time (see
-    :func:`_evaluation_cost`), and each is then computed once for up to nine agents."""
+    :func:`_evaluation_cost`); in a shared job each variant's forecast is computed once for all
+    its agents, and CrowdMAC's base pass once for all nine."""
     from agents import forecaster_of
 
     groups: dict[tuple, list[str]] = {}
