@@ -63,7 +63,11 @@ def _shipped_forecaster(name: str) -> str | None:
     import json
 
     stem = (seeds_of(name) or [name])[0]
-    meta = json.loads((TRAINED_DIR / f"{stem}.json").read_text())
+    return _sidecar_forecaster(json.loads((TRAINED_DIR / f"{stem}.json").read_text()))
+
+
+def _sidecar_forecaster(meta: dict) -> str | None:
+    """A saved policy's forecaster from its sidecar: None unless its obs mode is ``forecast``."""
     return meta.get("forecaster") if meta.get("obs", {}).get("mode") == "forecast" else None
 
 
@@ -84,8 +88,7 @@ def forecaster_of(name: str) -> str | None:
 
         if not meta_path(path).exists():
             raise FileNotFoundError(f"{path} has no {meta_path(path).name} beside it (obs config and forecaster)")
-        meta = json.loads(meta_path(path).read_text())
-        return meta.get("forecaster") if meta.get("obs", {}).get("mode") == "forecast" else None
+        return _sidecar_forecaster(json.loads(meta_path(path).read_text()))
     raise ValueError(f"unknown agent {name!r}: not a planner, not shipped ({shipped()}), and no such file")
 
 

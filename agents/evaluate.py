@@ -306,6 +306,11 @@ def evaluate(agent_name_or_obj: Any, episodes: int = 500, miss_rate: float = 0.0
     return (rec, eps) if return_episodes else rec
 
 
+def _file_label(agent: str) -> str:
+    """What ``{agent}`` in an output path becomes: a saved agent's file stem, else its name."""
+    return Path(agent).stem if agent.endswith(".zip") else agent.replace("/", "_")
+
+
 def main(argv: Sequence[str] | None = None) -> dict[str, Any] | list[dict[str, Any]]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -341,7 +346,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any] | list[dict[str, A
                 ap.error(f"{flag} takes one agent")
         if a.workers != 1:
             ap.error("--workers splits one agent's episodes; several agents share forecasts in one process")
-        labels = [Path(n).stem if n.endswith(".zip") else n.replace("/", "_") for n in a.agent]
+        labels = [_file_label(n) for n in a.agent]
         if len(set(labels)) < len(labels) and (a.json or a.per_episode):
             ap.error(f"agents {a.agent} would write to the same {{agent}} file: give distinct names")
         from .shared_evaluation import evaluate_agents
@@ -354,10 +359,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any] | list[dict[str, A
                             workers=a.workers)]
     print(json.dumps([rec for rec, _ in results] if many else results[0][0], indent=2))
     for rec, eps in results:
-        label = Path(rec["agent"]).stem if rec["agent"].endswith(".zip") else rec["agent"].replace("/", "_")
         for path, obj in ((a.json, rec), (a.per_episode, eps)):
             if path:
-                out = Path(path.replace("{agent}", label))
+                out = Path(path.replace("{agent}", _file_label(rec["agent"])))
                 out.parent.mkdir(parents=True, exist_ok=True)
                 out.write_text(json.dumps(obj, indent=2))
     return [rec for rec, _ in results] if many else results[0][0]

@@ -3,8 +3,9 @@
 Why: with the robot invisible (the default) and ``iid`` / ``track`` misses, the maps a seed shows
 at step t do not depend on what the robot does, so every agent driven by, say, refined CrowdMAC
 asks for the same forecasts on that seed until its episode ends. In ``benchmarks/robustness.py``
-four agents share each CrowdMAC variant, and a batch-1 CrowdMAC forecast costs ~10 whole env
-steps (fp32, 2-core CPU). The agents run seed by seed, each forecaster behind a
+up to four agents share each CrowdMAC variant, and a batch-1 CrowdMAC forecast (54-106 ms in fp32
+on a 2-core CPU) costs 6-12 whole steps of a planner without one (8.4-8.8 ms a step in the six
+planners' 500-episode reruns of 17 Dec, two processes side by side). The agents run seed by seed, each forecaster behind a
 :class:`~crowdnav_env.forecasters.MemoForecaster` that answers a map sequence it has seen from
 memory and forgets everything after each seed (memory stays at one episode's forecasts). The
 CrowdMAC variants (plain, refined, tracks) also share one base model and its answers
@@ -28,6 +29,12 @@ from crowdnav_env.forecasters import MemoForecaster, is_oracle, resolve_forecast
 from .evaluate import TEST_SEEDS, resolve_agent, run_episode, set_threads, summarise
 
 
+def shares_forecasts(spec: Any) -> bool:
+    """Whether an agent whose env takes forecaster ``spec`` (a name or an object) can share its
+    forecasts: it reads one, and not the oracle, which reads the simulator."""
+    return spec is not None and not (spec == "oracle" if isinstance(spec, str) else is_oracle(spec))
+
+
 def evaluate_sharing_forecasts(agents: Sequence[str | Path | Any], episodes: int = 500, miss_rate: float = 0.0,
                                miss_mode: str = "iid", scenario: str = "crossing", seeds: Sequence[int] | None = None,
                                progress: bool = True, threads: int | None = 1,
@@ -48,12 +55,11 @@ def evaluate_sharing_forecasts(agents: Sequence[str | Path | Any], episodes: int
         spec = getattr(obj, "forecaster", None)
         if spec is None:
             raise ValueError(f"agent {name!r} reads no forecaster: evaluate it with agents.evaluate.evaluate")
+        if not shares_forecasts(spec):
+            raise ValueError(f"agent {name!r} reads {spec!r}, which needs the simulator and cannot be shared")
         if spec not in envs:
-            inner = resolve_forecaster(spec)
-            if is_oracle(inner):
-                raise ValueError(f"agent {name!r} reads {spec!r}, which needs the simulator and cannot be shared")
             envs[spec] = CrowdNavEnv(scenario=scenario, miss_rate=miss_rate, miss_mode=miss_mode,
-                                     forecaster=MemoForecaster(inner))
+                                     forecaster=MemoForecaster(resolve_forecaster(spec)))
     seeds = list(TEST_SEEDS if seeds is None else seeds)
     if episodes > len(seeds):
         raise ValueError(f"{episodes} episodes requested but only {len(seeds)} seeds given")
@@ -81,8 +87,7 @@ def evaluate_agents(agents: Sequence[str | Path | Any], episodes: int = 500, mis
     from .evaluate import evaluate
 
     specs = [forecaster_of(str(a)) if isinstance(a, (str, Path)) else getattr(a, "forecaster", None) for a in agents]
-    shareable = [i for i, spec in enumerate(specs) if spec is not None
-                 and not (spec == "oracle" if isinstance(spec, str) else is_oracle(spec))]
+    shareable = [i for i, spec in enumerate(specs) if shares_forecasts(spec)]
     out: dict[int, tuple[dict[str, Any], list[dict[str, Any]]]] = {}
     if shareable:
         shared = evaluate_sharing_forecasts([agents[i] for i in shareable], episodes, miss_rate, miss_mode, scenario,

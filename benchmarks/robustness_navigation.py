@@ -47,7 +47,9 @@ def forecast_family(forecaster: str | None) -> str | None:
     """Which agents share work in one job: those on one forecaster, and all of CrowdMAC's variants
     together (they share a base model, ``crowdmac.shared_base``); None for agents that read no
     forecaster or the oracle (it reads the simulator)."""
-    if forecaster in (None, "oracle"):
+    from agents.shared_evaluation import shares_forecasts
+
+    if not shares_forecasts(forecaster):
         return None
     return "crowdmac" if forecaster.startswith("crowdmac") else forecaster
 

@@ -2,7 +2,7 @@
 
 ``crowdmac_refined`` and ``crowdmac_tracks`` are heads on top of the plain ``sim`` model: all three
 first run the same transformer on the same past maps, and that pass is about 55 ms of a batch-1
-forecast in fp32 (the heads 35-40 ms). Where one process asks two or three of them about the same
+forecast in fp32 (each head about 40 ms more). Where one process asks two or three of them about the same
 maps -- the forecast part of ``benchmarks/robustness.py`` (every forecaster on every window), its
 navigation part (agents on each variant replaying a seed, ``agents.shared_evaluation``) -- the
 transformer's answer for an input is remembered and handed to the others.
@@ -19,7 +19,6 @@ unshared path and nothing is remembered; remembered answers are dropped when the
 
 from __future__ import annotations
 
-import hashlib
 import weakref
 from collections import OrderedDict
 from pathlib import Path
@@ -28,6 +27,7 @@ from typing import Callable
 import torch
 
 from crowdmac.model import CrowdMAC
+from crowdnav_env.forecasters import map_digest
 
 _SHARED: "weakref.WeakValueDictionary[tuple[str, torch.dtype], SharedBase]" = weakref.WeakValueDictionary()
 
@@ -75,15 +75,14 @@ class SharedBase:
     def forecast(self, past: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """past (B, 8, H, W) float32 -> (future (B, 12, H, W), decoded past (B, 8, H, W)), float32;
         the caller's own tensors (a remembered answer is cloned)."""
-        x = past.to(self.dtype)
-        key = _digest(past)
+        key = map_digest(past.detach().numpy())  # the whole batch: its shape and float32 bytes
         got = self._answers.get(key)
         if got is not None:
             self.hits += 1
             self._answers.move_to_end(key)
             return got[0].clone(), got[1].clone()
         self.misses += 1
-        fut, dec = self.model.forecast(x, observed=True)
+        fut, dec = self.model.forecast(past.to(self.dtype), observed=True)
         size = fut.nbytes + dec.nbytes
         if size <= self.max_bytes:
             self._answers[key] = (fut.clone(), dec.clone())
@@ -92,13 +91,6 @@ class SharedBase:
                 _, (f, d) = self._answers.popitem(last=False)
                 self.bytes -= f.nbytes + d.nbytes
         return fut, dec
-
-
-def _digest(past: torch.Tensor) -> bytes:
-    arr = past.detach().to(torch.float32).contiguous().numpy()
-    h = hashlib.sha256(str(tuple(arr.shape)).encode())
-    h.update(arr)
-    return h.digest()[:16]
 
 
 def shared_base(weights: str | Path, load: Callable[[Path], CrowdMAC], dtype: torch.dtype) -> SharedBase:
