@@ -15,7 +15,14 @@ import numpy as np
 NAV_RATES = (0.0, 0.3, 0.5)
 QUICK_NAV_RATES = (0.0, 0.3)
 FORECAST_POLICIES = ("ppo_crowdmac", "ppo_crowdmac_tracks")  # each compared with ppo_past, seed for seed
-POLICY_SEEDS_COMPARED = ("ppo_past", *FORECAST_POLICIES, "ppo_oracle")  # every shipped seed is evaluated
+# The control of the forecast policies' observation layout and training recipe: copy-last "forecasts"
+# in the same crops, trained on the same crowd pool, so it differs from them only in what the
+# forecast knows about the future (agents/README.md).
+LAYOUT_CONTROL = "ppo_persistence"
+# (policy, baseline) pairs of ppo_comparison, each seed for seed, with ppo_oracle for the gap
+PPO_COMPARISONS = (*((name, "ppo_past") for name in FORECAST_POLICIES), (LAYOUT_CONTROL, "ppo_past"),
+                   *((name, LAYOUT_CONTROL) for name in FORECAST_POLICIES))
+POLICY_SEEDS_COMPARED = ("ppo_past", *FORECAST_POLICIES, LAYOUT_CONTROL, "ppo_oracle")  # every shipped seed is evaluated
 DEFAULT_EPISODES = 20  # per (agent, miss rate) in the default run (its time: README); --episodes 500 for the protocol
 
 
@@ -168,33 +175,37 @@ def navigation_table(records: list[dict], tests=()) -> str:
 
 def ppo_comparison(per_episode: dict, rates) -> str:
     """Issue 5's check, seed for seed (k-th shipped seed of each): does a forecast policy
-    (:data:`FORECAST_POLICIES`) collide less than ``ppo_past``? McNemar on the paired episodes,
+    (:data:`FORECAST_POLICIES`) collide less than ``ppo_past``, and than :data:`LAYOUT_CONTROL`,
+    which sees the same crops without any knowledge of the future? McNemar on the paired episodes,
     the relative reduction, and the share of the gap to ``ppo_oracle`` that is closed:
-    (past - forecast) / (past - oracle) (:func:`agents.compare.compare`). Absolute rates stand beside both.
-    Where a policy has several seeds, a last row per rate pools them (:func:`agents.compare.pooled`)."""
+    (baseline - policy) / (baseline - oracle) (:func:`agents.compare.compare`). Absolute rates stand
+    beside both. Where a pair has several seeds, a last row per rate pools them
+    (:func:`agents.compare.pooled`). Pairs whose agents are not all shipped are left out."""
     from agents import seeds_of
     from agents.compare import compare, pooled
 
     lines = []
-    for name in FORECAST_POLICIES:
+    for name, baseline in PPO_COMPARISONS:
         by_rate: dict[float, list[dict]] = {r: [] for r in rates}
-        for fc, past, orc in zip(seeds_of(name), seeds_of("ppo_past"), seeds_of("ppo_oracle")):
+        for pol, base, orc in zip(seeds_of(name), seeds_of(baseline), seeds_of("ppo_oracle")):
             for r in rates:
-                if not all((stem, r) in per_episode for stem in (fc, past, orc)):
+                if not all((stem, r) in per_episode for stem in (pol, base, orc)):
                     continue
-                res = compare(per_episode[(fc, r)], per_episode[(past, r)], per_episode[(orc, r)])
+                res = compare(per_episode[(pol, r)], per_episode[(base, r)], per_episode[(orc, r)])
                 by_rate[r].append(res)
-                lines.append(_comparison_row(f"{fc} / {past} / {orc}", r, res))
+                lines.append(_comparison_row(f"{pol} / {base} / {orc}", r, res))
         for r, results in by_rate.items():
             if len(results) > 1:
-                lines.append(_comparison_row(f"{name}: {len(results)} seeds pooled", r, pooled(results)))
+                lines.append(_comparison_row(f"{name} / {baseline}: {len(results)} seeds pooled", r, pooled(results)))
     if not lines:
         return ""
-    return ("\nForecasts in a learned policy (issue 5): each forecast policy against `ppo_past`, the same training "
-            "seed, paired episodes; reduction = (past - forecast) / past, gap closed = (past - forecast) / "
-            "(past - oracle); pooled rows sum the seeds' discordant episodes under one exact test:\n\n"
-            "| forecast / past / oracle | miss rate | collision forecast | past | oracle | discordant (forecast only / "
-            "past only) | p | reduction | gap closed |\n|---|---|---|---|---|---|---|---|---|\n" + "\n".join(lines) + "\n")
+    return ("\nForecasts in a learned policy (issue 5): each policy against a baseline of the same training "
+            f"seed (`ppo_past`, and `{LAYOUT_CONTROL}`: the same forecast crops and crowd pool, copy-last forecasts), "
+            "paired episodes; reduction = (baseline - policy) / baseline, gap closed = (baseline - policy) / "
+            "(baseline - oracle); pooled rows sum the seeds' discordant episodes under one exact test:\n\n"
+            "| policy / baseline / oracle | miss rate | collision policy | baseline | oracle | discordant (policy only / "
+            "baseline only) | p | reduction | gap closed |\n|---|---|---|---|---|---|---|---|---|\n"
+            + "\n".join(lines) + "\n")
 
 
 def _comparison_row(label: str, rate: float, res: dict) -> str:
@@ -202,7 +213,7 @@ def _comparison_row(label: str, rate: float, res: dict) -> str:
 
     c, p, o = (res[k]["collision_rate"] for k in ("a", "b", "oracle"))
     t = res["collisions"]
-    rel = "n/a (past 0)" if math.isnan(res["collision_reduction"]) else f"{res['collision_reduction']:+.1%}"
+    rel = "n/a (baseline 0)" if math.isnan(res["collision_reduction"]) else f"{res['collision_reduction']:+.1%}"
     gap = "n/a (oracle no better)" if math.isnan(res["gap_closed"]) else f"{res['gap_closed']:+.1%}"
     return (f"| {label} | {rate:.1f} | {c:.3f} | {p:.3f} | {o:.3f} | {t['a_only']} / {t['b_only']} | "
             f"{t['p_value']:.3g} | {rel} | {gap} |")

@@ -87,11 +87,12 @@ def test_ppo_comparison_reports_reduction_and_gap_closed():
     from agents import seeds_of
     from benchmarks.robustness_navigation import ppo_comparison
 
-    stems = {n: seeds_of(n) for n in ("ppo_crowdmac", "ppo_crowdmac_tracks", "ppo_past", "ppo_oracle")}
+    stems = {n: seeds_of(n) for n in ("ppo_crowdmac", "ppo_crowdmac_tracks", "ppo_past", "ppo_oracle",
+                                      "ppo_persistence")}
     if not all(stems.values()):
-        pytest.skip("needs shipped ppo_crowdmac, ppo_crowdmac_tracks, ppo_past and ppo_oracle")
+        pytest.skip("needs shipped ppo_crowdmac, ppo_crowdmac_tracks, ppo_past, ppo_oracle and ppo_persistence")
     collided = {"ppo_past": range(0, 8), "ppo_crowdmac": range(0, 5), "ppo_crowdmac_tracks": range(0, 4),
-                "ppo_oracle": range(0, 2)}  # of 10 seeds
+                "ppo_oracle": range(0, 2), "ppo_persistence": range(0, 6)}  # of 10 seeds
     per_episode = {(s, 0.3): [{"seed": i, "outcome": "collision" if i in collided[n] else "success", "steps": 40}
                               for i in range(10)]
                    for n, ss in stems.items() for s in ss}
@@ -101,9 +102,19 @@ def test_ppo_comparison_reports_reduction_and_gap_closed():
     assert rows and "| 0 / 3 |" in rows[0] and "+37.5%" in rows[0] and "+50.0%" in rows[0]
     rows = [line for line in table.splitlines() if line.startswith(f"| {stems['ppo_crowdmac_tracks'][0]} ")]
     assert rows and "| 0 / 4 |" in rows[0] and "+50.0%" in rows[0] and "+66.7%" in rows[0]  # 0.4 against 0.8
+    # against the layout control (0.6): 2 discordant seeds, a third fewer, half of the 0.6 - 0.2 gap
+    assert (f"| {stems['ppo_crowdmac_tracks'][0]} / {stems['ppo_persistence'][0]} / {stems['ppo_oracle'][0]} | 0.3 "
+            "| 0.400 | 0.600 | 0.200 | 0 / 2 |") in table
+    row = [line for line in table.splitlines() if line.startswith(f"| {stems['ppo_crowdmac_tracks'][0]} / "
+                                                                  f"{stems['ppo_persistence'][0]} ")][0]
+    assert "+33.3%" in row and "+50.0%" in row
+    row = [line for line in table.splitlines() if line.startswith(f"| {stems['ppo_persistence'][0]} / "
+                                                                  f"{stems['ppo_past'][0]} ")][0]
+    assert "| 0 / 2 |" in row and "+25.0%" in row  # 0.6 against 0.8
     if len(stems["ppo_crowdmac"]) > 1:  # every seed alike here: pooled, the discordant counts add up
         k = len(stems["ppo_crowdmac"])
-        pooled_row = [line for line in table.splitlines() if line.startswith(f"| ppo_crowdmac: {k} seeds pooled ")]
+        pooled_row = [line for line in table.splitlines()
+                      if line.startswith(f"| ppo_crowdmac / ppo_past: {k} seeds pooled ")]
         assert pooled_row and f"| 0 / {3 * k} |" in pooled_row[0] and "+37.5%" in pooled_row[0]
     worse = {k: (v if k[0] not in stems["ppo_oracle"] else per_episode[(stems["ppo_past"][0], 0.3)])
              for k, v in per_episode.items()}  # an oracle that collides as often as past: no gap to close
