@@ -172,7 +172,8 @@ class MemoForecaster:
 
 
 def map_digest(sample: np.ndarray) -> bytes:
-    """16-byte digest of one sample's past maps (float32 ``(t_obs, H, W)``): the memo's key.
+    """16-byte digest of one sample's past maps (float32 ``(t_obs, H, W)``): the memo's key. The
+    shape is hashed with the bytes, so a whole batch has its own key (``crowdmac.shared_base``).
 
     sha256 over the array's own buffer (no bytes copy): measured twice blake2b's speed on this CPU."""
     sample = np.ascontiguousarray(sample, dtype=np.float32)
