@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 
@@ -75,3 +76,37 @@ def run_jobs(fn: Callable[[Any], Any], jobs: Sequence[Any], workers: int, thread
             results[futures[future]] = future.result()
             bar.update(1)
     return results
+
+
+@dataclass
+class JobList:
+    """One part of a benchmark for :func:`run_job_lists`: jobs of one module-level function, an
+    estimate of each job's run time in core-seconds (comparable across parts: it orders them all),
+    and what to do with the part's results (called with them in the jobs' order)."""
+
+    fn: Callable[[Any], Any]
+    jobs: list
+    cost: Callable[[Any], float]
+    finish: Callable[[list], Any]
+
+
+def _run_tagged(item: tuple) -> Any:
+    _part, fn, job = item
+    return fn(job)
+
+
+def run_job_lists(parts: Sequence[JobList], workers: int, threads: int | None = 1, desc: str = "jobs",
+                  unit: str = "job") -> list[Any]:
+    """Every part's jobs in one pool, dearest first, then each part's ``finish`` on its own results,
+    part by part: ``[p.finish([p.fn(j) for j in p.jobs]) for p in parts]``.
+
+    Why one pool: the processes start once, and one part's short jobs keep a core busy while the
+    other part's long ones run, instead of a core idling at the end of each part."""
+    items = [(k, part.fn, job) for k, part in enumerate(parts) for job in part.jobs]
+    results = run_jobs(_run_tagged, items, workers, threads, desc=desc, unit=unit,
+                       cost=lambda item: parts[item[0]].cost(item[2]))
+    out, start = [], 0
+    for part in parts:
+        out.append(part.finish(results[start:start + len(part.jobs)]))
+        start += len(part.jobs)
+    return out

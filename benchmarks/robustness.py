@@ -18,10 +18,11 @@ AD_JS / FD_JS use the CrowdMAC paper's metric (DESIGN §7). Robustness as a numb
 AD_JS against the miss rate (least squares over the rates). Writes ``forecast.json``,
 ``forecast.md`` and ``forecast_robustness.png`` to ``--out``.
 
-The default run uses an evenly spaced subset of windows (said in the output): 227 s in one
-process on a 2-core bf16 machine, 321 s at 2 workers on a 2-core fp32 one (README). ``--full``
-uses every window; ``--quick`` fewer windows and rates, same code path. Same arguments, same
-numbers, at any ``--workers`` (``benchmarks/parallel.py``).
+The default run is sized for 5 minutes on 2 cores (README): the first 12 windows of each sim setting,
+12 evenly spaced windows of each ETH-UCY scene and 6 navigation episodes per cell (the output says
+so). ``docs/results`` is ``--windows 32 --episodes 20``; ``--full`` uses every window and 500
+episodes; ``--quick`` fewer windows and rates, same code path. Both parts' jobs share one pool of
+processes. Same arguments, same numbers, at any ``--workers`` (``benchmarks/parallel.py``).
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from benchmarks.parallel import usable_cores  # noqa: E402
+from benchmarks.parallel import JobList, run_job_lists, usable_cores  # noqa: E402
 from benchmarks.robustness_report import forecast_table, plot_forecast, slope  # noqa: E402
 
 MISS_RATES = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5)
@@ -48,6 +49,7 @@ ETH_SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
 SIM_MODES = ("iid", "track", "occlusion")
 LEARNED = ("crowdmac", "crowdmac_refined", "crowdmac_tracks", "crowdmac_nomask", "convlstm")
 BASELINES = ("persistence", "mean", "flow", "constant_velocity", "constant_velocity_coast")
+DEFAULT_WINDOWS = 12  # per setting in the default run, which fits 5 minutes on 2 cores (README); docs/results: 32
 
 
 # --- window sets ---------------------------------------------------------------------------------
@@ -183,34 +185,58 @@ def forecast_setting(job: tuple) -> tuple[list[dict], set[str]]:
     return records, skipped
 
 
-def forecast_part(args) -> list[dict]:
-    from benchmarks.parallel import run_jobs
-
+def forecast_part(args) -> JobList:
+    """The forecast settings as jobs; their ``finish`` gives the records, in the grid's order."""
     rates = tuple(args.rates) if args.rates else (QUICK_RATES if args.quick else MISS_RATES)
-    n_sim = 6 if args.quick else (args.windows or 32)
-    n_eth = 8 if args.quick else (None if args.full else (args.windows or 32))
+    n_sim = 6 if args.quick else (args.windows or DEFAULT_WINDOWS)
+    n_eth = 8 if args.quick else (None if args.full else (args.windows or DEFAULT_WINDOWS))
     if args.full:
         n_sim = max(n_sim, 240)
     wanted = frozenset(args.forecasters) if args.forecasters else frozenset(BASELINES + LEARNED)
-    jobs = [("sim", s, m, r, n_sim, n_eth, wanted) for s in args.sim_scenes for m in SIM_MODES for r in rates]
-    jobs += [("eth_ucy", s, "iid", r, n_sim, n_eth, wanted) for s in args.eth_scenes for r in rates]
-    results = run_jobs(forecast_setting, jobs, args.workers, args.threads, desc="forecast robustness",
-                       unit="setting", cost=lambda job: job[0] == "eth_ucy" and n_eth is None)  # --full: whole scenes
-    records = [r for recs, _ in results for r in recs]
-    for why in sorted(set().union(*(why for _, why in results))):
-        print(f"skipped (weights not shipped): {why}")
-    return records
+    settings = [("sim", s, m, r) for s in args.sim_scenes for m in SIM_MODES for r in rates]
+    settings += [("eth_ucy", s, "iid", r) for s in args.eth_scenes for r in rates]
+    # a setting computed as another: `track` at rate 0 misses nobody, so its windows are iid's at rate 0
+    # (tests/benchmarks/test_robustness.py checks the windows are equal); its records are copies
+    same_as = {st: ("sim", st[1], "iid", 0.0) for st in settings if st[0] == "sim" and st[2] == "track" and st[3] == 0.0
+               and ("sim", st[1], "iid", 0.0) in settings}
+    computed = [st for st in settings if st not in same_as]
+
+    def cost(job: tuple) -> float:  # core-seconds, roughly: every forecaster on a window (fp32, 1 thread)
+        dataset, n = job[0], job[4 if job[0] == "sim" else 5]
+        return (0.3 if dataset == "sim" else 0.12) * (n if n is not None else 2000)  # --full: a whole scene
+
+    def finish(results: list) -> list[dict]:
+        by_setting = dict(zip(computed, results))
+        for why in sorted(set().union(*(why for _, why in results))):
+            print(f"skipped (weights not shipped): {why}")
+        return [{**r, "miss_mode": st[2]} for st in settings for r in by_setting[same_as.get(st, st)][0]]
+
+    return JobList(forecast_setting, [(*st, n_sim, n_eth, wanted) for st in computed], cost, finish)
 
 
-def navigation_part(args) -> list[dict] | None:
+def write_forecast(records: list[dict], args, argv: list[str] | None) -> None:
+    out = Path(args.out)
+    (out / "forecast.json").write_text(json.dumps(records, indent=1))
+    table = forecast_table(records)
+    subset = "" if args.full else " (an evenly spaced subset of windows; --full for all)"
+    header = f"# Forecast robustness{subset}\n\nCommand: `python benchmarks/robustness.py {' '.join(argv or sys.argv[1:])}`\n\n"
+    (out / "forecast.md").write_text(header + table)
+    plot_forecast(records, out / "forecast_robustness.png")
+    print(table)
+    print(f"wrote {out / 'forecast.json'}, {out / 'forecast.md'}, {out / 'forecast_robustness.png'}{subset}")
+
+
+def navigation_part(args) -> JobList | None:
+    """The navigation evaluations as jobs (their ``finish`` writes the navigation files), or None
+    when the agents extra is not installed."""
     try:
         from agents.evaluate import evaluate  # noqa: F401
     except ImportError as exc:
         print(f"navigation part: not available ({exc}); install the agents extra: pip install -e '.[agents]'")
         return None
-    from benchmarks.robustness_navigation import navigation_records
+    from benchmarks.robustness_navigation import navigation_part as plan
 
-    return navigation_records(args)
+    return plan(args)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -218,7 +244,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--part", choices=["forecast", "navigation", "all"], default="all")
     p.add_argument("--quick", action="store_true", help="fewer windows and rates (about a minute)")
     p.add_argument("--full", action="store_true", help="every ETH-UCY test window, 240 sim windows per setting")
-    p.add_argument("--windows", type=int, default=None, help="windows per setting (default 32)")
+    p.add_argument("--windows", type=int, default=None, help=f"windows per setting (default {DEFAULT_WINDOWS}; docs/results: 32)")
     p.add_argument("--threads", type=int, default=1,
                    help="torch threads (1: small tensors, and robust when other jobs share the CPU)")
     p.add_argument("--episodes", type=int, default=None, help="navigation episodes per setting")
@@ -246,18 +272,15 @@ def main(argv: list[str] | None = None) -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
+    parts = {}
     if args.part in ("forecast", "all"):
-        records = forecast_part(args)
-        (out / "forecast.json").write_text(json.dumps(records, indent=1))
-        table = forecast_table(records)
-        subset = "" if args.full else " (an evenly spaced subset of windows; --full for all)"
-        header = f"# Forecast robustness{subset}\n\nCommand: `python benchmarks/robustness.py {' '.join(argv or sys.argv[1:])}`\n\n"
-        (out / "forecast.md").write_text(header + table)
-        plot_forecast(records, out / "forecast_robustness.png")
-        print(table)
-        print(f"wrote {out / 'forecast.json'}, {out / 'forecast.md'}, {out / 'forecast_robustness.png'}{subset}")
-    if args.part in ("navigation", "all"):
-        navigation_part(args)
+        parts["forecast"] = forecast_part(args)
+    if args.part in ("navigation", "all") and (nav := navigation_part(args)) is not None:
+        parts["navigation"] = nav
+    done = dict(zip(parts, run_job_lists(list(parts.values()), args.workers, args.threads,
+                                         desc=f"robustness: {' and '.join(parts)}")))
+    if "forecast" in done:
+        write_forecast(done["forecast"], args, argv)
     print(f"done in {time.time() - t0:.0f} s")
 
 

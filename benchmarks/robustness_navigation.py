@@ -9,8 +9,12 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from benchmarks.parallel import JobList
 
 NAV_RATES = (0.0, 0.3, 0.5)
 QUICK_NAV_RATES = (0.0, 0.3)
@@ -23,7 +27,8 @@ LAYOUT_CONTROL = "ppo_persistence"
 PPO_COMPARISONS = (*((name, "ppo_past") for name in FORECAST_POLICIES), (LAYOUT_CONTROL, "ppo_past"),
                    *((name, LAYOUT_CONTROL) for name in FORECAST_POLICIES))
 POLICY_SEEDS_COMPARED = ("ppo_past", *FORECAST_POLICIES, LAYOUT_CONTROL, "ppo_oracle")  # every shipped seed is evaluated
-DEFAULT_EPISODES = 20  # per (agent, miss rate) in the default run (its time: README); --episodes 500 for the protocol
+DEFAULT_EPISODES = 6  # per (agent, miss rate) in the default run, which fits 5 minutes on 2 cores (README);
+# docs/results: 20; --episodes 500 for the protocol
 
 
 SEEDS_PER_SHARED_JOB = 10  # a shared job's seeds: enough to load its agents once, few enough to keep both cores busy
@@ -101,18 +106,22 @@ def merge_episodes(evals: list[tuple[str, float]], jobs: list[tuple], done: list
 
 
 def _evaluation_cost(job: tuple[tuple[str, ...], float, tuple[int, ...], int | None]) -> float:
-    """A rough guess of a job's run time, only to send the slow ones first: a CrowdMAC forecast per
-    step costs ~10x a whole step without one (batch 1, fp32), and a shared job computes it once."""
+    """A rough guess of a job's run time in core-seconds, only to send the slow ones first (beside
+    the forecast part's jobs, :func:`benchmarks.parallel.run_job_lists`): a step's CrowdMAC forecasts
+    (base and both heads, batch 1, fp32) cost ~30x a whole step without one, and a shared job
+    computes them once for all its agents."""
     from agents import forecaster_of
 
     learned = any((forecaster_of(name) or "").startswith("crowdmac") for name in job[0])
-    return len(job[2]) * (len(job[0]) + (10.0 if learned else 0.0))
+    return len(job[2]) * (0.4 * len(job[0]) + (12.0 if learned else 0.0))
 
 
-def navigation_records(args) -> list[dict]:
+def navigation_part(args) -> JobList:
+    """Every (agent, miss rate) evaluation as jobs; their ``finish`` writes ``navigation.json``,
+    ``navigation.md`` and the plot, and returns the records."""
     from agents import available, seeds_of
-    from agents.evaluate import TEST_SEEDS, paired_collision_test, summarise
-    from benchmarks.parallel import run_jobs
+    from agents.evaluate import TEST_SEEDS
+    from benchmarks.parallel import JobList
 
     rates = QUICK_NAV_RATES if args.quick else NAV_RATES
     episodes = args.episodes or (4 if args.quick else (500 if args.full else DEFAULT_EPISODES))
@@ -121,15 +130,19 @@ def navigation_records(args) -> list[dict]:
     names = available()
     if args.quick:
         names = [n for n in names if n in ("straight", "reactive", "forecast_mpc_oracle")]
-    out = Path(args.out)
     # every agent at every rate, then the other training seeds of the PPO agents (for ppo_comparison);
     # evaluate(name) runs a PPO agent's lowest seed, which stands in for that seed's own evaluation
     stems = {} if args.quick else {name: seeds_of(name) for name in POLICY_SEEDS_COMPARED if name in names}
     evals = [(name, rate) for name in names for rate in rates]
     evals += [(stem, rate) for seeds in stems.values() for rate in rates for stem in seeds[1:]]
     jobs = evaluation_jobs(evals, list(TEST_SEEDS)[:episodes], args.threads)
-    done = run_jobs(evaluation_job, jobs, args.workers, args.threads, desc="navigation robustness", unit="job",
-                    cost=_evaluation_cost)
+    return JobList(evaluation_job, jobs, _evaluation_cost,
+                   lambda done: write_navigation(evals, jobs, done, stems, names, rates, episodes, Path(args.out)))
+
+
+def write_navigation(evals, jobs, done, stems: dict, names: list[str], rates, episodes: int, out: Path) -> list[dict]:
+    from agents.evaluate import paired_collision_test, summarise
+
     per_episode = merge_episodes(evals, jobs, done)
     records = [summarise(per_episode[(name, rate)], name, rate, "iid") for name, rate in evals]
     for name, seeds in stems.items():

@@ -175,9 +175,12 @@ def map_digest(sample: np.ndarray) -> bytes:
     """16-byte digest of one sample's past maps (float32 ``(t_obs, H, W)``): the memo's key. The
     shape is hashed with the bytes, so a whole batch has its own key (``crowdmac.shared_base``).
 
-    sha256 over the array's own buffer (no bytes copy): measured twice blake2b's speed on this CPU."""
+    md5 over the array's own buffer (no bytes copy). A memo key needs no collision resistance
+    against an adversary, only 128 bits against chance, and a digest is taken at every step: on the
+    2-core fp32 machine (no SHA extensions) one (8, 80, 80) sample took 0.47 ms with md5, 0.68 ms
+    with blake2b and 1.21 ms with sha256."""
     sample = np.ascontiguousarray(sample, dtype=np.float32)
-    h = hashlib.sha256(str(sample.shape).encode())
+    h = hashlib.md5(str(sample.shape).encode(), usedforsecurity=False)
     h.update(sample)
     return h.digest()[:16]
 

@@ -56,3 +56,14 @@ def test_a_failing_job_raises_and_a_dead_worker_does_not_hang():
         run_jobs(fail_on_two, [1, 2, 3], workers=2)
     with pytest.raises(BrokenProcessPool):
         run_jobs(die_on_two, [1, 2, 3], workers=2)
+
+
+def test_job_lists_share_one_pool_and_finish_in_order():
+    pytest.importorskip("torch")
+    from benchmarks.parallel import JobList, run_job_lists
+
+    squares = JobList(square_and_mode, [3, 1, 2], cost=lambda x: x, finish=lambda res: [r[0] for r in res])
+    labels = JobList(square_and_mode, [5], cost=lambda x: 100.0, finish=lambda res: ("last", res[0][0]))
+    for workers in (1, 2):
+        assert run_job_lists([squares, labels], workers=workers) == [[9, 1, 4], ("last", 25)]
+    assert run_job_lists([], workers=2) == []

@@ -1,5 +1,6 @@
 import json
 
+import numpy as np
 import pytest
 
 pytest.importorskip("torch")
@@ -157,3 +158,26 @@ def test_merged_episodes_come_back_in_seed_order_and_are_checked():
         merge_episodes(evals, jobs[::-1], done[::-1])
     with pytest.raises(ValueError, match="episode lists"):
         merge_episodes(evals, jobs, [done[0][:1], done[1]])
+
+
+def test_track_misses_at_rate_zero_see_what_iid_sees():
+    """The forecast part computes `track` at rate 0 as `iid` at rate 0 and copies its records."""
+    for scene in ("crossing", "bottleneck"):
+        iid = robustness.sim_windows(scene, "iid", 0.0, 14)  # more than one episode's windows
+        track = robustness.sim_windows(scene, "track", 0.0, 14)
+        np.testing.assert_array_equal(iid[0], track[0])
+        np.testing.assert_array_equal(iid[1], track[1])
+        assert all(np.array_equal(a, b) for fa, fb in zip(iid[2], track[2]) for a, b in zip(fa, fb))
+    occl = robustness.sim_windows("crossing", "occlusion", 0.0, 3)  # occlusion misses even at rate 0
+    assert not np.array_equal(occl[0], robustness.sim_windows("crossing", "iid", 0.0, 3)[0])
+
+
+def test_copied_settings_keep_their_mode_and_place(quick_run):
+    out, _ = quick_run
+    records = json.loads((out / "forecast.json").read_text())
+    at_zero = {(r["miss_mode"], r["forecaster"]): (r["ad_js"], r["fd_js"])
+               for r in records if r["dataset"] == "sim" and r["miss_rate"] == 0.0}
+    assert {m for m, _ in at_zero} == {"iid", "track", "occlusion"}
+    assert all(at_zero[("track", f)] == at_zero[("iid", f)] for m, f in at_zero if m == "iid")
+    modes = [r["miss_mode"] for r in records if r["dataset"] == "sim"]
+    assert modes == sorted(modes, key=robustness.SIM_MODES.index)  # settings in the grid's order
