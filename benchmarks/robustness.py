@@ -18,8 +18,8 @@ AD_JS / FD_JS use the CrowdMAC paper's metric (DESIGN §7). Robustness as a numb
 AD_JS against the miss rate (least squares over the rates). Writes ``forecast.json``,
 ``forecast.md`` and ``forecast_robustness.png`` to ``--out``.
 
-The default run is sized for 5 minutes on 2 cores (README): the first 12 windows of each sim setting,
-12 evenly spaced windows of each ETH-UCY scene and 6 navigation episodes per cell (the output says
+The default run is sized for 5 minutes on 2 cores (README): the first 10 windows of each sim setting,
+10 evenly spaced windows of each ETH-UCY scene and 6 navigation episodes per cell (the output says
 so). ``docs/results`` is ``--windows 32 --episodes 20``; ``--full`` uses every window and 500
 episodes; ``--quick`` fewer windows and rates, same code path. Both parts' jobs share one pool of
 processes. Same arguments, same numbers, at any ``--workers`` (``benchmarks/parallel.py``).
@@ -49,7 +49,7 @@ ETH_SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
 SIM_MODES = ("iid", "track", "occlusion")
 LEARNED = ("crowdmac", "crowdmac_refined", "crowdmac_tracks", "crowdmac_nomask", "convlstm")
 BASELINES = ("persistence", "mean", "flow", "constant_velocity", "constant_velocity_coast")
-DEFAULT_WINDOWS = 12  # per setting in the default run, which fits 5 minutes on 2 cores (README); docs/results: 32
+DEFAULT_WINDOWS = 10  # per setting in the default run, which fits 5 minutes on 2 cores (README); docs/results: 32
 
 
 # --- window sets ---------------------------------------------------------------------------------
