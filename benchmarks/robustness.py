@@ -40,6 +40,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from benchmarks.parallel import JobList, run_job_lists, usable_cores  # noqa: E402
+from benchmarks.robustness_navigation import DEFAULT_EPISODES  # noqa: E402
 from benchmarks.robustness_report import forecast_table, plot_forecast, slope  # noqa: E402
 
 MISS_RATES = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5)
@@ -214,7 +215,7 @@ def forecast_part(args) -> JobList:
     return JobList(forecast_setting, [(*st, n_sim, n_eth, wanted) for st in computed], cost, finish)
 
 
-def write_forecast(records: list[dict], args, argv: list[str] | None) -> None:
+def write_forecast(records: list[dict], args, argv: list[str] | None) -> list[dict]:
     out = Path(args.out)
     (out / "forecast.json").write_text(json.dumps(records, indent=1))
     table = forecast_table(records)
@@ -224,6 +225,7 @@ def write_forecast(records: list[dict], args, argv: list[str] | None) -> None:
     plot_forecast(records, out / "forecast_robustness.png")
     print(table)
     print(f"wrote {out / 'forecast.json'}, {out / 'forecast.md'}, {out / 'forecast_robustness.png'}{subset}")
+    return records
 
 
 def navigation_part(args) -> JobList | None:
@@ -247,7 +249,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--windows", type=int, default=None, help=f"windows per setting (default {DEFAULT_WINDOWS}; docs/results: 32)")
     p.add_argument("--threads", type=int, default=1,
                    help="torch threads (1: small tensors, and robust when other jobs share the CPU)")
-    p.add_argument("--episodes", type=int, default=None, help="navigation episodes per setting")
+    p.add_argument("--episodes", type=int, default=None,
+                   help=f"navigation episodes per (agent, miss rate) (default {DEFAULT_EPISODES}; docs/results: 20)")
     p.add_argument("--workers", type=int, default=None,
                    help="processes that run the forecast settings and navigation evaluations side by side, one "
                         "job each (default: one per usable core; each job computes what it would alone, see "
@@ -274,13 +277,12 @@ def main(argv: list[str] | None = None) -> None:
     t0 = time.time()
     parts = {}
     if args.part in ("forecast", "all"):
-        parts["forecast"] = forecast_part(args)
+        fc = forecast_part(args)  # its files are written before the navigation part's
+        parts["forecast"] = JobList(fc.fn, fc.jobs, fc.cost, lambda results: write_forecast(fc.finish(results), args, argv))
     if args.part in ("navigation", "all") and (nav := navigation_part(args)) is not None:
         parts["navigation"] = nav
-    done = dict(zip(parts, run_job_lists(list(parts.values()), args.workers, args.threads,
-                                         desc=f"robustness: {' and '.join(parts)}")))
-    if "forecast" in done:
-        write_forecast(done["forecast"], args, argv)
+    run_job_lists(list(parts.values()), args.workers, args.threads,
+                  desc=f"robustness: {' and '.join(parts)}")
     print(f"done in {time.time() - t0:.0f} s")
 
 
