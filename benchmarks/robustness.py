@@ -261,6 +261,12 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--forecasters", nargs="*", default=None, help="only these forecasters (default: all)")
     p.add_argument("--rates", nargs="*", type=float, default=None, help="miss rates (default 0, 0.1, ..., 0.5)")
     args = p.parse_args(argv)
+    for flag, value in (("--windows", args.windows), ("--episodes", args.episodes)):
+        if value is not None and value < 1:  # 0 must not fall back to the default unnoticed
+            p.error(f"{flag} must be >= 1, got {value}")
+    bad_rates = [r for r in args.rates or () if not 0.0 <= r <= 1.0]
+    if bad_rates:
+        p.error(f"--rates are miss probabilities in [0, 1], got {bad_rates}")
     if args.workers is None:
         args.workers = usable_cores()
     elif args.workers < 1:

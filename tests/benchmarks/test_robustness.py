@@ -181,3 +181,14 @@ def test_copied_settings_keep_their_mode_and_place(quick_run):
     assert all(at_zero[("track", f)] == at_zero[("iid", f)] for m, f in at_zero if m == "iid")
     modes = [r["miss_mode"] for r in records if r["dataset"] == "sim"]
     assert modes == sorted(modes, key=robustness.SIM_MODES.index)  # settings in the grid's order
+
+
+@pytest.mark.parametrize("argv, message", [(["--windows", "0"], "--windows must be >= 1"),
+                                           (["--episodes", "0"], "--episodes must be >= 1"),
+                                           (["--rates", "0.3", "1.5"], "in [0, 1], got [1.5]"),
+                                           (["--workers", "0"], "--workers must be >= 1")])
+def test_bad_arguments_are_refused_before_any_work(argv, message, tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        robustness.main([*argv, "--out", str(tmp_path / "out")])
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
