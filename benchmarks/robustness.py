@@ -186,13 +186,17 @@ def forecast_setting(job: tuple) -> tuple[list[dict], set[str]]:
     return records, skipped
 
 
+def window_counts(args) -> tuple[int, int | None]:
+    """(windows per sim setting, per ETH-UCY setting; None: all of the scene's)."""
+    n_sim = 6 if args.quick else (args.windows or DEFAULT_WINDOWS)
+    n_eth = 8 if args.quick else (None if args.full else (args.windows or DEFAULT_WINDOWS))
+    return (max(n_sim, 240) if args.full else n_sim), n_eth
+
+
 def forecast_part(args) -> JobList:
     """The forecast settings as jobs; their ``finish`` gives the records, in the grid's order."""
     rates = tuple(args.rates) if args.rates else (QUICK_RATES if args.quick else MISS_RATES)
-    n_sim = 6 if args.quick else (args.windows or DEFAULT_WINDOWS)
-    n_eth = 8 if args.quick else (None if args.full else (args.windows or DEFAULT_WINDOWS))
-    if args.full:
-        n_sim = max(n_sim, 240)
+    n_sim, n_eth = window_counts(args)
     wanted = frozenset(args.forecasters) if args.forecasters else frozenset(BASELINES + LEARNED)
     settings = [("sim", s, m, r) for s in args.sim_scenes for m in SIM_MODES for r in rates]
     settings += [("eth_ucy", s, "iid", r) for s in args.eth_scenes for r in rates]
@@ -219,8 +223,12 @@ def write_forecast(records: list[dict], args, argv: list[str] | None) -> list[di
     out = Path(args.out)
     (out / "forecast.json").write_text(json.dumps(records, indent=1))
     table = forecast_table(records)
-    subset = "" if args.full else " (an evenly spaced subset of windows; --full for all)"
-    header = f"# Forecast robustness{subset}\n\nCommand: `python benchmarks/robustness.py {' '.join(argv or sys.argv[1:])}`\n\n"
+    n_sim, n_eth = window_counts(args)
+    subset = (f" ({n_sim} windows per sim setting, every ETH-UCY window)" if n_eth is None else
+              f" (a subset of windows: the first {n_sim} of each sim setting, {n_eth} evenly spaced of each "
+              "ETH-UCY scene; --full for all)")
+    command = " ".join(["python benchmarks/robustness.py", *(sys.argv[1:] if argv is None else argv)])
+    header = f"# Forecast robustness{subset}\n\nCommand: `{command}`\n\n"
     (out / "forecast.md").write_text(header + table)
     plot_forecast(records, out / "forecast_robustness.png")
     print(table)

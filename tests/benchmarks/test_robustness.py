@@ -192,3 +192,10 @@ def test_bad_arguments_are_refused_before_any_work(argv, message, tmp_path, caps
         robustness.main([*argv, "--out", str(tmp_path / "out")])
     assert message in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def test_the_table_says_which_windows_and_which_command(quick_run):
+    out, argv = quick_run
+    head = (out / "forecast.md").read_text().splitlines()
+    assert "the first 6 of each sim setting, 8 evenly spaced of each ETH-UCY scene" in head[0]
+    assert head[2] == f"Command: `python benchmarks/robustness.py {' '.join(argv)}`"
