@@ -193,8 +193,9 @@ def window_counts(args) -> tuple[int, int | None]:
     return (max(n_sim, 240) if args.full else n_sim), n_eth
 
 
-def forecast_part(args) -> JobList:
-    """The forecast settings as jobs; their ``finish`` gives the records, in the grid's order."""
+def forecast_part(args, argv: list[str] | None) -> JobList:
+    """The forecast settings as jobs; their ``finish`` writes ``forecast.json``, ``forecast.md`` and
+    the plot (before the navigation part's files), and returns the records, in the grid's order."""
     rates = tuple(args.rates) if args.rates else (QUICK_RATES if args.quick else MISS_RATES)
     n_sim, n_eth = window_counts(args)
     wanted = frozenset(args.forecasters) if args.forecasters else frozenset(BASELINES + LEARNED)
@@ -214,16 +215,15 @@ def forecast_part(args) -> JobList:
         by_setting = dict(zip(computed, results))
         for why in sorted(set().union(*(why for _, why in results))):
             print(f"skipped (weights not shipped): {why}")
-        return [{**r, "miss_mode": st[2]} for st in settings for r in by_setting[same_as.get(st, st)][0]]
+        records = [{**r, "miss_mode": st[2]} for st in settings for r in by_setting[same_as.get(st, st)][0]]
+        return write_forecast(records, Path(args.out), n_sim, n_eth, argv)
 
     return JobList(forecast_setting, [(*st, n_sim, n_eth, wanted) for st in computed], cost, finish)
 
 
-def write_forecast(records: list[dict], args, argv: list[str] | None) -> list[dict]:
-    out = Path(args.out)
+def write_forecast(records: list[dict], out: Path, n_sim: int, n_eth: int | None, argv: list[str] | None) -> list[dict]:
     (out / "forecast.json").write_text(json.dumps(records, indent=1))
     table = forecast_table(records)
-    n_sim, n_eth = window_counts(args)
     subset = (f" ({n_sim} windows per sim setting, every ETH-UCY window)" if n_eth is None else
               f" (a subset of windows: the first {n_sim} of each sim setting, {n_eth} evenly spaced of each "
               "ETH-UCY scene; --full for all)")
@@ -291,8 +291,7 @@ def main(argv: list[str] | None = None) -> None:
     t0 = time.time()
     parts = {}
     if args.part in ("forecast", "all"):
-        fc = forecast_part(args)  # its files are written before the navigation part's
-        parts["forecast"] = JobList(fc.fn, fc.jobs, fc.cost, lambda results: write_forecast(fc.finish(results), args, argv))
+        parts["forecast"] = forecast_part(args, argv)
     if args.part in ("navigation", "all") and (nav := navigation_part(args)) is not None:
         parts["navigation"] = nav
     run_job_lists(list(parts.values()), args.workers, args.threads,

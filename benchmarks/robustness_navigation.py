@@ -137,11 +137,13 @@ def navigation_part(args) -> JobList:
     evals += [(stem, rate) for seeds in stems.values() for rate in rates for stem in seeds[1:]]
     jobs = evaluation_jobs(evals, list(TEST_SEEDS)[:episodes], args.threads)
     return JobList(evaluation_job, jobs, _evaluation_cost,
-                   lambda done: write_navigation(evals, jobs, done, stems, names, rates, episodes, Path(args.out)))
+                   lambda done: write_navigation(evals, jobs, done, stems, rates, episodes, Path(args.out)))
 
 
-def write_navigation(evals, jobs, done, stems: dict, names: list[str], rates, episodes: int, out: Path) -> list[dict]:
+def write_navigation(evals, jobs, done, stems: dict, rates, episodes: int, out: Path) -> list[dict]:
     from agents.evaluate import paired_collision_test, summarise
+
+    names = {name for name, _ in evals}
 
     per_episode = merge_episodes(evals, jobs, done)
     records = [summarise(per_episode[(name, rate)], name, rate, "iid") for name, rate in evals]
