@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 import torch
 
 if TYPE_CHECKING:
-    from crowdmac.model import CrowdMACConfig
+    from crowdmac.config import CrowdMACConfig
 
 
 def sincos_table(n: int, d: int) -> torch.Tensor:

@@ -29,13 +29,13 @@ lr 2e-4, selection on the split's val windows (the starting point included) ->
 weights/eth_ucy_<scene>.safetensors. (Earlier shipped splits used TDM from stage 1; on every
 split the near-future fine-tune had the better val AD, see the README.)
 
-Why these choices (measured, see crowdmac/model.py): the earlier ReLU output and L1 term made the
+Why these choices (measured, see crowdmac/config.py): the earlier ReLU output and L1 term made the
 forecast mass decay over the horizon (16.6 true people -> 6 by the last frame on sim validation),
 because a ReLU passes no gradient to an empty pixel that a person is about to walk into; the
 straight-through ReLU keeps outputs non-negative without that trap. Each stage has a wall-clock
 cap; a capped stage still exports its best validated checkpoint. An earlier recipe pretrained
 ``small_res`` with multi-task masking first; ``small_local`` learns motion from scratch faster
-than that model ever did (crowdmac/model.py), so the extra stage went.
+than that model ever did (crowdmac/config.py), so the extra stage went.
 """
 
 from __future__ import annotations
