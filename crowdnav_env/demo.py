@@ -1,6 +1,8 @@
 """A short demo: one episode to a GIF, and one rendered frame per scenario to ``docs/``.
 
-``python -m crowdnav_env.demo --out docs/demo.gif [--scenario crossing] [--miss-rate 0.3]``
+``python -m crowdnav_env.demo --out demo.gif [--scenario crossing] [--miss-rate 0.3] [--frames-dir docs]``
+
+The README's animation of planners side by side comes from ``agents.demo`` instead.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ def go_to_goal(obs: dict) -> np.ndarray:
 
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", default="docs/demo.gif", help="episode video (.gif or .mp4)")
+    p.add_argument("--out", default="demo.gif", help="episode video (.gif or .mp4)")
     p.add_argument("--scenario", default="crossing", choices=sorted(SCENARIOS))
     p.add_argument("--miss-rate", type=float, default=0.3)
     p.add_argument("--forecaster", default="oracle", help="forecast shown as contours")
