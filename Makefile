@@ -18,8 +18,10 @@ venv: $(BIN)/activate-done
 run: venv
 	$(BIN)/python benchmarks/robustness.py
 
-demo: venv
-	$(BIN)/python -m crowdnav_env.demo --out docs/demo.gif
+demo: venv  # docs/demo.gif: three planners on test seed 1000 at 30% misses
+	$(BIN)/python -m agents.demo --agents forecast_mpc_constant_velocity forecast_mpc_constant_velocity_coast \
+		forecast_mpc_crowdmac_tracks --labels "constant velocity" "coasting tracker" "CrowdMAC + tracker" \
+		--seed 1000 --miss-rate 0.3 --out docs/demo.gif
 
 test: venv
 	$(BIN)/python -m pytest -q
