@@ -5,6 +5,8 @@
     python -m agents.evaluate --agent ppo_oracle --miss-rate 0.3 --per-episode o.json
     python -m agents.compare a.json b.json --oracle o.json
     python -m agents.compare a_s0.json b_s0.json a_s1.json b_s1.json   # per seed, then pooled
+    python -m agents.compare --records docs/records/navigation_500.json \
+        ppo_crowdmac_tracks_s0:0.3 ppo_past_s0:0.3 --oracle ppo_oracle_s0:0.3   # the committed records
 
 Prints, for agent a against agent b on the seeds they share (it refuses runs that are not paired):
 each one's collision / success / timeout rate and time to goal, exact McNemar tests on per-seed
@@ -52,6 +54,34 @@ def load_episodes(path: str | Path) -> list[dict[str, Any]]:
     if len(set(seeds)) != len(seeds):
         raise ValueError(f"{path}: {len(seeds) - len(set(seeds))} seeds appear twice")
     return eps
+
+
+def episodes_from_records(path: str | Path, spec: str) -> list[dict[str, Any]]:
+    """``AGENT[_sSEED]:MISS_RATE`` in a records file (``docs/records/navigation_500.json``, written by
+    ``scripts/collect_navigation_records.py``) -> that evaluation's per-episode records (seed,
+    outcome, steps), as ``load_episodes`` gives them from a ``--per-episode`` file."""
+    name, sep, rate = spec.rpartition(":")
+    if not sep:
+        raise ValueError(f"{spec!r}: expected AGENT[_sSEED]:MISS_RATE, e.g. ppo_past_s0:0.3")
+    try:
+        miss_rate = float(rate)
+    except ValueError:
+        raise ValueError(f"{spec!r}: miss rate {rate!r} is not a number") from None
+    base, _, seed_txt = name.rpartition("_s")
+    agent, seed = (base, int(seed_txt)) if base and seed_txt.isdigit() else (name, None)
+    doc = json.loads(Path(path).read_text())
+    recs = doc["records"] if isinstance(doc, dict) and "records" in doc else None
+    if not isinstance(recs, list):
+        raise ValueError(f"{path}: not a records file (expected {{'records': [...]}})")
+    hits = [r for r in recs if r["agent"] == agent and r["training_seed"] == seed and abs(r["miss_rate"] - miss_rate) < 1e-9]
+    if not hits:
+        have = sorted({f"{r['agent']}" + ("" if r["training_seed"] is None else f"_s{r['training_seed']}") + f":{r['miss_rate']:g}"
+                       for r in recs})
+        raise ValueError(f"{path}: no record {spec!r}; there are: {', '.join(have)}")
+    rec = hits[0]
+    codes = {"S": "success", "C": "collision", "T": "timeout"}
+    first = int(rec.get("first_seed", 1000))
+    return [{"seed": first + i, "outcome": codes[c], "steps": int(n)} for i, (c, n) in enumerate(zip(rec["outcomes"], rec["steps"]))]
 
 
 def _by_seed(eps: list[dict[str, Any]]) -> dict[int, dict[str, Any]]:
@@ -140,6 +170,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
                          "(e.g. ppo_past); several pairs (one per training seed) are also pooled")
     ap.add_argument("--oracle", nargs="*", default=[], help="the oracle's per-episode file for each pair, for the gap closed")
     ap.add_argument("--json", default=None, help="also write the comparison here")
+    ap.add_argument("--records", default=None,
+                    help="read AGENT[_sSEED]:MISS_RATE entries of this records file instead of per-episode files "
+                         "(docs/records/navigation_500.json: the README's 500-episode evaluations)")
     args = ap.parse_args(argv)
     if len(args.files) % 2:
         ap.error(f"files come in pairs (a b); got {len(args.files)}")
@@ -147,10 +180,14 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     if args.oracle and len(args.oracle) != len(pairs):
         ap.error(f"--oracle needs one file per pair: {len(pairs)} pairs, {len(args.oracle)} oracle files")
     oracles = args.oracle or [None] * len(pairs)
+    def load(f: str) -> list[dict[str, Any]]:
+        return episodes_from_records(args.records, f) if args.records else load_episodes(f)
+
     results = []
     for (a, b), o in zip(pairs, oracles):
-        res = compare(load_episodes(a), load_episodes(b), load_episodes(o) if o else None)
-        names = [Path(f).name.removesuffix(".json").removesuffix(".episodes") for f in (a, b, o or "oracle")]
+        res = compare(load(a), load(b), load(o) if o else None)
+        names = [f if args.records else Path(f).name.removesuffix(".json").removesuffix(".episodes")
+                 for f in (a, b, o or "oracle")]
         print(report(res, names))
         results.append(res)
     out = {"pairs": results, "pooled": pooled(results) if len(results) > 1 else None}

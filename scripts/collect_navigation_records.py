@@ -1,0 +1,104 @@
+"""Gather the 500-episode test records behind the README's navigation table into one committed file.
+
+The evaluations themselves (``python -m agents.evaluate --episodes 500 --json ... --per-episode ...``)
+wrote their files under the git-ignored ``runs/``; this copies each record and its per-seed outcomes
+into ``docs/records/navigation_500.json`` so that the table, its paired tests and
+``benchmarks/plot_navigation_records.py`` can be checked from the repository alone. It reads only
+files that exist on the machine that ran the evaluations (the 2-core fp32 machine, 16-17 Dec 2026);
+elsewhere it stops and names the first missing one.
+
+``python scripts/collect_navigation_records.py [--out docs/records/navigation_500.json]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+OUTCOME_CODE = {"success": "S", "collision": "C", "timeout": "T"}
+
+# (agent, training seed or None, shipped, {miss rate: (record file, per-episode file)}), paths under runs/
+PLANNERS = ["straight", "reactive", "forecast_mpc_persistence", "forecast_mpc_constant_velocity",
+            "forecast_mpc_constant_velocity_coast", "forecast_mpc_oracle"]
+
+
+def _pair(stem: str) -> tuple[str, str]:
+    return f"{stem}.json", f"{stem}.episodes.json"
+
+
+def sources() -> list[tuple[str, int | None, bool, dict[float, tuple[str, str]]]]:
+    """Where each record lives: the evaluation scripts' output folders of sessions 16-22."""
+    out: list[tuple[str, int | None, bool, dict[float, tuple[str, str]]]] = []
+    for name in PLANNERS:
+        out.append((name, None, True, {r: _pair(f"s19/recheck/{name}_m{r:.1f}") for r in (0.0, 0.3)}))
+    for name in ("forecast_mpc", "forecast_mpc_crowdmac_refined"):
+        out.append((name, None, True, {r: _pair(f"s21/fp32eval/{name}_m{r:.1f}") for r in (0.0, 0.3)}))
+    out.append(("forecast_mpc_crowdmac_tracks", None, True,
+                {0.0: _pair("s22/fp32eval/forecast_mpc_crowdmac_tracks_m0"),
+                 0.3: _pair("s21/fp32eval/forecast_mpc_crowdmac_tracks_m0.3")}))
+    calibrated = {r: _pair(f"s22/fp32eval/forecast_mpc_calibrated_m{r:g}") for r in (0.0, 0.3)}
+    if all((ROOT / "runs" / p[0]).exists() for p in calibrated.values()):
+        out.append(("forecast_mpc_calibrated", None, True, calibrated))
+    past = {0: "s16/eval/past_s0", 1: "s17/eval/ppo_past_s1", 2: "s18/eval/ppo_past_s2"}
+    oracle = {0: "s17/eval/ppo_oracle_s0", 1: "s17/eval/ppo_oracle_s1", 2: "s18/eval/ppo_oracle_s2"}
+    crowdmac = {0: "s21/fp32eval/ppo_crowdmac", 1: "s21/fp32eval/ppo_crowdmac_s1", 2: "s21/fp32eval/ppo_crowdmac_s2"}
+    for agent, stems in (("ppo_past", past), ("ppo_oracle", oracle), ("ppo_crowdmac", crowdmac)):
+        for seed, stem in stems.items():
+            zero = "_m0.0" if stem.startswith("s21/") else "_m0"
+            out.append((agent, seed, True, {0.0: _pair(stem + zero), 0.3: _pair(stem + "_m0.3")}))
+    for seed in (0, 1, 2):
+        out.append(("ppo_crowdmac_tracks", seed, True,
+                    {0.0: _pair(f"s16/eval/tracks_s{seed}_m0"), 0.3: _pair(f"s16/eval/tracks_s{seed}_m0.3")}))
+    for seed in (0, 1):
+        out.append(("ppo_persistence", seed, True,
+                    {0.0: _pair(f"s20/eval/persistence_s{seed}_m0"), 0.3: _pair(f"s20/eval/persistence_s{seed}_m0.3")}))
+        out.append(("ppo_past_pool", seed, False,  # the matched controls: ppo_past's recipe on the crowd pool
+                    {0.0: _pair(f"s16/eval/past_pool_s{seed}_m0"), 0.3: _pair(f"s16/eval/past_pool_s{seed}_m0.3")}))
+    return out
+
+
+def load_record(rec_path: Path, eps_path: Path, rate: float) -> dict:
+    rec = json.loads(rec_path.read_text())
+    rec = rec[0] if isinstance(rec, list) else rec
+    eps = json.loads(eps_path.read_text())
+    seeds = [e["seed"] for e in eps]
+    if seeds != list(range(1000, 1500)):
+        raise SystemExit(f"{eps_path}: seeds are not the test seeds 1000-1499 in order")
+    if abs(rec["miss_rate"] - rate) > 1e-9 or rec["episodes"] != 500:
+        raise SystemExit(f"{rec_path}: miss rate {rec['miss_rate']} / {rec['episodes']} episodes, expected {rate} / 500")
+    rec["outcomes"] = "".join(OUTCOME_CODE[e["outcome"]] for e in eps)
+    rec["steps"] = [e["steps"] for e in eps]
+    return rec
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", default=str(ROOT / "docs/records/navigation_500.json"))
+    a = ap.parse_args(argv)
+    records = []
+    for agent, seed, shipped, files in sources():
+        for rate, (rec_file, eps_file) in sorted(files.items()):
+            rec_path, eps_path = ROOT / "runs" / rec_file, ROOT / "runs" / eps_file
+            for p in (rec_path, eps_path):
+                if not p.exists():
+                    raise SystemExit(f"missing {p}: this script runs only where the evaluations ran")
+            rec = load_record(rec_path, eps_path, rate)
+            rec.update(agent=agent, training_seed=seed, shipped=shipped, source=f"runs/{rec_file}")
+            records.append(rec)
+    out = Path(a.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    doc = {"about": "500-episode test records (seeds 1000-1499, crossing, iid misses), 2-core fp32 machine, "
+                    "16-17 Dec 2026. outcomes: one letter per seed in order (S success, C collision, T timeout); "
+                    "steps: the episode lengths (0.4 s each).",
+           "records": records}
+    tmp = out.with_suffix(".tmp")
+    lines = [json.dumps(r, separators=(",", ":")) for r in records]  # one record per line: readable diffs
+    tmp.write_text('{"about": ' + json.dumps(doc["about"]) + ',\n"records": [\n' + ",\n".join(lines) + "\n]}\n")
+    tmp.replace(out)
+    print(f"wrote {out}: {len(records)} records ({out.stat().st_size // 1024} KiB)")
+
+
+if __name__ == "__main__":
+    main()
