@@ -180,8 +180,12 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     if args.oracle and len(args.oracle) != len(pairs):
         ap.error(f"--oracle needs one file per pair: {len(pairs)} pairs, {len(args.oracle)} oracle files")
     oracles = args.oracle or [None] * len(pairs)
+
     def load(f: str) -> list[dict[str, Any]]:
-        return episodes_from_records(args.records, f) if args.records else load_episodes(f)
+        try:
+            return episodes_from_records(args.records, f) if args.records else load_episodes(f)
+        except (ValueError, OSError) as e:  # a bad file or entry: a one-line CLI error, not a traceback
+            ap.error(str(e))
 
     results = []
     for (a, b), o in zip(pairs, oracles):

@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> None:
                 if not p.exists():
                     raise SystemExit(f"missing {p}: this script runs only where the evaluations ran")
             rec = load_record(rec_path, eps_path, rate)
-            rec.update(agent=agent, training_seed=seed, shipped=shipped, source=f"runs/{rec_file}")
+            rec.update(agent=agent, training_seed=seed, shipped=shipped, first_seed=1000, source=f"runs/{rec_file}")
             records.append(rec)
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)

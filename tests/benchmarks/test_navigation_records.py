@@ -55,3 +55,9 @@ def test_the_figure_is_drawn(tmp_path):
     assert order[0] == "forecast_mpc_oracle" and order.index("straight") < order.index("ppo_past")
     main(["--records", str(RECORDS), "--out", str(tmp_path / "n.png")])
     assert (tmp_path / "n.png").stat().st_size > 10_000
+
+
+def test_compare_cli_names_a_missing_entry(capsys):
+    with pytest.raises(SystemExit):
+        compare_main(["--records", str(RECORDS), "ppo_past_s0:0.3", "ppo_nothing:0.3"])
+    assert "no record 'ppo_nothing:0.3'" in capsys.readouterr().err
