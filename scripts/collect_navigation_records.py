@@ -54,8 +54,9 @@ def sources() -> list[tuple[str, int | None, bool, dict[float, tuple[str, str]]]
     for seed in (0, 1):
         out.append(("ppo_persistence", seed, True,
                     {0.0: _pair(f"s20/eval/persistence_s{seed}_m0"), 0.3: _pair(f"s20/eval/persistence_s{seed}_m0.3")}))
-        out.append(("ppo_past_pool", seed, False,  # the matched controls: ppo_past's recipe on the crowd pool
-                    {0.0: _pair(f"s16/eval/past_pool_s{seed}_m0"), 0.3: _pair(f"s16/eval/past_pool_s{seed}_m0.3")}))
+    for seed, folder in ((0, "s16"), (1, "s16"), (2, "s22")):  # the matched controls: ppo_past on the crowd pool
+        out.append(("ppo_past_pool", seed, False,
+                    {0.0: _pair(f"{folder}/eval/past_pool_s{seed}_m0"), 0.3: _pair(f"{folder}/eval/past_pool_s{seed}_m0.3")}))
     return out
 
 
