@@ -56,32 +56,47 @@ def load_episodes(path: str | Path) -> list[dict[str, Any]]:
     return eps
 
 
+def record_key(rec: dict[str, Any]) -> str:
+    """A records entry's name for ``--records``: ``AGENT[_sSEED]:MISS_RATE`` (``ppo_past_s0:0.3``)."""
+    seed = rec.get("training_seed")
+    return f"{rec['agent']}{'' if seed is None else f'_s{seed}'}:{rec['miss_rate']:g}"
+
+
 def episodes_from_records(path: str | Path, spec: str) -> list[dict[str, Any]]:
     """``AGENT[_sSEED]:MISS_RATE`` in a records file (``docs/records/navigation_500.json``, written by
     ``scripts/collect_navigation_records.py``) -> that evaluation's per-episode records (seed,
-    outcome, steps), as ``load_episodes`` gives them from a ``--per-episode`` file."""
+    outcome, steps), checked as ``load_episodes`` checks a ``--per-episode`` file."""
+    path = Path(path)
     name, sep, rate = spec.rpartition(":")
-    if not sep:
+    if not sep or not name:
         raise ValueError(f"{spec!r}: expected AGENT[_sSEED]:MISS_RATE, e.g. ppo_past_s0:0.3")
     try:
-        miss_rate = float(rate)
+        spec_key = f"{name}:{float(rate):g}"
     except ValueError:
         raise ValueError(f"{spec!r}: miss rate {rate!r} is not a number") from None
-    base, _, seed_txt = name.rpartition("_s")
-    agent, seed = (base, int(seed_txt)) if base and seed_txt.isdigit() else (name, None)
-    doc = json.loads(Path(path).read_text())
-    recs = doc["records"] if isinstance(doc, dict) and "records" in doc else None
-    if not isinstance(recs, list):
-        raise ValueError(f"{path}: not a records file (expected {{'records': [...]}})")
-    hits = [r for r in recs if r["agent"] == agent and r["training_seed"] == seed and abs(r["miss_rate"] - miss_rate) < 1e-9]
-    if not hits:
-        have = sorted({f"{r['agent']}" + ("" if r["training_seed"] is None else f"_s{r['training_seed']}") + f":{r['miss_rate']:g}"
-                       for r in recs})
-        raise ValueError(f"{path}: no record {spec!r}; there are: {', '.join(have)}")
+    try:
+        doc = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path}: not JSON ({e})") from None
+    recs = doc.get("records") if isinstance(doc, dict) else None
+    if not isinstance(recs, list) or not all(isinstance(r, dict) and {"agent", "miss_rate"} <= set(r) for r in recs):
+        raise ValueError(f"{path}: not a records file (expected {{'records': [{{'agent': ..., 'miss_rate': ...}}, ...]}})")
+    hits = [r for r in recs if record_key(r) == spec_key]  # the same key both ways: it round-trips
+    if len(hits) != 1:
+        if hits:
+            raise ValueError(f"{path}: {len(hits)} records are {spec_key!r}")
+        have = ", ".join(sorted(record_key(r) for r in recs))
+        raise ValueError(f"{path}: no record {spec_key!r}; there are: {have}")
     rec = hits[0]
+    outcomes, steps = rec.get("outcomes"), rec.get("steps")
+    if not isinstance(outcomes, str) or not isinstance(steps, list) or len(outcomes) != len(steps) or not steps:
+        raise ValueError(f"{path}: record {spec_key!r} needs an 'outcomes' string and a 'steps' list of one length")
     codes = {"S": "success", "C": "collision", "T": "timeout"}
+    if set(outcomes) - set(codes):
+        raise ValueError(f"{path}: record {spec_key!r} has outcome codes {sorted(set(outcomes) - set(codes))}; "
+                         f"valid: {sorted(codes)}")
     first = int(rec.get("first_seed", 1000))
-    return [{"seed": first + i, "outcome": codes[c], "steps": int(n)} for i, (c, n) in enumerate(zip(rec["outcomes"], rec["steps"]))]
+    return [{"seed": first + i, "outcome": codes[c], "steps": int(n)} for i, (c, n) in enumerate(zip(outcomes, steps))]
 
 
 def _by_seed(eps: list[dict[str, Any]]) -> dict[int, dict[str, Any]]:
@@ -189,7 +204,10 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
 
     results = []
     for (a, b), o in zip(pairs, oracles):
-        res = compare(load(a), load(b), load(o) if o else None)
+        try:
+            res = compare(load(a), load(b), load(o) if o else None)
+        except ValueError as e:  # runs that are not paired
+            ap.error(f"{a} against {b}: {e}")
         names = [f if args.records else Path(f).name.removesuffix(".json").removesuffix(".episodes")
                  for f in (a, b, o or "oracle")]
         print(report(res, names))

@@ -22,8 +22,12 @@ import cv2
 import numpy as np
 
 from agents.evaluate import resolve_agent, run_episode, set_threads
+from crowdnav_env.perception import MISS_MODES
+from crowdnav_env.scenarios import SCENARIOS
+from crowdnav_env.simulation import FRAME_S
 
 LABEL_PX = 22  # height of the name bar and of the status bar (px)
+FONT_SCALE = 0.45  # the labels' largest font scale; a long label is drawn smaller to fit its panel
 OUTCOME_RGB = {"success": (40, 150, 60), "collision": (200, 40, 40), "timeout": (140, 140, 140)}
 
 
@@ -46,17 +50,23 @@ def panel(frame: np.ndarray, name: str, status: str, status_rgb: tuple[int, int,
     body = cv2.resize(frame, (size_px, size_px), interpolation=cv2.INTER_AREA)
     top = np.full((LABEL_PX, size_px, 3), 255, np.uint8)
     bottom = np.full((LABEL_PX, size_px, 3), 255, np.uint8)
-    font, scale = cv2.FONT_HERSHEY_SIMPLEX, 0.45
-    cv2.putText(top, name, (4, LABEL_PX - 7), font, scale, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.putText(bottom, status, (4, LABEL_PX - 7), font, scale, status_rgb, 1, cv2.LINE_AA)
+    for bar, text, rgb in ((top, name, (0, 0, 0)), (bottom, status, status_rgb)):
+        font = cv2.FONT_HERSHEY_SIMPLEX
+        width_px = cv2.getTextSize(text, font, FONT_SCALE, 1)[0][0]
+        scale = FONT_SCALE * min(1.0, (size_px - 8) / max(width_px, 1))  # shrink a label that would be cut off
+        cv2.putText(bar, text, (4, LABEL_PX - 7), font, scale, rgb, 1, cv2.LINE_AA)
     return np.concatenate([top, body, bottom], axis=0)
 
 
 def side_by_side(runs: list[tuple[str, list[np.ndarray], dict[str, Any]]], size_px: int = 256,
-                 frame_s: float = 0.4) -> list[np.ndarray]:
-    """Tile the runs' frames left to right, frame by frame; a finished run holds its last frame."""
+                 frame_s: float = FRAME_S) -> list[np.ndarray]:
+    """Tile the runs' frames left to right, frame by frame; a finished run holds its last frame.
+    ``frame_s`` is the time between frames (s), for the clock under each panel."""
     if not runs:
         raise ValueError("side_by_side: no runs")
+    for name, frames, _ in runs:
+        if not frames:
+            raise ValueError(f"side_by_side: run {name!r} has no frames")
     n = max(len(frames) for _, frames, _ in runs)
     out = []
     for i in range(n):
@@ -80,8 +90,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--labels", nargs="+", default=None, help="panel titles, one per agent (default: the names)")
     ap.add_argument("--seed", type=int, default=1000, help="episode seed (test seeds are 1000-1499)")
     ap.add_argument("--miss-rate", type=float, default=0.3)
-    ap.add_argument("--miss-mode", default="iid")
-    ap.add_argument("--scenario", default="crossing")
+    ap.add_argument("--miss-mode", default="iid", choices=MISS_MODES)
+    ap.add_argument("--scenario", default="crossing", choices=sorted(SCENARIOS))
     ap.add_argument("--size-px", type=int, default=256, help="side of each panel (px)")
     ap.add_argument("--out", default="demo.gif", help=".gif or .mp4")
     a = ap.parse_args(argv)
@@ -97,10 +107,12 @@ def main(argv: list[str] | None = None) -> None:
     set_threads(1)
     runs = []
     for name, label in zip(a.agents, labels):
-        frames, rec = record(name, a.seed, a.miss_rate, a.miss_mode, a.scenario)
+        try:
+            frames, rec = record(name, a.seed, a.miss_rate, a.miss_mode, a.scenario)
+        except (ValueError, FileNotFoundError) as e:  # an unknown agent or a missing file: say which
+            ap.error(f"--agents {name}: {e}")
         print(f"{name}: {rec['outcome']} after {rec['steps']} steps, min gap {rec['min_gap_m']:.2f} m", flush=True)
         runs.append((label, frames, rec))
-    from crowdnav_env.simulation import FRAME_S
     from crowdnav_env.rendering import write_video
 
     path = write_video(side_by_side(runs, a.size_px, FRAME_S), a.out, fps=1.0 / FRAME_S)

@@ -143,7 +143,7 @@ class CrowdMACConfig:
 CONFIGS: dict[str, CrowdMACConfig] = {
     # As published: ViT-S encoder, public-code decoder. ~23 M parameters.
     "paper": CrowdMACConfig(),
-    # Chosen by measurement on the 2-core CPU (see crowdmac/bench_model.py and the report).
+    # Chosen by measurement on the 2-core CPU (see benchmarks/speed_forecast.py and docs/speed.md).
     "small": CrowdMACConfig(enc_dim=192, enc_depth=4, enc_heads=3, dec_dim=128, dec_depth=2,
                             dec_heads=4),
     # "small" + copy-last residual and a straight-through ReLU (the earlier shipped weights; see above).

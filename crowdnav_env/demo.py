@@ -1,4 +1,4 @@
-"""A short demo: one episode to a GIF, and one rendered frame per scenario to ``docs/``.
+"""A short demo: one go-to-goal episode to a GIF, and (``--frames-dir``) one rendered frame per scenario.
 
 ``python -m crowdnav_env.demo --out demo.gif [--scenario crossing] [--miss-rate 0.3] [--frames-dir docs]``
 

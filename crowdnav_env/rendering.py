@@ -14,6 +14,8 @@ from typing import Callable
 import cv2
 import numpy as np
 
+from .simulation import FRAME_S
+
 SCALE = 8  # canvas pixels per map pixel (80 px map -> 640 px frame)
 _FORECAST_FRAMES = (4, 11)  # 2.0 s and 4.8 s ahead
 _FORECAST_COLOURS = ((235, 160, 50), (150, 50, 0))  # RGB, light -> dark
@@ -86,28 +88,37 @@ def render_frame(env) -> np.ndarray:
     return img
 
 
-def write_video(frames: list[np.ndarray], path: str | Path, fps: float = 2.5, gif_colors: int = 128) -> Path:
+def write_video(frames: list[np.ndarray], path: str | Path, fps: float = 2.5, gif_colors: int = 128,
+                hold_last_s: float = 2.0) -> Path:
     """Write RGB frames to ``.gif`` (Pillow) or ``.mp4`` (OpenCV).
 
-    A GIF gets one palette of ``gif_colors`` colours for all its frames, chosen from a sample of
-    them: with the density's soft gradients, per-frame palettes made files twice as large (a
-    2-panel, 51-frame ``agents.demo`` at 320 px: 3.1 MB with a palette per frame, 1.4 MB with one
-    palette of 128 colours), and a shared palette does not flicker between frames."""
+    A GIF's frames are all mapped onto one set of ``gif_colors`` colours, chosen from a sample of
+    frames that always includes the last one (where the outcome is drawn). With the density's soft
+    gradients, a palette per frame made files about twice as large (a 2-panel, 51-frame
+    ``agents.demo`` at 320 px: 3.1 MB against 1.4 MB with 128 shared colours), and shared colours do
+    not flicker. Pillow still stores a local table per frame, but every entry comes from the shared
+    set. The GIF's last frame stays ``hold_last_s`` seconds before it loops, so the outcome can be
+    read."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     if not frames:
         raise ValueError("write_video: no frames")
+    if not fps > 0:
+        raise ValueError(f"write_video: fps={fps}; must be > 0")
+    path.parent.mkdir(parents=True, exist_ok=True)
     if path.suffix == ".gif":
         from PIL import Image
 
         if not 2 <= gif_colors <= 256:
             raise ValueError(f"write_video: gif_colors={gif_colors}; must lie in [2, 256]")
         rgb = [np.ascontiguousarray(f[..., :3], dtype=np.uint8) for f in frames]
-        sample = np.concatenate(rgb[:: max(1, len(rgb) // 8)], axis=0)  # (k * H, W, 3): about 8 frames
+        picked = rgb[:: max(1, len(rgb) // 8)] + [rgb[-1]]  # 8-16 frames, the last among them
+        sample = np.concatenate(picked, axis=0)  # (k * H, W, 3)
         palette = Image.fromarray(sample).quantize(colors=gif_colors, method=Image.Quantize.MEDIANCUT,
                                                    dither=Image.Dither.NONE)
         images = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in rgb]
-        images[0].save(path, save_all=True, append_images=images[1:], duration=round(1000.0 / fps), loop=0,
+        frame_ms = round(1000.0 / fps)
+        durations = [frame_ms] * (len(images) - 1) + [max(frame_ms, round(1000.0 * hold_last_s))]
+        images[0].save(path, save_all=True, append_images=images[1:], duration=durations, loop=0,
                        optimize=True)
     elif path.suffix == ".mp4":
         h, w = frames[0].shape[:2]
@@ -130,5 +141,5 @@ def record_episode(env, policy: Callable[[dict], np.ndarray], path: str | Path, 
         frames.append(env.render())
         if terminated or truncated:
             break
-    write_video(frames, path, fps=env.metadata["render_fps"])
+    write_video(frames, path, fps=1.0 / FRAME_S)  # real time (metadata's render_fps is rounded to 2)
     return info

@@ -19,7 +19,6 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 OUTCOME_CODE = {"success": "S", "collision": "C", "timeout": "T"}
 
-# (agent, training seed or None, shipped, {miss rate: (record file, per-episode file)}), paths under runs/
 PLANNERS = ["straight", "reactive", "forecast_mpc_persistence", "forecast_mpc_constant_velocity",
             "forecast_mpc_constant_velocity_coast", "forecast_mpc_oracle"]
 
@@ -29,7 +28,9 @@ def _pair(stem: str) -> tuple[str, str]:
 
 
 def sources() -> list[tuple[str, int | None, bool, dict[float, tuple[str, str]]]]:
-    """Where each record lives: the evaluation scripts' output folders of sessions 16-22."""
+    """Where each record lives, in the evaluation scripts' output folders of sessions 16-22: tuples of
+    (agent, training seed or None, shipped, {miss rate: (record file, per-episode file)}), paths
+    under runs/."""
     out: list[tuple[str, int | None, bool, dict[float, tuple[str, str]]]] = []
     for name in PLANNERS:
         out.append((name, None, True, {r: _pair(f"s19/recheck/{name}_m{r:.1f}") for r in (0.0, 0.3)}))
@@ -38,9 +39,8 @@ def sources() -> list[tuple[str, int | None, bool, dict[float, tuple[str, str]]]
     out.append(("forecast_mpc_crowdmac_tracks", None, True,
                 {0.0: _pair("s22/fp32eval/forecast_mpc_crowdmac_tracks_m0"),
                  0.3: _pair("s21/fp32eval/forecast_mpc_crowdmac_tracks_m0.3")}))
-    calibrated = {r: _pair(f"s22/fp32eval/forecast_mpc_calibrated_m{r:g}") for r in (0.0, 0.3)}
-    if all((ROOT / "runs" / p[0]).exists() for p in calibrated.values()):
-        out.append(("forecast_mpc_calibrated", None, True, calibrated))
+    out.append(("forecast_mpc_calibrated", None, True,
+                {r: _pair(f"s22/fp32eval/forecast_mpc_calibrated_m{r:g}") for r in (0.0, 0.3)}))
     past = {0: "s16/eval/past_s0", 1: "s17/eval/ppo_past_s1", 2: "s18/eval/ppo_past_s2"}
     oracle = {0: "s17/eval/ppo_oracle_s0", 1: "s17/eval/ppo_oracle_s1", 2: "s18/eval/ppo_oracle_s2"}
     crowdmac = {0: "s21/fp32eval/ppo_crowdmac", 1: "s21/fp32eval/ppo_crowdmac_s1", 2: "s21/fp32eval/ppo_crowdmac_s2"}
@@ -61,14 +61,17 @@ def sources() -> list[tuple[str, int | None, bool, dict[float, tuple[str, str]]]
 
 
 def load_record(rec_path: Path, eps_path: Path, rate: float) -> dict:
+    """One evaluation's record with its outcomes and lengths in seed order; refuses anything that is
+    not 500 test episodes of ``crossing`` at ``rate`` with iid misses."""
     rec = json.loads(rec_path.read_text())
     rec = rec[0] if isinstance(rec, list) else rec
     eps = json.loads(eps_path.read_text())
     seeds = [e["seed"] for e in eps]
     if seeds != list(range(1000, 1500)):
         raise SystemExit(f"{eps_path}: seeds are not the test seeds 1000-1499 in order")
-    if abs(rec["miss_rate"] - rate) > 1e-9 or rec["episodes"] != 500:
-        raise SystemExit(f"{rec_path}: miss rate {rec['miss_rate']} / {rec['episodes']} episodes, expected {rate} / 500")
+    if abs(rec["miss_rate"] - rate) > 1e-9 or rec["episodes"] != 500 or rec["miss_mode"] != "iid":
+        raise SystemExit(f"{rec_path}: miss rate {rec['miss_rate']} / {rec['episodes']} episodes / {rec['miss_mode']}, "
+                         f"expected {rate} / 500 / iid")
     rec["outcomes"] = "".join(OUTCOME_CODE[e["outcome"]] for e in eps)
     rec["steps"] = [e["steps"] for e in eps]
     return rec
@@ -86,7 +89,12 @@ def main(argv: list[str] | None = None) -> None:
                 if not p.exists():
                     raise SystemExit(f"missing {p}: this script runs only where the evaluations ran")
             rec = load_record(rec_path, eps_path, rate)
-            rec.update(agent=agent, training_seed=seed, shipped=shipped, first_seed=1000, source=f"runs/{rec_file}")
+            evaluated_as = rec["agent"]  # what agents.evaluate called it: a name, a seed's name or a path
+            seed_ok = seed is None or f"_s{seed}" in evaluated_as or (seed == 0 and evaluated_as == agent)  # the lowest
+            if agent not in evaluated_as or not seed_ok:
+                raise SystemExit(f"{rec_path}: evaluated as {evaluated_as!r}, listed here as {agent!r} seed {seed}")
+            rec.update(agent=agent, training_seed=seed, shipped=shipped, first_seed=1000, evaluated_as=evaluated_as,
+                       source=f"runs/{rec_file}")
             records.append(rec)
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -22,16 +22,22 @@ def test_panels_replay_the_evaluators_episodes(tmp_path):
 
 
 def test_side_by_side_tiles_and_holds_the_last_frame():
-    a = [np.full((40, 40, 3), v, np.uint8) for v in (10, 20, 30)]
-    b = [np.full((40, 40, 3), 200, np.uint8)]
-    rec = {"outcome": "collision"}
-    out = side_by_side([("a", a, rec), ("b", b, rec)], size_px=64)
-    assert len(out) == 3
-    assert out[0].shape == (64 + 2 * LABEL_PX, 2 * 64 + 4, 3)
-    body_b = out[-1][LABEL_PX:LABEL_PX + 64, 64 + 4:]
-    assert (body_b == 200).all()  # b finished at frame 0 and holds it
+    a = [np.full((40, 40, 3), v, np.uint8) for v in (10, 20, 30, 40)]
+    b = [np.full((40, 40, 3), v, np.uint8) for v in (100, 200)]
+    out = side_by_side([("a", a, {"outcome": "success"}), ("b", b, {"outcome": "collision"})], size_px=64)
+    assert len(out) == 4 and out[0].shape == (64 + 2 * LABEL_PX, 2 * 64 + 4, 3)
+
+    def body(frame, k):  # panel k's map, without its label bars
+        return frame[LABEL_PX:LABEL_PX + 64, k * (64 + 4):k * (64 + 4) + 64]
+
+    assert [int(body(f, 0)[0, 0, 0]) for f in out] == [10, 20, 30, 40]  # a plays every frame
+    assert [int(body(f, 1)[0, 0, 0]) for f in out] == [100, 200, 200, 200]  # b holds its last one
+    status_b = out[-1][LABEL_PX + 64:, 64 + 4:]
+    assert (status_b[..., 0] > status_b[..., 1] + 60).any()  # the collision status is drawn in red
     with pytest.raises(ValueError, match="no runs"):
         side_by_side([])
+    with pytest.raises(ValueError, match="'c' has no frames"):
+        side_by_side([("c", [], {"outcome": "timeout"})])
 
 
 def test_cli_writes_a_gif_and_refuses_bad_arguments(tmp_path, capsys):
@@ -40,8 +46,14 @@ def test_cli_writes_a_gif_and_refuses_bad_arguments(tmp_path, capsys):
           "--size-px", "64", "--out", str(out)])
     im = Image.open(out)
     assert im.size == (2 * 64 + 4, 64 + 2 * LABEL_PX) and im.n_frames > 1
-    for bad in (["--miss-rate", "1.5"], ["--size-px", "8"], ["--out", str(tmp_path / "d.avi")],
-                ["--labels", "only-one"]):
+    assert im.info["duration"] == 400  # one 0.4 s step per frame: real time
+    for bad, message in ((["--miss-rate", "1.5"], "must lie in [0, 1]"), (["--size-px", "8"], "at least 64"),
+                         (["--out", str(tmp_path / "d.avi")], "must end in .gif or .mp4"),
+                         (["--labels", "only-one"], "1 given for 2 agents"),
+                         (["--scenario", "moon"], "invalid choice"),
+                         (["--agents", "nobody"], "--agents nobody: unknown agent")):
+        args = ["--agents", "straight", "reactive", "--out", str(tmp_path / "x.gif"), *bad]
         with pytest.raises(SystemExit):
-            main(["--agents", "straight", "reactive", *bad])
-    assert "must lie in [0, 1]" in capsys.readouterr().err
+            main(args)
+        assert message in capsys.readouterr().err
+    assert not (tmp_path / "x.gif").exists()

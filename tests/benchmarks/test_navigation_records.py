@@ -22,6 +22,7 @@ def test_every_record_agrees_with_its_own_episodes():
     assert len({(r["agent"], r["training_seed"], r["miss_rate"]) for r in recs}) == len(recs)
     for r in recs:
         assert KEYS <= set(r) and r["episodes"] == len(r["outcomes"]) == len(r["steps"]) == 500
+        assert r["miss_mode"] == "iid" and r["first_seed"] == 1000 and r["miss_rate"] in (0.0, 0.3)
         for code, key in (("S", "success_rate"), ("C", "collision_rate"), ("T", "timeout_rate")):
             assert r["outcomes"].count(code) / 500 == pytest.approx(r[key], abs=1e-12), (r["agent"], key)
             lo, hi = r[f"{key}_ci"]
@@ -39,6 +40,8 @@ def test_compare_reads_the_records(capsys):
     want = {r["agent"]: r for r in records() if r["training_seed"] == 0 and r["miss_rate"] == 0.3}
     assert res["a"]["collision_rate"] == pytest.approx(want["ppo_crowdmac_tracks"]["collision_rate"])
     assert res["b"]["collision_rate"] == pytest.approx(want["ppo_past"]["collision_rate"])
+    # the README quotes this test from these records: 61 / 126 discordant collisions
+    assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == (61, 126)
     out = compare_main(["--records", str(RECORDS), "ppo_crowdmac_tracks_s0:0.3", "ppo_past_s0:0.3",
                         "forecast_mpc_crowdmac_tracks:0.3", "forecast_mpc_constant_velocity_coast:0.3"])
     assert out["pooled"] is not None and "ppo_past_s0:0.3" in capsys.readouterr().out
@@ -46,13 +49,35 @@ def test_compare_reads_the_records(capsys):
         episodes_from_records(RECORDS, "ppo_past_s7:0.3")
     with pytest.raises(ValueError, match="expected AGENT"):
         episodes_from_records(RECORDS, "ppo_past_s0")
+    assert episodes_from_records(RECORDS, "straight:0")[0]["seed"] == 1000  # a planner: no training seed
+
+
+def test_records_file_errors_name_what_is_wrong(tmp_path):
+    bad = tmp_path / "r.json"
+    rec = {"agent": "x", "training_seed": None, "miss_rate": 0.3, "outcomes": "SC", "steps": [3]}
+    for doc, match in (("{nope", "not JSON"), ('{"records": 3}', "not a records file"),
+                       (json.dumps({"records": [rec]}), "of one length"),
+                       (json.dumps({"records": [{**rec, "steps": [3, 4], "outcomes": "SX"}]}), "outcome codes"),
+                       (json.dumps({"records": [{**rec, "steps": [3, 4]}] * 2}), "2 records are")):
+        bad.write_text(doc)
+        with pytest.raises(ValueError, match=match):
+            episodes_from_records(bad, "x:0.3")
 
 
 def test_the_figure_is_drawn(tmp_path):
     from benchmarks.plot_navigation_records import agent_order, main
 
-    order = agent_order(records())
-    assert order[0] == "forecast_mpc_oracle" and order.index("straight") < order.index("ppo_past")
+    recs = records()
+    order = agent_order(recs)
+
+    def mean_collisions(agent):
+        vals = [r["collision_rate"] for r in recs if r["agent"] == agent and r["miss_rate"] == 0.3]
+        return sum(vals) / len(vals)
+
+    planners = [a for a in order if not a.startswith("ppo_")]
+    assert order[:len(planners)] == planners  # planners first, then PPO agents, each best first
+    for group in (planners, order[len(planners):]):
+        assert [mean_collisions(a) for a in group] == sorted(mean_collisions(a) for a in group)
     main(["--records", str(RECORDS), "--out", str(tmp_path / "n.png")])
     assert (tmp_path / "n.png").stat().st_size > 10_000
 

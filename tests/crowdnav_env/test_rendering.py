@@ -23,3 +23,28 @@ def test_no_render_mode_returns_none():
     env = CrowdNavEnv()
     env.reset(seed=0)
     assert env.render() is None
+
+
+def test_gif_timing_and_colours(tmp_path):
+    from PIL import Image
+
+    grey = np.full((16, 16, 3), 120, np.uint8)
+    frames = [grey.copy() for _ in range(20)]
+    for i, f in enumerate(frames):
+        f[0, i % 16] = 0  # every frame differs (Pillow merges identical neighbours into one)
+    frames[-1][4:12, 4:12] = (40, 150, 60)  # a colour only the last frame has (an outcome label)
+    path = write_video(frames, tmp_path / "g.gif", fps=2.5, gif_colors=16, hold_last_s=2.0)
+    im = Image.open(path)
+    assert im.n_frames == 20
+    durations = []
+    for i in range(im.n_frames):
+        im.seek(i)
+        durations.append(im.info["duration"])
+    assert durations[:-1] == [400] * 19 and durations[-1] == 2000  # real time, then the last frame held
+    im.seek(19)
+    assert tuple(np.asarray(im.convert("RGB"))[8, 8]) == (40, 150, 60)
+    for kwargs, match in (({"fps": 0}, "fps"), ({"gif_colors": 1}, "gif_colors")):
+        with pytest.raises(ValueError, match=match):
+            write_video(frames, tmp_path / "h.gif", **kwargs)
+    with pytest.raises(ValueError, match="no frames"):
+        write_video([], tmp_path / "e.gif")
