@@ -5,7 +5,8 @@ BIN := $(VENV)/bin
 
 .PHONY: venv run test demo speed clean
 
-$(BIN)/activate-done:
+# Rebuilt when pyproject.toml changes (new or changed dependencies).
+$(BIN)/activate-done: pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	# The CPU build of torch from local disk, before anything can pull a CUDA build.

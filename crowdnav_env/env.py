@@ -86,7 +86,7 @@ class CrowdNavEnv(gym.Env):
     * v0: initial release.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1 / FRAME_S))}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 1.0 / FRAME_S}
 
     def __init__(self, **kwargs: Any):
         cfg = default_config()

@@ -141,5 +141,5 @@ def record_episode(env, policy: Callable[[dict], np.ndarray], path: str | Path, 
         frames.append(env.render())
         if terminated or truncated:
             break
-    write_video(frames, path, fps=1.0 / FRAME_S)  # real time (metadata's render_fps is rounded to 2)
+    write_video(frames, path, fps=1.0 / FRAME_S)  # real time: one frame per 0.4 s step (= metadata["render_fps"])
     return info

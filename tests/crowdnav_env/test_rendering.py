@@ -48,3 +48,10 @@ def test_gif_timing_and_colours(tmp_path):
             write_video(frames, tmp_path / "h.gif", **kwargs)
     with pytest.raises(ValueError, match="no frames"):
         write_video([], tmp_path / "e.gif")
+
+
+def test_render_fps_is_real_time():
+    # RecordVideo and friends read render_fps: one frame per 0.4 s env step, not a rounded 2 fps
+    from crowdnav_env.env import FRAME_S
+
+    assert CrowdNavEnv.metadata["render_fps"] == pytest.approx(1.0 / FRAME_S) == pytest.approx(2.5)
