@@ -5,7 +5,8 @@
 
 * planners: ``straight``, ``reactive``, ``forecast_mpc`` (CrowdMAC forecasts) and
   ``forecast_mpc_<forecaster>`` (e.g. ``forecast_mpc_oracle``, ``forecast_mpc_constant_velocity_coast``,
-  ``forecast_mpc_crowdmac_refined``, ``forecast_mpc_crowdmac_tracks``);
+  ``forecast_mpc_crowdmac_refined``, ``forecast_mpc_crowdmac_tracks``), and
+  ``forecast_mpc_crowdmac_tracks_tuned`` (the tracks planner with its own caution);
 * shipped policies: ``agents/trained/<name>.zip`` (+ ``<name>.json`` with the training command);
   ``"ppo_past"`` loads ``ppo_past_s<lowest seed>``, :func:`seeds_of` lists every seed;
 * a path to any ``.zip`` saved by ``python -m agents.train``.
@@ -51,7 +52,7 @@ def available(crowdmac: bool | None = None) -> list[str]:
     names = ["straight", "reactive", "forecast_mpc_persistence", "forecast_mpc_constant_velocity",
              "forecast_mpc_constant_velocity_coast", "forecast_mpc_oracle"]
     names += (["forecast_mpc"] if crowdmac else []) + (["forecast_mpc_crowdmac_refined"] if crowdmac and refiner else [])
-    names += ["forecast_mpc_crowdmac_tracks"] if crowdmac and tracks else []
+    names += ["forecast_mpc_crowdmac_tracks", "forecast_mpc_crowdmac_tracks_tuned"] if crowdmac and tracks else []
     ready = {"crowdmac": crowdmac, "crowdmac_refined": crowdmac and refiner, "crowdmac_tracks": crowdmac and tracks}
     bases = sorted({_split_seed(s)[0] for s in shipped()})
     return names + [b for b in bases if ready.get(_shipped_forecaster(b), True)]

@@ -9,7 +9,8 @@ MPC is run on different beliefs about the next 4.8 s, so collision differences a
   short horizon with a wide margin (tuned on validation seeds 0-99, see ``REACTIVE_TUNED``);
   ``forecast_mpc`` feeds it the forecast maps over the full 4.8 s horizon. Every
   ``forecast_mpc_<forecaster>`` uses the same ``FORECAST_TUNED`` (tuned with oracle forecasts), so
-  differences between them are the forecasts'.
+  differences between them are the forecasts'. ``forecast_mpc_crowdmac_tracks_tuned`` is the one
+  exception, with its caution tuned for its forecaster (``TRACKS_TUNED``).
 
 Candidate plans (vectorised numpy, no loops over candidates): a first segment at one of 24
 headings (relative to the goal direction) x 3 speeds for 0.8 s, 2.4 s or the whole horizon, then
@@ -226,17 +227,29 @@ FORECAST_TUNED = MPCParams(w_progress=1.0, w_hard=6.0)
 # ("crowdmac", 15 validation episodes, miss 0.3) with the shipped sim weights. It turns collisions
 # into timeouts (README, Navigation); it is not the default, because success does not improve.
 CROWDMAC_LEAD_GAIN = (1.516, 1.992, 2.37, 2.704, 3.108, 3.182, 3.191, 3.363, 3.515, 3.688, 3.669, 3.724)
+# FORECAST_TUNED's caution re-tuned for crowdmac_tracks forecasts
+# (``forecast_mpc_crowdmac_tracks_tuned``): with them the shared setting times out 11% of the test
+# episodes at miss 0. agents.tune grids on validation seeds, miss 0 and 0.3 (17 Dec, bf16 machine):
+# 0-99, w_progress 1-4 x w_hard 3-6 x threshold 0.5-0.7; then 0-199, threshold 0.35-0.6 x w_progress 2-3
+# x w_hard 3-9. Thresholds below 0.5 turn collisions into timeouts (18-38% at miss 0), above it
+# collisions rise (0.7: 44-68%). Best mean success: this one, 90.0 / 59.5% success and 5.5 / 38.0%
+# collisions at miss 0 / 0.3 on 0-199 (the shared setting on 0-99: 85 / 56%, 7 / 37%). On the test
+# seeds: docs/navigation.md. Not the shared default: the comparison of forecasts keeps one setting.
+TRACKS_TUNED = replace(FORECAST_TUNED, w_progress=3.0, w_hard=3.0)
 
 
 def make_planner(name: str) -> StraightPlanner | SamplingMPC:
     """``straight``, ``reactive``, ``forecast_mpc`` (crowdmac), ``forecast_mpc_calibrated`` (crowdmac with
-    ``CROWDMAC_LEAD_GAIN``) or ``forecast_mpc_<forecaster>``, all on ``FORECAST_TUNED``."""
+    ``CROWDMAC_LEAD_GAIN``) or ``forecast_mpc_<forecaster>``, all on ``FORECAST_TUNED``; and
+    ``forecast_mpc_crowdmac_tracks_tuned`` (``TRACKS_TUNED``)."""
     if name == "straight":
         return StraightPlanner()
     if name == "reactive":
         return SamplingMPC(REACTIVE_TUNED, forecaster=None, name="reactive")
     if name == "forecast_mpc":
         return SamplingMPC(FORECAST_TUNED, forecaster="crowdmac", name="forecast_mpc")
+    if name == "forecast_mpc_crowdmac_tracks_tuned":  # its own caution (TRACKS_TUNED), not the shared one
+        return SamplingMPC(TRACKS_TUNED, forecaster="crowdmac_tracks", name=name)
     if name == "forecast_mpc_calibrated":  # CrowdMAC with the per-lead-time margin correction
         return SamplingMPC(replace(FORECAST_TUNED, lead_gain=CROWDMAC_LEAD_GAIN), forecaster="crowdmac",
                            name=name)

@@ -7,7 +7,11 @@ into ``docs/records/navigation_500.json`` so that the table, its paired tests an
 files that exist on the machine that ran the evaluations (the 2-core fp32 machine, 16-17 Dec 2026);
 elsewhere it stops and names the first missing one.
 
-``python scripts/collect_navigation_records.py [--out docs/records/navigation_500.json]``
+``python scripts/collect_navigation_records.py [--set fp32|tracks_tuned_bf16] [--out FILE]``
+
+``--set tracks_tuned_bf16`` gathers the second file, ``docs/records/tracks_tuned_bf16.json``: the
+tracks planner with the shared setting and with its own (``forecast_mpc_crowdmac_tracks_tuned``),
+run together on the bf16 machine on 17 Dec (``runs/s23/test``), one shared-forecast run per miss rate.
 """
 
 from __future__ import annotations
@@ -60,6 +64,25 @@ def sources() -> list[tuple[str, int | None, bool, dict[float, tuple[str, str]]]
     return out
 
 
+def sources_tracks_tuned_bf16() -> list[tuple[str, int | None, bool, dict[float, tuple[str, str]]]]:
+    """The tuned tracks planner and the shared setting beside it (bf16 machine, ``runs/s23/test``)."""
+    return [(name, None, True, {r: (f"s23/test/{name}_m{r}.json", f"s23/test/{name}_m{r}_episodes.json")
+                                for r in (0.0, 0.3)})
+            for name in ("forecast_mpc_crowdmac_tracks", "forecast_mpc_crowdmac_tracks_tuned")]
+
+
+SETS = {
+    "fp32": (sources, "docs/records/navigation_500.json",
+             "500-episode test records (seeds 1000-1499, crossing, iid misses), 2-core fp32 machine, 16-17 Dec 2026."),
+    "tracks_tuned_bf16": (sources_tracks_tuned_bf16, "docs/records/tracks_tuned_bf16.json",
+                          "500-episode test records (seeds 1000-1499, crossing, iid misses), 2-core bf16 machine "
+                          "(AMX), 17 Dec 2026: forecast_mpc_crowdmac_tracks with the shared planner setting and "
+                          "with its own (forecast_mpc_crowdmac_tracks_tuned), on the same forecasts."),
+}
+ABOUT_CODES = (" outcomes: one letter per seed in order (S success, C collision, T timeout); "
+               "steps: the episode lengths (0.4 s each).")
+
+
 def load_record(rec_path: Path, eps_path: Path, rate: float) -> dict:
     """One evaluation's record with its outcomes and lengths in seed order; refuses anything that is
     not 500 test episodes of ``crossing`` at ``rate`` with iid misses."""
@@ -79,10 +102,12 @@ def load_record(rec_path: Path, eps_path: Path, rate: float) -> dict:
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", default=str(ROOT / "docs/records/navigation_500.json"))
+    ap.add_argument("--set", choices=sorted(SETS), default="fp32", help="which records file to gather")
+    ap.add_argument("--out", default=None, help="default: the set's file under docs/records/")
     a = ap.parse_args(argv)
+    list_sources, default_out, about = SETS[a.set]
     records = []
-    for agent, seed, shipped, files in sources():
+    for agent, seed, shipped, files in list_sources():
         for rate, (rec_file, eps_file) in sorted(files.items()):
             rec_path, eps_path = ROOT / "runs" / rec_file, ROOT / "runs" / eps_file
             for p in (rec_path, eps_path):
@@ -96,12 +121,9 @@ def main(argv: list[str] | None = None) -> None:
             rec.update(agent=agent, training_seed=seed, shipped=shipped, first_seed=1000, evaluated_as=evaluated_as,
                        source=f"runs/{rec_file}")
             records.append(rec)
-    out = Path(a.out)
+    out = Path(a.out or ROOT / default_out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    doc = {"about": "500-episode test records (seeds 1000-1499, crossing, iid misses), 2-core fp32 machine, "
-                    "16-17 Dec 2026. outcomes: one letter per seed in order (S success, C collision, T timeout); "
-                    "steps: the episode lengths (0.4 s each).",
-           "records": records}
+    doc = {"about": about + ABOUT_CODES, "records": records}
     tmp = out.with_suffix(".tmp")
     lines = [json.dumps(r, separators=(",", ":")) for r in records]  # one record per line: readable diffs
     tmp.write_text('{"about": ' + json.dumps(doc["about"]) + ',\n"records": [\n' + ",\n".join(lines) + "\n]}\n")

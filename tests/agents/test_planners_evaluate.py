@@ -43,6 +43,21 @@ def test_every_forecast_planner_shares_one_setting():
     assert PLANNER_V0 == MPCParams() and MPCParams().w_progress == 0.0  # the first setting, reproducible
 
 
+def test_tuned_tracks_planner_is_the_one_exception():
+    from dataclasses import replace
+
+    from agents.planners import FORECAST_TUNED, TRACKS_TUNED
+
+    p = make_planner("forecast_mpc_crowdmac_tracks_tuned")
+    assert p.params == TRACKS_TUNED != FORECAST_TUNED and p.forecaster == "crowdmac_tracks"
+    # only the caution differs: the candidates, horizon and margin threshold are the shared ones
+    assert replace(TRACKS_TUNED, w_progress=FORECAST_TUNED.w_progress, w_hard=FORECAST_TUNED.w_hard) == FORECAST_TUNED
+    assert agents.forecaster_of("forecast_mpc_crowdmac_tracks_tuned") == "crowdmac_tracks"
+    names = agents.available(crowdmac=True)
+    assert names.index("forecast_mpc_crowdmac_tracks_tuned") == names.index("forecast_mpc_crowdmac_tracks") + 1
+    assert "forecast_mpc_crowdmac_tracks_tuned" not in agents.available(crowdmac=False)
+
+
 def test_progress_term_stops_orbiting_the_goal():
     """Nobody around, goal 3 m east, last action 15 deg off the goal direction, point-robot loop. Every
     plan reaches the goal within the horizon (end cost 0), so without w_progress the smoothness term

@@ -1,4 +1,4 @@
-"""docs/records/navigation_500.json (the README's 500-episode records) and what reads it."""
+"""docs/records/*.json (the README's 500-episode records) and what reads them."""
 
 import json
 from pathlib import Path
@@ -9,16 +9,18 @@ from agents.compare import compare, episodes_from_records, main as compare_main
 from crowdnav_env.simulation import FRAME_S
 
 RECORDS = Path(__file__).resolve().parents[2] / "docs/records/navigation_500.json"
+TUNED_BF16 = RECORDS.with_name("tracks_tuned_bf16.json")
 KEYS = {"agent", "miss_mode", "miss_rate", "episodes", "success_rate", "collision_rate", "timeout_rate",
         "nav_time_s", "path_length_m", "min_distance_m", "discomfort_freq"}
 
 
-def records():
-    return json.loads(RECORDS.read_text())["records"]
+def records(path=RECORDS):
+    return json.loads(path.read_text())["records"]
 
 
-def test_every_record_agrees_with_its_own_episodes():
-    recs = records()
+@pytest.mark.parametrize("path", [RECORDS, TUNED_BF16], ids=lambda p: p.name)
+def test_every_record_agrees_with_its_own_episodes(path):
+    recs = records(path)
     assert len({(r["agent"], r["training_seed"], r["miss_rate"]) for r in recs}) == len(recs)
     for r in recs:
         assert KEYS <= set(r) and r["episodes"] == len(r["outcomes"]) == len(r["steps"]) == 500
@@ -50,6 +52,16 @@ def test_compare_reads_the_records(capsys):
     with pytest.raises(ValueError, match="expected AGENT"):
         episodes_from_records(RECORDS, "ppo_past_s0")
     assert episodes_from_records(RECORDS, "straight:0")[0]["seed"] == 1000  # a planner: no training seed
+
+
+def test_tuned_tracks_planner_records_give_the_quoted_tests():
+    # docs/navigation.md quotes these discordant counts (tuned-only / shared-only)
+    want = {0.0: ((59, 30), (32, 21)), 0.3: ((86, 60), (85, 73))}
+    for rate, (successes, collisions) in want.items():
+        res = compare(episodes_from_records(TUNED_BF16, f"forecast_mpc_crowdmac_tracks_tuned:{rate}"),
+                      episodes_from_records(TUNED_BF16, f"forecast_mpc_crowdmac_tracks:{rate}"))
+        assert (res["successes"]["a_only"], res["successes"]["b_only"]) == successes
+        assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == collisions
 
 
 def test_records_file_errors_name_what_is_wrong(tmp_path):
