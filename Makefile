@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 
 .PHONY: venv run test demo speed clean
 
-# Rebuilt when pyproject.toml changes (new or changed dependencies).
+# Reinstalled when pyproject.toml changes (new or changed dependencies; removed ones stay: make clean).
 $(BIN)/activate-done: pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip

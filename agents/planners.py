@@ -229,13 +229,16 @@ FORECAST_TUNED = MPCParams(w_progress=1.0, w_hard=6.0)
 CROWDMAC_LEAD_GAIN = (1.516, 1.992, 2.37, 2.704, 3.108, 3.182, 3.191, 3.363, 3.515, 3.688, 3.669, 3.724)
 # FORECAST_TUNED's caution re-tuned for crowdmac_tracks forecasts
 # (``forecast_mpc_crowdmac_tracks_tuned``): with them the shared setting times out 11% of the test
-# episodes at miss 0. agents.tune grids on validation seeds, miss 0 and 0.3 (17 Dec, bf16 machine):
-# 0-99, w_progress 1-4 x w_hard 3-6 x threshold 0.5-0.7; then 0-199, threshold 0.35-0.6 x w_progress 2-3
-# x w_hard 3-9. Thresholds below 0.5 turn collisions into timeouts (18-38% at miss 0), above it
-# collisions rise (0.7: 44-68%). Best mean success: this one, 90.0 / 59.5% success and 5.5 / 38.0%
-# collisions at miss 0 / 0.3 on 0-199 (the shared setting on 0-99: 85 / 56%, 7 / 37%). On the test
-# seeds: docs/navigation.md. Not the shared default: the comparison of forecasts keeps one setting.
-TRACKS_TUNED = replace(FORECAST_TUNED, w_progress=3.0, w_hard=3.0)
+# episodes at miss 0. agents.tune on validation seeds, miss 0 and 0.3, best mean success (17 Dec, bf16
+# machine), three grids: seeds 0-99, w_progress {1, 2, 4} x w_hard {3, 6} x threshold {0.5, 0.7}; seeds
+# 0-199, threshold {0.35, 0.42, 0.5} x w_progress {2, 3} x w_hard {6, 9}; seeds 0-199, threshold {0.5,
+# 0.55, 0.6} x w_progress {2, 3} x w_hard {3, 4.5}. Below threshold 0.5 arrivals turn into timeouts
+# (18.5-38% at miss 0); above it collisions rise (0.7: 44-68%). The winner: 90.0 / 59.5% success and 5.5
+# / 38.0% collisions at miss 0 / 0.3 on seeds 0-199 (the shared setting ran on 0-99 only: 85 / 56%, 7 /
+# 37%). On the test seeds: docs/navigation.md. Written out, not derived from FORECAST_TUNED, so that a
+# change there does not move this tuned setting. Not the shared default: the comparison of forecasts
+# keeps one setting.
+TRACKS_TUNED = MPCParams(w_progress=3.0, w_hard=3.0)  # threshold 0.5, discount 0.8, the candidates: as FORECAST_TUNED
 
 
 def make_planner(name: str) -> StraightPlanner | SamplingMPC:

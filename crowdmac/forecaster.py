@@ -8,6 +8,7 @@ unpickles anything. A corrupt, truncated or mismatched file raises ``ValueError`
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -121,9 +122,21 @@ def load_checkpoint_model(path: str | Path) -> CrowdMAC:
     return model.eval()
 
 
+DTYPE_ENV = "CROWDMAC_DTYPE"
+_DTYPE_NAMES = {"bf16": torch.bfloat16, "bfloat16": torch.bfloat16, "fp32": torch.float32, "float32": torch.float32}
+
+
 def default_dtype() -> torch.dtype:
     """bf16 where the CPU has native bf16 matmuls (AMX / AVX512-BF16), else fp32 (emulated bf16
-    would be slower than fp32)."""
+    would be slower than fp32); the environment variable ``CROWDMAC_DTYPE`` (``fp32`` / ``bf16``,
+    empty or ``auto`` = by CPU) overrides it. Why: bf16 and fp32 forecasts differ by rounding, and
+    episodes driven by them diverge, so the published fp32 records reproduce seed for seed on a
+    bf16 CPU only with ``CROWDMAC_DTYPE=fp32`` (spawned evaluation workers inherit it)."""
+    choice = os.environ.get(DTYPE_ENV, "").strip().lower()
+    if choice not in ("", "auto"):
+        if choice not in _DTYPE_NAMES:
+            raise ValueError(f"{DTYPE_ENV}={os.environ[DTYPE_ENV]!r}: expected fp32, bf16 or auto")
+        return _DTYPE_NAMES[choice]
     amx = getattr(torch.cpu, "_is_amx_tile_supported", lambda: False)()
     avx = getattr(torch.cpu, "_is_avx512_bf16_supported", lambda: False)()
     return torch.bfloat16 if (amx or avx) else torch.float32

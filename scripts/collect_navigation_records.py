@@ -115,8 +115,11 @@ def main(argv: list[str] | None = None) -> None:
                     raise SystemExit(f"missing {p}: this script runs only where the evaluations ran")
             rec = load_record(rec_path, eps_path, rate)
             evaluated_as = rec["agent"]  # what agents.evaluate called it: a name, a seed's name or a path
-            seed_ok = seed is None or f"_s{seed}" in evaluated_as or (seed == 0 and evaluated_as == agent)  # the lowest
-            if agent not in evaluated_as or not seed_ok:
+            if seed is None:  # a planner: its exact name (forecast_mpc_crowdmac_tracks is inside ..._tuned)
+                name_ok = evaluated_as == agent
+            else:  # a seed's name, a path to its file, or the base name for the lowest seed
+                name_ok = agent in evaluated_as and (f"_s{seed}" in evaluated_as or (seed == 0 and evaluated_as == agent))
+            if not name_ok:
                 raise SystemExit(f"{rec_path}: evaluated as {evaluated_as!r}, listed here as {agent!r} seed {seed}")
             rec.update(agent=agent, training_seed=seed, shipped=shipped, first_seed=1000, evaluated_as=evaluated_as,
                        source=f"runs/{rec_file}")

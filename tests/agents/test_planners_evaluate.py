@@ -50,6 +50,8 @@ def test_tuned_tracks_planner_is_the_one_exception():
 
     p = make_planner("forecast_mpc_crowdmac_tracks_tuned")
     assert p.params == TRACKS_TUNED != FORECAST_TUNED and p.forecaster == "crowdmac_tracks"
+    # the setting validated on seeds 0-199 and tested in docs/navigation.md
+    assert (TRACKS_TUNED.threshold, TRACKS_TUNED.w_progress, TRACKS_TUNED.w_hard) == (0.5, 3.0, 3.0)
     # only the caution differs: the candidates, horizon and margin threshold are the shared ones
     assert replace(TRACKS_TUNED, w_progress=FORECAST_TUNED.w_progress, w_hard=FORECAST_TUNED.w_hard) == FORECAST_TUNED
     assert agents.forecaster_of("forecast_mpc_crowdmac_tracks_tuned") == "crowdmac_tracks"

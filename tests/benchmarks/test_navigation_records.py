@@ -55,7 +55,20 @@ def test_compare_reads_the_records(capsys):
 
 
 def test_tuned_tracks_planner_records_give_the_quoted_tests():
-    # docs/navigation.md quotes these discordant counts (tuned-only / shared-only)
+    from scripts.collect_navigation_records import sources_tracks_tuned_bf16
+
+    recs = {(r["agent"], r["miss_rate"]): r for r in records(TUNED_BF16)}
+    listed = {(agent, rate): f"runs/{files[0]}" for agent, _, _, by_rate in sources_tracks_tuned_bf16()
+              for rate, files in by_rate.items()}
+    assert {key: r["source"] for key, r in recs.items()} == listed
+    # the rates docs/navigation.md and the README quote (collision, success, timeout)
+    quoted = {("forecast_mpc_crowdmac_tracks", 0.0): (0.056, 0.832, 0.112),
+              ("forecast_mpc_crowdmac_tracks", 0.3): (0.316, 0.59, 0.094),
+              ("forecast_mpc_crowdmac_tracks_tuned", 0.0): (0.078, 0.89, 0.032),
+              ("forecast_mpc_crowdmac_tracks_tuned", 0.3): (0.34, 0.642, 0.018)}
+    for key, rates in quoted.items():
+        assert (recs[key]["collision_rate"], recs[key]["success_rate"], recs[key]["timeout_rate"]) == pytest.approx(rates)
+    # and the discordant counts (tuned-only / shared-only)
     want = {0.0: ((59, 30), (32, 21)), 0.3: ((86, 60), (85, 73))}
     for rate, (successes, collisions) in want.items():
         res = compare(episodes_from_records(TUNED_BF16, f"forecast_mpc_crowdmac_tracks_tuned:{rate}"),

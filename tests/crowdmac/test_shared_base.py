@@ -72,3 +72,19 @@ def test_shipped_variants_share_one_model_and_give_the_same_forecasts():
         np.testing.assert_array_equal(f(past), crowdmac.load_pretrained("sim", **k)(past))
     assert (base.hits - hits, base.misses - misses) == (1, 1)
     assert crowdmac.load_pretrained("sim").model is not shared[0].model  # without share_base, a model of its own
+
+
+def test_crowdmac_dtype_environment_variable(monkeypatch):
+    # CROWDMAC_DTYPE=fp32 makes a bf16 CPU compute what a CPU without native bf16 computes
+    from crowdmac.forecaster import default_dtype
+
+    for value, want in (("fp32", torch.float32), ("BF16", torch.bfloat16), ("float32", torch.float32)):
+        monkeypatch.setenv("CROWDMAC_DTYPE", value)
+        assert default_dtype() == want
+    monkeypatch.setenv("CROWDMAC_DTYPE", "auto")
+    by_cpu = default_dtype()
+    monkeypatch.delenv("CROWDMAC_DTYPE")
+    assert default_dtype() == by_cpu in (torch.float32, torch.bfloat16)
+    monkeypatch.setenv("CROWDMAC_DTYPE", "fp16")
+    with pytest.raises(ValueError, match="CROWDMAC_DTYPE='fp16': expected fp32, bf16 or auto"):
+        default_dtype()

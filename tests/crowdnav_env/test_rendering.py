@@ -54,4 +54,4 @@ def test_render_fps_is_real_time():
     # RecordVideo and friends read render_fps: one frame per 0.4 s env step, not a rounded 2 fps
     from crowdnav_env.env import FRAME_S
 
-    assert CrowdNavEnv.metadata["render_fps"] == pytest.approx(1.0 / FRAME_S) == pytest.approx(2.5)
+    assert FRAME_S == 0.4 and CrowdNavEnv.metadata["render_fps"] == pytest.approx(2.5)
