@@ -7,11 +7,12 @@ into ``docs/records/navigation_500.json`` so that the table, its paired tests an
 files that exist on the machine that ran the evaluations (the 2-core fp32 machine, 16-17 Dec 2026);
 elsewhere it stops and names the first missing one.
 
-``python scripts/collect_navigation_records.py [--set fp32|tracks_tuned_bf16] [--out FILE]``
+``python scripts/collect_navigation_records.py [--set fp32|tracks_tuned_bf16|tracks_tuned_fp32] [--out FILE]``
 
-``--set tracks_tuned_bf16`` gathers the second file, ``docs/records/tracks_tuned_bf16.json``: the
+``--set tracks_tuned_bf16`` / ``tracks_tuned_fp32`` gather ``docs/records/tracks_tuned_*.json``: the
 tracks planner with the shared setting and with its own (``forecast_mpc_crowdmac_tracks_tuned``),
-run together on the bf16 machine on 17 Dec (``runs/s23/test``), one shared-forecast run per miss rate.
+run together on the bf16 machine on 17 Dec, one shared-forecast run per miss rate, with CrowdMAC
+in bf16 (``runs/s23/test``) and forced to fp32 (``CROWDMAC_DTYPE=fp32``, ``runs/s23/fp32``).
 """
 
 from __future__ import annotations
@@ -64,11 +65,18 @@ def sources() -> list[tuple[str, int | None, bool, dict[float, tuple[str, str]]]
     return out
 
 
+TUNED_PAIR = ("forecast_mpc_crowdmac_tracks", "forecast_mpc_crowdmac_tracks_tuned")
+
+
 def sources_tracks_tuned_bf16() -> list[tuple[str, int | None, bool, dict[float, tuple[str, str]]]]:
     """The tuned tracks planner and the shared setting beside it (bf16 machine, ``runs/s23/test``)."""
     return [(name, None, True, {r: (f"s23/test/{name}_m{r}.json", f"s23/test/{name}_m{r}_episodes.json")
-                                for r in (0.0, 0.3)})
-            for name in ("forecast_mpc_crowdmac_tracks", "forecast_mpc_crowdmac_tracks_tuned")]
+                                for r in (0.0, 0.3)}) for name in TUNED_PAIR]
+
+
+def sources_tracks_tuned_fp32() -> list[tuple[str, int | None, bool, dict[float, tuple[str, str]]]]:
+    """The same pair with ``CROWDMAC_DTYPE=fp32`` (``agents.evaluate`` output in ``runs/s23/fp32``)."""
+    return [(name, None, True, {r: _pair(f"s23/fp32/{name}_m{r:g}") for r in (0.0, 0.3)}) for name in TUNED_PAIR]
 
 
 SETS = {
@@ -78,6 +86,11 @@ SETS = {
                           "500-episode test records (seeds 1000-1499, crossing, iid misses), 2-core bf16 machine "
                           "(AMX), 17 Dec 2026: forecast_mpc_crowdmac_tracks with the shared planner setting and "
                           "with its own (forecast_mpc_crowdmac_tracks_tuned), on the same forecasts."),
+    "tracks_tuned_fp32": (sources_tracks_tuned_fp32, "docs/records/tracks_tuned_fp32.json",
+                          "500-episode test records (seeds 1000-1499, crossing, iid misses), 2-core bf16 machine "
+                          "(AMX) with CrowdMAC forced to fp32 (CROWDMAC_DTYPE=fp32), 17 Dec 2026: "
+                          "forecast_mpc_crowdmac_tracks with the shared planner setting and with its own "
+                          "(forecast_mpc_crowdmac_tracks_tuned), on the same forecasts."),
 }
 ABOUT_CODES = (" outcomes: one letter per seed in order (S success, C collision, T timeout); "
                "steps: the episode lengths (0.4 s each).")

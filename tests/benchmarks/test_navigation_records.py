@@ -10,6 +10,7 @@ from crowdnav_env.simulation import FRAME_S
 
 RECORDS = Path(__file__).resolve().parents[2] / "docs/records/navigation_500.json"
 TUNED_BF16 = RECORDS.with_name("tracks_tuned_bf16.json")
+TUNED_FP32 = RECORDS.with_name("tracks_tuned_fp32.json")
 KEYS = {"agent", "miss_mode", "miss_rate", "episodes", "success_rate", "collision_rate", "timeout_rate",
         "nav_time_s", "path_length_m", "min_distance_m", "discomfort_freq"}
 
@@ -18,7 +19,7 @@ def records(path=RECORDS):
     return json.loads(path.read_text())["records"]
 
 
-@pytest.mark.parametrize("path", [RECORDS, TUNED_BF16], ids=lambda p: p.name)
+@pytest.mark.parametrize("path", [RECORDS, TUNED_BF16, TUNED_FP32], ids=lambda p: p.name)
 def test_every_record_agrees_with_its_own_episodes(path):
     recs = records(path)
     assert len({(r["agent"], r["training_seed"], r["miss_rate"]) for r in recs}) == len(recs)
@@ -54,25 +55,37 @@ def test_compare_reads_the_records(capsys):
     assert episodes_from_records(RECORDS, "straight:0")[0]["seed"] == 1000  # a planner: no training seed
 
 
-def test_tuned_tracks_planner_records_give_the_quoted_tests():
-    from scripts.collect_navigation_records import sources_tracks_tuned_bf16
-
-    recs = {(r["agent"], r["miss_rate"]): r for r in records(TUNED_BF16)}
-    listed = {(agent, rate): f"runs/{files[0]}" for agent, _, _, by_rate in sources_tracks_tuned_bf16()
-              for rate, files in by_rate.items()}
-    assert {key: r["source"] for key, r in recs.items()} == listed
-    # the rates docs/navigation.md and the README quote (collision, success, timeout)
-    quoted = {("forecast_mpc_crowdmac_tracks", 0.0): (0.056, 0.832, 0.112),
+# docs/navigation.md and the README quote these: (collision, success, timeout) per (agent, miss rate),
+# then the tuned-only / shared-only discordant (successes, collisions) per miss rate
+QUOTED = {
+    "bf16": ({("forecast_mpc_crowdmac_tracks", 0.0): (0.056, 0.832, 0.112),
               ("forecast_mpc_crowdmac_tracks", 0.3): (0.316, 0.59, 0.094),
               ("forecast_mpc_crowdmac_tracks_tuned", 0.0): (0.078, 0.89, 0.032),
-              ("forecast_mpc_crowdmac_tracks_tuned", 0.3): (0.34, 0.642, 0.018)}
+              ("forecast_mpc_crowdmac_tracks_tuned", 0.3): (0.34, 0.642, 0.018)},
+             {0.0: ((59, 30), (32, 21)), 0.3: ((86, 60), (85, 73))}),
+    "fp32": ({("forecast_mpc_crowdmac_tracks", 0.0): (0.062, 0.824, 0.114),
+              ("forecast_mpc_crowdmac_tracks", 0.3): (0.314, 0.592, 0.094),
+              ("forecast_mpc_crowdmac_tracks_tuned", 0.0): (0.09, 0.878, 0.032),
+              ("forecast_mpc_crowdmac_tracks_tuned", 0.3): (0.33, 0.652, 0.018)},
+             {0.0: ((60, 33), (36, 22)), 0.3: ((91, 61), (76, 68))}),
+}
+
+
+@pytest.mark.parametrize("dtype", ["bf16", "fp32"])
+def test_tuned_tracks_planner_records_give_the_quoted_tests(dtype):
+    import scripts.collect_navigation_records as collect
+
+    path = {"bf16": TUNED_BF16, "fp32": TUNED_FP32}[dtype]
+    recs = {(r["agent"], r["miss_rate"]): r for r in records(path)}
+    listed = {(agent, rate): f"runs/{files[0]}" for agent, _, _, by_rate in getattr(collect, f"sources_tracks_tuned_{dtype}")()
+              for rate, files in by_rate.items()}
+    assert {key: r["source"] for key, r in recs.items()} == listed
+    quoted, want = QUOTED[dtype]
     for key, rates in quoted.items():
         assert (recs[key]["collision_rate"], recs[key]["success_rate"], recs[key]["timeout_rate"]) == pytest.approx(rates)
-    # and the discordant counts (tuned-only / shared-only)
-    want = {0.0: ((59, 30), (32, 21)), 0.3: ((86, 60), (85, 73))}
     for rate, (successes, collisions) in want.items():
-        res = compare(episodes_from_records(TUNED_BF16, f"forecast_mpc_crowdmac_tracks_tuned:{rate}"),
-                      episodes_from_records(TUNED_BF16, f"forecast_mpc_crowdmac_tracks:{rate}"))
+        res = compare(episodes_from_records(path, f"forecast_mpc_crowdmac_tracks_tuned:{rate}"),
+                      episodes_from_records(path, f"forecast_mpc_crowdmac_tracks:{rate}"))
         assert (res["successes"]["a_only"], res["successes"]["b_only"]) == successes
         assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == collisions
 
@@ -111,3 +124,12 @@ def test_compare_cli_names_a_missing_entry(capsys):
     with pytest.raises(SystemExit):
         compare_main(["--records", str(RECORDS), "ppo_past_s0:0.3", "ppo_nothing:0.3"])
     assert "no record 'ppo_nothing:0.3'" in capsys.readouterr().err
+
+
+def test_fp32_rerun_on_the_bf16_machine_reproduces_the_records():
+    # the README's claim: with CROWDMAC_DTYPE=fp32 the bf16 machine gives the fp32 machine's episodes
+    published = {(r["agent"], r["miss_rate"]): r for r in records()}
+    for r in records(TUNED_FP32):
+        if r["agent"] == "forecast_mpc_crowdmac_tracks":
+            old = published[(r["agent"], r["miss_rate"])]
+            assert (r["outcomes"], r["steps"]) == (old["outcomes"], old["steps"])
