@@ -56,6 +56,10 @@ def load_episodes(path: str | Path) -> list[dict[str, Any]]:
     return eps
 
 
+# the one-letter outcome codes of a records file's ``outcomes`` string (scripts/collect_navigation_records.py)
+OUTCOME_CODES = {"S": "success", "C": "collision", "T": "timeout"}
+
+
 def record_key(rec: dict[str, Any]) -> str:
     """A records entry's name for ``--records``: ``AGENT[_sSEED]:MISS_RATE`` (``ppo_past_s0:0.3``)."""
     seed = rec.get("training_seed")
@@ -91,12 +95,12 @@ def episodes_from_records(path: str | Path, spec: str) -> list[dict[str, Any]]:
     outcomes, steps = rec.get("outcomes"), rec.get("steps")
     if not isinstance(outcomes, str) or not isinstance(steps, list) or len(outcomes) != len(steps) or not steps:
         raise ValueError(f"{path}: record {spec_key!r} needs an 'outcomes' string and a 'steps' list of one length")
-    codes = {"S": "success", "C": "collision", "T": "timeout"}
-    if set(outcomes) - set(codes):
-        raise ValueError(f"{path}: record {spec_key!r} has outcome codes {sorted(set(outcomes) - set(codes))}; "
-                         f"valid: {sorted(codes)}")
+    if set(outcomes) - set(OUTCOME_CODES):
+        raise ValueError(f"{path}: record {spec_key!r} has outcome codes {sorted(set(outcomes) - set(OUTCOME_CODES))}; "
+                         f"valid: {sorted(OUTCOME_CODES)}")
     first = int(rec.get("first_seed", 1000))
-    return [{"seed": first + i, "outcome": codes[c], "steps": int(n)} for i, (c, n) in enumerate(zip(outcomes, steps))]
+    return [{"seed": first + i, "outcome": OUTCOME_CODES[c], "steps": int(n)}
+            for i, (c, n) in enumerate(zip(outcomes, steps))]
 
 
 def _by_seed(eps: list[dict[str, Any]]) -> dict[int, dict[str, Any]]:

@@ -156,7 +156,7 @@ def run_episodes(agent: Any, seeds: Iterable[int], miss_rate: float, miss_mode: 
     if video is not None and frames:
         from crowdnav_env.rendering import write_video
 
-        write_video(frames, video, fps=1.0 / FRAME_S)  # real time: one frame per 0.4 s step
+        write_video(frames, video, fps=env.metadata["render_fps"])  # real time: one frame per 0.4 s step
     return episodes
 
 

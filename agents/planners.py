@@ -241,21 +241,24 @@ CROWDMAC_LEAD_GAIN = (1.516, 1.992, 2.37, 2.704, 3.108, 3.182, 3.191, 3.363, 3.5
 TRACKS_TUNED = MPCParams(w_progress=3.0, w_hard=3.0)  # threshold 0.5, discount 0.8, the candidates: as FORECAST_TUNED
 
 
+# Planners whose name is not ``forecast_mpc_<forecaster>`` on FORECAST_TUNED: (params, forecaster).
+NAMED_PLANNERS: dict[str, tuple[MPCParams, str | None]] = {
+    "reactive": (REACTIVE_TUNED, None),
+    "forecast_mpc": (FORECAST_TUNED, "crowdmac"),
+    "forecast_mpc_calibrated": (replace(FORECAST_TUNED, lead_gain=CROWDMAC_LEAD_GAIN), "crowdmac"),  # per-lead-time margin
+    "forecast_mpc_crowdmac_tracks_tuned": (TRACKS_TUNED, "crowdmac_tracks"),  # its own caution, not the shared one
+}
+
+
 def make_planner(name: str) -> StraightPlanner | SamplingMPC:
-    """``straight``, ``reactive``, ``forecast_mpc`` (crowdmac), ``forecast_mpc_calibrated`` (crowdmac with
-    ``CROWDMAC_LEAD_GAIN``) or ``forecast_mpc_<forecaster>``, all on ``FORECAST_TUNED``; and
-    ``forecast_mpc_crowdmac_tracks_tuned`` (``TRACKS_TUNED``)."""
+    """``straight``, a :data:`NAMED_PLANNERS` entry (``reactive``, ``forecast_mpc`` = CrowdMAC,
+    ``forecast_mpc_calibrated``, ``forecast_mpc_crowdmac_tracks_tuned``) or ``forecast_mpc_<forecaster>``
+    on ``FORECAST_TUNED``."""
     if name == "straight":
         return StraightPlanner()
-    if name == "reactive":
-        return SamplingMPC(REACTIVE_TUNED, forecaster=None, name="reactive")
-    if name == "forecast_mpc":
-        return SamplingMPC(FORECAST_TUNED, forecaster="crowdmac", name="forecast_mpc")
-    if name == "forecast_mpc_crowdmac_tracks_tuned":  # its own caution (TRACKS_TUNED), not the shared one
-        return SamplingMPC(TRACKS_TUNED, forecaster="crowdmac_tracks", name=name)
-    if name == "forecast_mpc_calibrated":  # CrowdMAC with the per-lead-time margin correction
-        return SamplingMPC(replace(FORECAST_TUNED, lead_gain=CROWDMAC_LEAD_GAIN), forecaster="crowdmac",
-                           name=name)
+    if name in NAMED_PLANNERS:
+        params, forecaster = NAMED_PLANNERS[name]
+        return SamplingMPC(params, forecaster=forecaster, name=name)
     if name.startswith("forecast_mpc_"):
         fc = name[len("forecast_mpc_"):]
         from crowdnav_env.forecasters import FORECASTERS

@@ -130,8 +130,9 @@ def default_dtype() -> torch.dtype:
     """bf16 where the CPU has native bf16 matmuls (AMX / AVX512-BF16), else fp32 (emulated bf16
     would be slower than fp32); the environment variable ``CROWDMAC_DTYPE`` (``fp32`` / ``bf16``,
     empty or ``auto`` = by CPU) overrides it. Why: bf16 and fp32 forecasts differ by rounding, and
-    episodes driven by them diverge, so the published fp32 records reproduce seed for seed on a
-    bf16 CPU only with ``CROWDMAC_DTYPE=fp32`` (spawned evaluation workers inherit it)."""
+    episodes driven by them diverge, so the published fp32 records can reproduce seed for seed on a
+    bf16 CPU only with ``CROWDMAC_DTYPE=fp32`` (the three planners checked did; spawned evaluation
+    workers inherit the variable)."""
     choice = os.environ.get(DTYPE_ENV, "").strip().lower()
     if choice not in ("", "auto"):
         if choice not in _DTYPE_NAMES:

@@ -14,8 +14,6 @@ from typing import Callable
 import cv2
 import numpy as np
 
-from .simulation import FRAME_S
-
 SCALE = 8  # canvas pixels per map pixel (80 px map -> 640 px frame)
 _FORECAST_FRAMES = (4, 11)  # 2.0 s and 4.8 s ahead
 _FORECAST_COLOURS = ((235, 160, 50), (150, 50, 0))  # RGB, light -> dark
@@ -141,5 +139,5 @@ def record_episode(env, policy: Callable[[dict], np.ndarray], path: str | Path, 
         frames.append(env.render())
         if terminated or truncated:
             break
-    write_video(frames, path, fps=1.0 / FRAME_S)  # real time: one frame per 0.4 s step (= metadata["render_fps"])
+    write_video(frames, path, fps=env.metadata["render_fps"])  # real time: one frame per 0.4 s step
     return info

@@ -21,8 +21,10 @@ import argparse
 import json
 from pathlib import Path
 
+from agents.compare import OUTCOME_CODES  # the codes agents.compare --records reads
+
 ROOT = Path(__file__).resolve().parents[1]
-OUTCOME_CODE = {"success": "S", "collision": "C", "timeout": "T"}
+OUTCOME_CODE = {outcome: code for code, outcome in OUTCOME_CODES.items()}
 
 PLANNERS = ["straight", "reactive", "forecast_mpc_persistence", "forecast_mpc_constant_velocity",
             "forecast_mpc_constant_velocity_coast", "forecast_mpc_oracle"]

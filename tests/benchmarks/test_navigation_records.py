@@ -73,11 +73,12 @@ QUOTED = {
 
 @pytest.mark.parametrize("dtype", ["bf16", "fp32"])
 def test_tuned_tracks_planner_records_give_the_quoted_tests(dtype):
-    import scripts.collect_navigation_records as collect
+    from scripts.collect_navigation_records import ROOT, SETS
 
-    path = {"bf16": TUNED_BF16, "fp32": TUNED_FP32}[dtype]
+    list_sources, out, _ = SETS[f"tracks_tuned_{dtype}"]
+    path = ROOT / out
     recs = {(r["agent"], r["miss_rate"]): r for r in records(path)}
-    listed = {(agent, rate): f"runs/{files[0]}" for agent, _, _, by_rate in getattr(collect, f"sources_tracks_tuned_{dtype}")()
+    listed = {(agent, rate): f"runs/{files[0]}" for agent, _, _, by_rate in list_sources()
               for rate, files in by_rate.items()}
     assert {key: r["source"] for key, r in recs.items()} == listed
     quoted, want = QUOTED[dtype]
