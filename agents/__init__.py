@@ -6,7 +6,8 @@
 * planners: ``straight``, ``reactive``, ``forecast_mpc`` (CrowdMAC forecasts) and
   ``forecast_mpc_<forecaster>`` (e.g. ``forecast_mpc_oracle``, ``forecast_mpc_constant_velocity_coast``,
   ``forecast_mpc_crowdmac_refined``, ``forecast_mpc_crowdmac_tracks``), and
-  ``forecast_mpc_crowdmac_tracks_tuned`` (the tracks planner with its own caution);
+  the ``*_tuned`` planners (the tracks planner and the two trackers, each with its caution tuned
+  for its own forecaster);
 * shipped policies: ``agents/trained/<name>.zip`` (+ ``<name>.json`` with the training command);
   ``"ppo_past"`` loads ``ppo_past_s<lowest seed>``, :func:`seeds_of` lists every seed;
 * a path to any ``.zip`` saved by ``python -m agents.train``.
@@ -50,7 +51,8 @@ def available(crowdmac: bool | None = None) -> list[str]:
         except ImportError:
             crowdmac = refiner = tracks = False
     names = ["straight", "reactive", "forecast_mpc_persistence", "forecast_mpc_constant_velocity",
-             "forecast_mpc_constant_velocity_coast", "forecast_mpc_oracle"]
+             "forecast_mpc_constant_velocity_tuned", "forecast_mpc_constant_velocity_coast",
+             "forecast_mpc_constant_velocity_coast_tuned", "forecast_mpc_oracle"]
     names += (["forecast_mpc"] if crowdmac else []) + (["forecast_mpc_crowdmac_refined"] if crowdmac and refiner else [])
     names += ["forecast_mpc_crowdmac_tracks", "forecast_mpc_crowdmac_tracks_tuned"] if crowdmac and tracks else []
     ready = {"crowdmac": crowdmac, "crowdmac_refined": crowdmac and refiner, "crowdmac_tracks": crowdmac and tracks}

@@ -9,8 +9,10 @@ MPC is run on different beliefs about the next 4.8 s, so collision differences a
   short horizon with a wide margin (tuned on validation seeds 0-99, see ``REACTIVE_TUNED``);
   ``forecast_mpc`` feeds it the forecast maps over the full 4.8 s horizon. Every
   ``forecast_mpc_<forecaster>`` uses the same ``FORECAST_TUNED`` (tuned with oracle forecasts), so
-  differences between them are the forecasts'. ``forecast_mpc_crowdmac_tracks_tuned`` is the one
-  exception, with its caution tuned for its forecaster (``TRACKS_TUNED``).
+  differences between them are the forecasts'. The ``*_tuned`` planners are the exceptions, each
+  with its caution tuned for its own forecaster on validation seeds: the tracks planner
+  (``TRACKS_TUNED``) and the two trackers it is compared with (``CV_TUNED``), so that neither side of
+  that comparison is held back by a setting tuned for another forecast.
 
 Candidate plans (vectorised numpy, no loops over candidates): a first segment at one of 24
 headings (relative to the goal direction) x 3 speeds for 0.8 s, 2.4 s or the whole horizon, then
@@ -32,6 +34,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+import cv2
 import numpy as np
 
 from crowdnav_env.density import SIGMA_PX, WorldGrid
@@ -80,8 +83,16 @@ class MPCParams:
     # Why: a learned forecaster blurs a person more the further ahead, so a threshold tuned on sharp
     # maps stops firing; () = no correction (sharp forecasts: oracle, constant velocity).
     lead_gain: tuple[float, ...] = ()
+    # Metres per second of lead time by which each forecast frame is dilated (a grey max filter of
+    # radius spread * lead): a sharp trajectory forecast says where someone will be, not how sure it
+    # is, and a person who turns 2 s from now is missed by a plan that skims the predicted disc.
+    # 0 = off, in every shipped setting: on validation seeds it traded collisions for timeouts and
+    # never raised success (docs/navigation.md, "Growing the margin with lead time").
+    spread_mps: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (np.isfinite(self.spread_mps) and self.spread_mps >= 0):
+            raise ValueError(f"MPCParams.spread_mps must be finite and >= 0, got {self.spread_mps!r}")
         g = np.asarray(self.lead_gain, dtype=np.float64)
         if g.size and (g.ndim != 1 or g.size != self.horizon_frames or not np.all(np.isfinite(g)) or np.any(g <= 0)):
             raise ValueError(f"MPCParams.lead_gain must be {self.horizon_frames} finite values > 0 "
@@ -127,6 +138,10 @@ class SamplingMPC:
         self._w /= self._w.sum()
         # density multiplier per frame index (frame 0 = the current observed map, gain 1)
         self._gain = np.concatenate([[1.0], np.asarray(p.lead_gain, dtype=np.float64)])
+        # dilation kernel per forecast frame (None: radius under half a pixel, nothing to do)
+        radius_px = [p.spread_mps * FRAME_S * f / self.grid.resolution_m for f in range(1, p.horizon_frames + 1)]
+        self._spread = [None if r < 0.5 else cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * round(r) + 1,) * 2)
+                        for r in radius_px]
 
     def _plans(self, pos: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Positions ``(K, J, 2)`` of every candidate at the sample times, and first velocities ``(K, 2)``."""
@@ -168,6 +183,13 @@ class SamplingMPC:
             out = np.maximum(out, val)
         return out / PEAK
 
+    def _spread_out(self, future: np.ndarray) -> np.ndarray:
+        """Forecast frames ``(F, H, W)`` (0.4 s, 0.8 s, ... ahead), each dilated by ``spread_mps`` x
+        its lead time; as they are when ``spread_mps`` is 0."""
+        if not self.params.spread_mps:
+            return future
+        return np.stack([f if k is None else cv2.dilate(f, k) for f, k in zip(future, self._spread)])
+
     def costs(self, obs: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """Cost of every candidate and its first velocity (for tests and visualisation)."""
         p = self.params
@@ -179,7 +201,8 @@ class SamplingMPC:
         else:
             if "forecast" not in obs:
                 raise KeyError(f"{self.name} needs obs['forecast']: make the env with forecaster={self.forecaster!r}")
-            frames = np.concatenate([current[None], np.asarray(obs["forecast"], dtype=np.float32)[:p.horizon_frames]])
+            future = self._spread_out(np.asarray(obs["forecast"], dtype=np.float32)[:p.horizon_frames])
+            frames = np.concatenate([current[None], future])
         plans, v1 = self._plans(pos, goal)
         rho = self._sample(frames, plans)  # (K, J)
         end = plans[:, -1]
@@ -239,6 +262,13 @@ CROWDMAC_LEAD_GAIN = (1.516, 1.992, 2.37, 2.704, 3.108, 3.182, 3.191, 3.363, 3.5
 # change there does not move this tuned setting. Not the shared default: the comparison of forecasts
 # keeps one setting.
 TRACKS_TUNED = MPCParams(w_progress=3.0, w_hard=3.0)  # threshold 0.5, discount 0.8, the candidates: as FORECAST_TUNED
+# The same re-tuning for the trackers that the tracks planner is compared with (20 Dec, fp32
+# machine): agents.tune --planner forecast_mpc_constant_velocity[_coast] --episodes 200 (seeds 0-199)
+# --miss-rates 0,0.3, grid threshold {0.42, 0.5, 0.6} x w_progress {1, 2, 3} x w_hard {3, 6}, best mean
+# success. Both picked the same point as the tracks planner: constant velocity 89.5 / 38.5% success at
+# miss 0 / 0.3 (shared setting 88.5 / 34.0%), coasting 88.0 / 62.0% (86.0 / 50.0%). Written out
+# for the same reason as TRACKS_TUNED. On the test seeds: docs/navigation.md.
+CV_TUNED = MPCParams(w_progress=3.0, w_hard=3.0)
 
 
 # Planners whose name is not ``forecast_mpc_<forecaster>`` on FORECAST_TUNED: (params, forecaster).
@@ -247,13 +277,16 @@ NAMED_PLANNERS: dict[str, tuple[MPCParams, str | None]] = {
     "forecast_mpc": (FORECAST_TUNED, "crowdmac"),
     "forecast_mpc_calibrated": (replace(FORECAST_TUNED, lead_gain=CROWDMAC_LEAD_GAIN), "crowdmac"),  # per-lead-time margin
     "forecast_mpc_crowdmac_tracks_tuned": (TRACKS_TUNED, "crowdmac_tracks"),  # its own caution, not the shared one
+    # the trackers with the same re-tuning, for a comparison with the line above on equal terms
+    "forecast_mpc_constant_velocity_tuned": (CV_TUNED, "constant_velocity"),
+    "forecast_mpc_constant_velocity_coast_tuned": (CV_TUNED, "constant_velocity_coast"),
 }
 
 
 def make_planner(name: str) -> StraightPlanner | SamplingMPC:
     """``straight``, a :data:`NAMED_PLANNERS` entry (``reactive``, ``forecast_mpc`` = CrowdMAC,
-    ``forecast_mpc_calibrated``, ``forecast_mpc_crowdmac_tracks_tuned``) or ``forecast_mpc_<forecaster>``
-    on ``FORECAST_TUNED``."""
+    ``forecast_mpc_calibrated``, the ``*_tuned`` planners) or ``forecast_mpc_<forecaster>`` on
+    ``FORECAST_TUNED``."""
     if name == "straight":
         return StraightPlanner()
     if name in NAMED_PLANNERS:

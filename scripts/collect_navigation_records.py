@@ -7,12 +7,15 @@ into ``docs/records/navigation_500.json`` so that the table, its paired tests an
 files that exist on the machine that ran the evaluations (the 2-core fp32 machine, 16-17 Dec 2026);
 elsewhere it stops and names the first missing one.
 
-``python scripts/collect_navigation_records.py [--set fp32|tracks_tuned_bf16|tracks_tuned_fp32] [--out FILE]``
+``python scripts/collect_navigation_records.py [--set fp32|tracks_tuned_bf16|tracks_tuned_fp32|trackers_tuned_fp32] [--out FILE]``
 
 ``--set tracks_tuned_bf16`` / ``tracks_tuned_fp32`` gather ``docs/records/tracks_tuned_*.json``: the
 tracks planner with the shared setting and with its own (``forecast_mpc_crowdmac_tracks_tuned``),
 run together on the bf16 machine on 17 Dec, one shared-forecast run per miss rate, with CrowdMAC
 in bf16 (``runs/s23/test``) and forced to fp32 (``CROWDMAC_DTYPE=fp32``, ``runs/s23/fp32``).
+``--set trackers_tuned_fp32`` gathers ``docs/records/trackers_tuned_fp32.json``: the two trackers'
+planners with the shared setting and with their own (``*_tuned``), on the fp32 machine of 20 Dec
+(``runs/s24/test``).
 """
 
 from __future__ import annotations
@@ -81,6 +84,16 @@ def sources_tracks_tuned_fp32() -> list[tuple[str, int | None, bool, dict[float,
     return [(name, None, True, {r: _pair(f"s23/fp32/{name}_m{r:g}") for r in (0.0, 0.3)}) for name in TUNED_PAIR]
 
 
+TRACKERS = ("forecast_mpc_constant_velocity", "forecast_mpc_constant_velocity_tuned",
+            "forecast_mpc_constant_velocity_coast", "forecast_mpc_constant_velocity_coast_tuned")
+
+
+def sources_trackers_tuned_fp32() -> list[tuple[str, int | None, bool, dict[float, tuple[str, str]]]]:
+    """The two trackers' planners with the shared setting and with ``CV_TUNED``, each pair on the same
+    forecasts (fp32 machine, 20 Dec, ``agents.evaluate`` output in ``runs/s24/test``)."""
+    return [(name, None, True, {r: _pair(f"s24/test/{name}_m{r:g}") for r in (0.0, 0.3)}) for name in TRACKERS]
+
+
 SETS = {
     "fp32": (sources, "docs/records/navigation_500.json",
              "500-episode test records (seeds 1000-1499, crossing, iid misses), 2-core fp32 machine, 16-17 Dec 2026."),
@@ -93,6 +106,11 @@ SETS = {
                           "(AMX) with CrowdMAC forced to fp32 (CROWDMAC_DTYPE=fp32), 17 Dec 2026: "
                           "forecast_mpc_crowdmac_tracks with the shared planner setting and with its own "
                           "(forecast_mpc_crowdmac_tracks_tuned), on the same forecasts."),
+    "trackers_tuned_fp32": (sources_trackers_tuned_fp32, "docs/records/trackers_tuned_fp32.json",
+                            "500-episode test records (seeds 1000-1499, crossing, iid misses), 2-core fp32 machine "
+                            "(AMD EPYC, AVX2), 20 Dec 2026: forecast_mpc_constant_velocity and "
+                            "forecast_mpc_constant_velocity_coast with the shared planner setting and with their "
+                            "own (the *_tuned planners, CV_TUNED), each pair on the same forecasts."),
 }
 ABOUT_CODES = (" outcomes: one letter per seed in order (S success, C collision, T timeout); "
                "steps: the episode lengths (0.4 s each).")

@@ -43,7 +43,7 @@ def test_every_forecast_planner_shares_one_setting():
     assert PLANNER_V0 == MPCParams() and MPCParams().w_progress == 0.0  # the first setting, reproducible
 
 
-def test_tuned_tracks_planner_is_the_one_exception():
+def test_tuned_planners_are_the_exceptions():
     from dataclasses import replace
 
     from agents.planners import FORECAST_TUNED, TRACKS_TUNED
@@ -58,6 +58,18 @@ def test_tuned_tracks_planner_is_the_one_exception():
     names = agents.available(crowdmac=True)
     assert names.index("forecast_mpc_crowdmac_tracks_tuned") == names.index("forecast_mpc_crowdmac_tracks") + 1
     assert "forecast_mpc_crowdmac_tracks_tuned" not in agents.available(crowdmac=False)
+    # the trackers with the same re-tuning (a grid of their own on seeds 0-199 picked the same point)
+    from agents.planners import CV_TUNED, NAMED_PLANNERS
+
+    assert CV_TUNED == TRACKS_TUNED
+    tuned = sorted(n for n in NAMED_PLANNERS if n.endswith("_tuned"))
+    assert tuned == ["forecast_mpc_constant_velocity_coast_tuned", "forecast_mpc_constant_velocity_tuned",
+                     "forecast_mpc_crowdmac_tracks_tuned"]
+    for fc in ("constant_velocity", "constant_velocity_coast"):
+        p = make_planner(f"forecast_mpc_{fc}_tuned")
+        assert p.params == CV_TUNED and p.forecaster == fc and p.name == f"forecast_mpc_{fc}_tuned"
+        no_crowdmac = agents.available(crowdmac=False)
+        assert no_crowdmac.index(f"forecast_mpc_{fc}_tuned") == no_crowdmac.index(f"forecast_mpc_{fc}") + 1
 
 
 def test_progress_term_stops_orbiting_the_goal():
@@ -115,6 +127,29 @@ def test_lead_gain_scales_each_forecast_frame():
         MPCParams(lead_gain=(1.0,) * 11 + (float("nan"),))
     cal = agents.load("forecast_mpc_calibrated")
     assert cal.forecaster == "crowdmac" and len(cal.params.lead_gain) == 12 and min(cal.params.lead_gain) >= 1
+
+
+def test_spread_grows_the_margin_with_lead_time():
+    from crowdnav_env.density import WorldGrid
+
+    from agents.planners import MPCParams
+
+    grid = WorldGrid()
+    person = grid.rasterize(np.array([[0.0, 0.0]]))
+    future = np.repeat(person[None], 12, axis=0)  # the same person in every forecast frame
+    plain = SamplingMPC(forecaster="constant_velocity")
+    assert plain._spread_out(future) is future  # spread 0: the forecast as it is
+    wide = SamplingMPC(MPCParams(spread_mps=0.5), forecaster="constant_velocity")
+    spread = wide._spread_out(future)
+    probe = np.array([[[1.0, 0.0]]])  # 1 m from the person
+    near = [plain._sample(future[k][None], probe)[0, 0] for k in range(12)]
+    got = [wide._sample(spread[k][None], probe)[0, 0] for k in range(12)]
+    # lead 0.4 s: a radius of 0.2 m (1 px) raises the density 1 m away a little; at 2.4 m of
+    # radius (4.8 s) the probe is inside the plateau of the person's peak
+    assert near[0] < got[0] < 0.8 and got[-1] > 0.95 and all(np.diff(got) >= 0)
+    assert np.all(spread >= future) and spread.max() == pytest.approx(future.max())  # a max filter
+    with pytest.raises(ValueError, match="spread_mps"):
+        MPCParams(spread_mps=float("nan"))
 
 
 def test_calibrate_peak_gain_is_one_for_a_perfect_forecaster():

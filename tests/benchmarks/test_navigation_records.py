@@ -11,6 +11,7 @@ from crowdnav_env.simulation import FRAME_S
 RECORDS = Path(__file__).resolve().parents[2] / "docs/records/navigation_500.json"
 TUNED_BF16 = RECORDS.with_name("tracks_tuned_bf16.json")
 TUNED_FP32 = RECORDS.with_name("tracks_tuned_fp32.json")
+TRACKERS_FP32 = RECORDS.with_name("trackers_tuned_fp32.json")
 KEYS = {"agent", "miss_mode", "miss_rate", "episodes", "success_rate", "collision_rate", "timeout_rate",
         "nav_time_s", "path_length_m", "min_distance_m", "discomfort_freq"}
 
@@ -19,7 +20,7 @@ def records(path=RECORDS):
     return json.loads(path.read_text())["records"]
 
 
-@pytest.mark.parametrize("path", [RECORDS, TUNED_BF16, TUNED_FP32], ids=lambda p: p.name)
+@pytest.mark.parametrize("path", [RECORDS, TUNED_BF16, TUNED_FP32, TRACKERS_FP32], ids=lambda p: p.name)
 def test_every_record_agrees_with_its_own_episodes(path):
     recs = records(path)
     assert len({(r["agent"], r["training_seed"], r["miss_rate"]) for r in recs}) == len(recs)
@@ -89,6 +90,61 @@ def test_tuned_tracks_planner_records_give_the_quoted_tests(dtype):
                       episodes_from_records(path, f"forecast_mpc_crowdmac_tracks:{rate}"))
         assert (res["successes"]["a_only"], res["successes"]["b_only"]) == successes
         assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == collisions
+
+
+# docs/navigation.md and the README quote these: (collision, success, timeout) per (agent, miss rate),
+# the tuned-only / shared-only discordant (successes, collisions) per (tracker, miss rate), and the
+# tuned tracks planner against each tuned tracker
+QUOTED_TRACKERS = {("forecast_mpc_constant_velocity", 0.0): (0.07, 0.896, 0.034),
+                   ("forecast_mpc_constant_velocity", 0.3): (0.626, 0.374, 0.0),
+                   ("forecast_mpc_constant_velocity_tuned", 0.0): (0.09, 0.896, 0.014),
+                   ("forecast_mpc_constant_velocity_tuned", 0.3): (0.64, 0.358, 0.002),
+                   ("forecast_mpc_constant_velocity_coast", 0.0): (0.066, 0.88, 0.054),
+                   ("forecast_mpc_constant_velocity_coast", 0.3): (0.38, 0.54, 0.08),
+                   ("forecast_mpc_constant_velocity_coast_tuned", 0.0): (0.094, 0.896, 0.01),
+                   ("forecast_mpc_constant_velocity_coast_tuned", 0.3): (0.356, 0.624, 0.02)}
+TRACKER_TESTS = {("constant_velocity", 0.0): ((37, 37), (34, 24)), ("constant_velocity", 0.3): ((49, 57), (56, 49)),
+                 ("constant_velocity_coast", 0.0): ((42, 34), (35, 21)),
+                 ("constant_velocity_coast", 0.3): ((98, 56), (68, 80))}
+TRACKS_AGAINST_TRACKERS = {("constant_velocity", 0.0): ((38, 47), (37, 37)), ("constant_velocity", 0.3): ((199, 52), (49, 204)),
+                           ("constant_velocity_coast", 0.0): ((35, 44), (32, 34)),
+                           ("constant_velocity_coast", 0.3): ((93, 79), (77, 90))}
+
+
+def test_tuned_tracker_records_give_the_quoted_tests():
+    from scripts.collect_navigation_records import ROOT, SETS
+
+    list_sources, out, _ = SETS["trackers_tuned_fp32"]
+    assert ROOT / out == TRACKERS_FP32
+    recs = {(r["agent"], r["miss_rate"]): r for r in records(TRACKERS_FP32)}
+    assert {key: r["source"] for key, r in recs.items()} == {
+        (agent, rate): f"runs/{files[0]}" for agent, _, _, by_rate in list_sources() for rate, files in by_rate.items()}
+    for key, rates in QUOTED_TRACKERS.items():
+        assert (recs[key]["collision_rate"], recs[key]["success_rate"], recs[key]["timeout_rate"]) == pytest.approx(rates)
+
+    def counts(res):
+        return ((res["successes"]["a_only"], res["successes"]["b_only"]),
+                (res["collisions"]["a_only"], res["collisions"]["b_only"]))
+
+    for (fc, rate), want in TRACKER_TESTS.items():
+        assert counts(compare(episodes_from_records(TRACKERS_FP32, f"forecast_mpc_{fc}_tuned:{rate}"),
+                              episodes_from_records(TRACKERS_FP32, f"forecast_mpc_{fc}:{rate}"))) == want
+    for (fc, rate), want in TRACKS_AGAINST_TRACKERS.items():
+        assert counts(compare(episodes_from_records(TUNED_FP32, f"forecast_mpc_crowdmac_tracks_tuned:{rate}"),
+                              episodes_from_records(TRACKERS_FP32, f"forecast_mpc_{fc}_tuned:{rate}"))) == want
+
+
+def test_the_amd_machine_differs_from_the_intel_records_in_two_episodes():
+    # docs/navigation.md: the shared-setting tracker runs of 20 Dec (AMD, AVX2) against the 16-17 Dec
+    # records (Intel): 1,998 of 2,000 episodes end the same way after the same number of steps
+    published = {(r["agent"], r["miss_rate"]): r for r in records()}
+    differ = []
+    for r in records(TRACKERS_FP32):
+        if not r["agent"].endswith("_tuned"):
+            old = published[(r["agent"], r["miss_rate"])]
+            differ += [(r["agent"], r["miss_rate"], 1000 + i) for i, (a, b, n, m) in
+                       enumerate(zip(r["outcomes"], old["outcomes"], r["steps"], old["steps"])) if (a, n) != (b, m)]
+    assert differ == [("forecast_mpc_constant_velocity", 0.0, 1227), ("forecast_mpc_constant_velocity", 0.3, 1220)]
 
 
 def test_records_file_errors_name_what_is_wrong(tmp_path):
