@@ -11,8 +11,8 @@ MPC is run on different beliefs about the next 4.8 s, so collision differences a
   ``forecast_mpc_<forecaster>`` uses the same ``FORECAST_TUNED`` (tuned with oracle forecasts), so
   differences between them are the forecasts'. The ``*_tuned`` planners are the exceptions, each
   with its caution tuned for its own forecaster on validation seeds: the tracks planner
-  (``TRACKS_TUNED``) and the two trackers it is compared with (``CV_TUNED``), so that neither side of
-  that comparison is held back by a setting tuned for another forecast.
+  (``TRACKS_TUNED``) and the two trackers it is compared with (``CV_TUNED``), so that that
+  comparison does not rest on a setting tuned for another forecast.
 
 Candidate plans (vectorised numpy, no loops over candidates): a first segment at one of 24
 headings (relative to the goal direction) x 3 speeds for 0.8 s, 2.4 s or the whole horizon, then
@@ -86,8 +86,8 @@ class MPCParams:
     # Metres per second of lead time by which each forecast frame is dilated (a grey max filter of
     # radius spread * lead): a sharp trajectory forecast says where someone will be, not how sure it
     # is, and a person who turns 2 s from now is missed by a plan that skims the predicted disc.
-    # 0 = off, in every shipped setting: on validation seeds it traded collisions for timeouts and
-    # never raised success (docs/navigation.md, "Growing the margin with lead time").
+    # Radii are rounded to whole pixels. 0 = off, in every shipped setting: on validation seeds it
+    # never raised mean success (docs/navigation.md, "Growing the margin with lead time").
     spread_mps: float = 0.0
 
     def __post_init__(self) -> None:
@@ -138,9 +138,9 @@ class SamplingMPC:
         self._w /= self._w.sum()
         # density multiplier per frame index (frame 0 = the current observed map, gain 1)
         self._gain = np.concatenate([[1.0], np.asarray(p.lead_gain, dtype=np.float64)])
-        # dilation kernel per forecast frame (None: radius under half a pixel, nothing to do)
-        radius_px = [p.spread_mps * FRAME_S * f / self.grid.resolution_m for f in range(1, p.horizon_frames + 1)]
-        self._spread = [None if r < 0.5 else cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * round(r) + 1,) * 2)
+        # dilation kernel per forecast frame, radius rounded to whole pixels (None: rounds to 0)
+        radius_px = [round(p.spread_mps * FRAME_S * f / self.grid.resolution_m) for f in range(1, p.horizon_frames + 1)]
+        self._spread = [None if r < 1 else cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1,) * 2)
                         for r in radius_px]
 
     def _plans(self, pos: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -262,8 +262,8 @@ CROWDMAC_LEAD_GAIN = (1.516, 1.992, 2.37, 2.704, 3.108, 3.182, 3.191, 3.363, 3.5
 # change there does not move this tuned setting. Not the shared default: the comparison of forecasts
 # keeps one setting.
 TRACKS_TUNED = MPCParams(w_progress=3.0, w_hard=3.0)  # threshold 0.5, discount 0.8, the candidates: as FORECAST_TUNED
-# The same re-tuning for the trackers that the tracks planner is compared with (20 Dec, fp32
-# machine): agents.tune --planner forecast_mpc_constant_velocity[_coast] --episodes 200 (seeds 0-199)
+# The same re-tuning for the trackers that the tracks planner is compared with (20 Dec, the AMD
+# fp32 machine; one grid each, where the tracks planner had three): agents.tune --planner forecast_mpc_constant_velocity[_coast] --episodes 200 (seeds 0-199)
 # --miss-rates 0,0.3, grid threshold {0.42, 0.5, 0.6} x w_progress {1, 2, 3} x w_hard {3, 6}, best mean
 # success. Both picked the same point as the tracks planner: constant velocity 89.5 / 38.5% success at
 # miss 0 / 0.3 (shared setting 88.5 / 34.0%), coasting 88.0 / 62.0% (86.0 / 50.0%). Written out

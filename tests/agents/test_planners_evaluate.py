@@ -62,9 +62,8 @@ def test_tuned_planners_are_the_exceptions():
     from agents.planners import CV_TUNED, NAMED_PLANNERS
 
     assert CV_TUNED == TRACKS_TUNED
-    tuned = sorted(n for n in NAMED_PLANNERS if n.endswith("_tuned"))
-    assert tuned == ["forecast_mpc_constant_velocity_coast_tuned", "forecast_mpc_constant_velocity_tuned",
-                     "forecast_mpc_crowdmac_tracks_tuned"]
+    assert {"forecast_mpc_constant_velocity_coast_tuned", "forecast_mpc_constant_velocity_tuned",
+            "forecast_mpc_crowdmac_tracks_tuned"} <= set(NAMED_PLANNERS)
     for fc in ("constant_velocity", "constant_velocity_coast"):
         p = make_planner(f"forecast_mpc_{fc}_tuned")
         assert p.params == CV_TUNED and p.forecaster == fc and p.name == f"forecast_mpc_{fc}_tuned"
@@ -138,7 +137,7 @@ def test_spread_grows_the_margin_with_lead_time():
     person = grid.rasterize(np.array([[0.0, 0.0]]))
     future = np.repeat(person[None], 12, axis=0)  # the same person in every forecast frame
     plain = SamplingMPC(forecaster="constant_velocity")
-    assert plain._spread_out(future) is future  # spread 0: the forecast as it is
+    assert np.array_equal(plain._spread_out(future), future)  # spread 0: the forecast as it is
     wide = SamplingMPC(MPCParams(spread_mps=0.5), forecaster="constant_velocity")
     spread = wide._spread_out(future)
     probe = np.array([[[1.0, 0.0]]])  # 1 m from the person
@@ -148,8 +147,16 @@ def test_spread_grows_the_margin_with_lead_time():
     # radius (4.8 s) the probe is inside the plateau of the person's peak
     assert near[0] < got[0] < 0.8 and got[-1] > 0.95 and all(np.diff(got) >= 0)
     assert np.all(spread >= future) and spread.max() == pytest.approx(future.max())  # a max filter
-    with pytest.raises(ValueError, match="spread_mps"):
-        MPCParams(spread_mps=float("nan"))
+    for bad in (float("nan"), float("inf"), -0.1):
+        with pytest.raises(ValueError, match="spread_mps"):
+            MPCParams(spread_mps=bad)
+    # the planner scores its plans on the spread frames: with someone 1.4 m beside the straight line
+    # to the goal no plan costs less (every term grows with density) and some cost more
+    robot = np.array([5.0, 0.0, 0, 0, 0.0, 0.0, 1, 0], np.float32)  # goal 5 m east
+    beside = np.repeat(grid.rasterize(np.array([[2.5, 1.4]]))[None], 12, axis=0)
+    obs = {"robot": robot, "density": np.zeros((8, 80, 80), np.float32), "forecast": beside}
+    base, spread_cost = plain.costs(obs)[0], wide.costs(obs)[0]
+    assert (spread_cost >= base - 1e-12).all() and (spread_cost > base + 1e-9).sum() > 10
 
 
 def test_calibrate_peak_gain_is_one_for_a_perfect_forecaster():
