@@ -7,7 +7,7 @@ into ``docs/records/navigation_500.json`` so that the table, its paired tests an
 files that exist on the machine that ran the evaluations (the 2-core fp32 machine, 16-17 Dec 2026);
 elsewhere it stops and names the first missing one.
 
-``python scripts/collect_navigation_records.py [--set fp32|tracks_tuned_bf16|tracks_tuned_fp32|trackers_tuned_fp32] [--out FILE]``
+``python scripts/collect_navigation_records.py [--set NAME] [--out FILE]`` (NAME: a key of ``SETS``)
 
 ``--set tracks_tuned_bf16`` / ``tracks_tuned_fp32`` gather ``docs/records/tracks_tuned_*.json``: the
 tracks planner with the shared setting and with its own (``forecast_mpc_crowdmac_tracks_tuned``),
@@ -15,7 +15,8 @@ run together on the bf16 machine on 17 Dec, one shared-forecast run per miss rat
 in bf16 (``runs/s23/test``) and forced to fp32 (``CROWDMAC_DTYPE=fp32``, ``runs/s23/fp32``).
 ``--set trackers_tuned_fp32`` gathers ``docs/records/trackers_tuned_fp32.json``: the two trackers'
 planners with the shared setting and with their own (``*_tuned``), on the fp32 machine of 20 Dec
-(``runs/s24/test``).
+(``runs/s24/test``). ``--set track_misses_fp32``: the tracks planner and the coasting tracker under
+persistent dropouts (``--miss-mode track``), ``runs/s24/track``.
 """
 
 from __future__ import annotations
@@ -94,6 +95,18 @@ def sources_trackers_tuned_fp32() -> list[tuple[str, int | None, bool, dict[floa
     return [(name, None, True, {r: _pair(f"s24/test/{name}_m{r:g}") for r in (0.0, 0.3)}) for name in TRACKERS]
 
 
+TRACK_MISS_PLANNERS = ("forecast_mpc_crowdmac_tracks", "forecast_mpc_crowdmac_tracks_tuned",
+                       "forecast_mpc_constant_velocity_coast", "forecast_mpc_constant_velocity_coast_tuned",
+                       "forecast_mpc_constant_velocity", "reactive", "forecast_mpc_oracle")
+
+
+def sources_track_misses_fp32() -> list[tuple[str, int | None, bool, dict[float, tuple[str, str]]]]:
+    """The tracks planner and the coasting tracker, each with the shared and its tuned setting, and
+    constant velocity, ``reactive`` and the oracle planner (alone) under persistent dropouts (``--miss-mode track``, rate 0.3; AMD fp32 machine, 20 Dec, ``runs/s24/track``;
+    the tracks pair ran as two halves of the seeds, joined by the evaluator's own summary)."""
+    return [(name, None, True, {0.3: _pair(f"s24/track/{name}")}) for name in TRACK_MISS_PLANNERS]
+
+
 SETS = {
     "fp32": (sources, "docs/records/navigation_500.json",
              "500-episode test records (seeds 1000-1499, crossing, iid misses), 2-core fp32 machine, 16-17 Dec 2026."),
@@ -111,23 +124,30 @@ SETS = {
                             "(AMD EPYC, AVX2), 20 Dec 2026: forecast_mpc_constant_velocity and "
                             "forecast_mpc_constant_velocity_coast with the shared planner setting and with their "
                             "own (the *_tuned planners, CV_TUNED), each pair on the same forecasts."),
+    "track_misses_fp32": (sources_track_misses_fp32, "docs/records/track_misses_fp32.json",
+                          "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
+                          "(miss_mode track, rate 0.3: two-state Markov misses, mean 5 frames), 2-core fp32 "
+                          "machine (AMD EPYC, AVX2), 20 Dec 2026: forecast_mpc_crowdmac_tracks and "
+                          "forecast_mpc_constant_velocity_coast, each with the shared setting and its tuned one "
+                          "on the same forecasts; forecast_mpc_constant_velocity, reactive and forecast_mpc_oracle."),
 }
+MISS_MODE = {"track_misses_fp32": "track"}  # the sets not of iid misses
 ABOUT_CODES = (" outcomes: one letter per seed in order (S success, C collision, T timeout); "
                "steps: the episode lengths (0.4 s each).")
 
 
-def load_record(rec_path: Path, eps_path: Path, rate: float) -> dict:
+def load_record(rec_path: Path, eps_path: Path, rate: float, miss_mode: str = "iid") -> dict:
     """One evaluation's record with its outcomes and lengths in seed order; refuses anything that is
-    not 500 test episodes of ``crossing`` at ``rate`` with iid misses."""
+    not 500 test episodes of ``crossing`` at ``rate`` with ``miss_mode`` misses."""
     rec = json.loads(rec_path.read_text())
     rec = rec[0] if isinstance(rec, list) else rec
     eps = json.loads(eps_path.read_text())
     seeds = [e["seed"] for e in eps]
     if seeds != list(range(1000, 1500)):
         raise SystemExit(f"{eps_path}: seeds are not the test seeds 1000-1499 in order")
-    if abs(rec["miss_rate"] - rate) > 1e-9 or rec["episodes"] != 500 or rec["miss_mode"] != "iid":
+    if abs(rec["miss_rate"] - rate) > 1e-9 or rec["episodes"] != 500 or rec["miss_mode"] != miss_mode:
         raise SystemExit(f"{rec_path}: miss rate {rec['miss_rate']} / {rec['episodes']} episodes / {rec['miss_mode']}, "
-                         f"expected {rate} / 500 / iid")
+                         f"expected {rate} / 500 / {miss_mode}")
     rec["outcomes"] = "".join(OUTCOME_CODE[e["outcome"]] for e in eps)
     rec["steps"] = [e["steps"] for e in eps]
     return rec
@@ -146,7 +166,7 @@ def main(argv: list[str] | None = None) -> None:
             for p in (rec_path, eps_path):
                 if not p.exists():
                     raise SystemExit(f"missing {p}: this script runs only where the evaluations ran")
-            rec = load_record(rec_path, eps_path, rate)
+            rec = load_record(rec_path, eps_path, rate, MISS_MODE.get(a.set, "iid"))
             evaluated_as = rec["agent"]  # what agents.evaluate called it: a name, a seed's name or a path
             if seed is None:  # a planner: its exact name (forecast_mpc_crowdmac_tracks is inside ..._tuned)
                 name_ok = evaluated_as == agent

@@ -12,6 +12,7 @@ RECORDS = Path(__file__).resolve().parents[2] / "docs/records/navigation_500.jso
 TUNED_BF16 = RECORDS.with_name("tracks_tuned_bf16.json")
 TUNED_FP32 = RECORDS.with_name("tracks_tuned_fp32.json")
 TRACKERS_FP32 = RECORDS.with_name("trackers_tuned_fp32.json")
+TRACK_MISSES = RECORDS.with_name("track_misses_fp32.json")
 KEYS = {"agent", "miss_mode", "miss_rate", "episodes", "success_rate", "collision_rate", "timeout_rate",
         "nav_time_s", "path_length_m", "min_distance_m", "discomfort_freq"}
 
@@ -20,13 +21,14 @@ def records(path=RECORDS):
     return json.loads(path.read_text())["records"]
 
 
-@pytest.mark.parametrize("path", [RECORDS, TUNED_BF16, TUNED_FP32, TRACKERS_FP32], ids=lambda p: p.name)
+@pytest.mark.parametrize("path", [RECORDS, TUNED_BF16, TUNED_FP32, TRACKERS_FP32, TRACK_MISSES], ids=lambda p: p.name)
 def test_every_record_agrees_with_its_own_episodes(path):
     recs = records(path)
     assert len({(r["agent"], r["training_seed"], r["miss_rate"]) for r in recs}) == len(recs)
+    mode = "track" if path == TRACK_MISSES else "iid"
     for r in recs:
         assert KEYS <= set(r) and r["episodes"] == len(r["outcomes"]) == len(r["steps"]) == 500
-        assert r["miss_mode"] == "iid" and r["first_seed"] == 1000 and r["miss_rate"] in (0.0, 0.3)
+        assert r["miss_mode"] == mode and r["first_seed"] == 1000 and r["miss_rate"] in (0.0, 0.3)
         for code, key in (("S", "success_rate"), ("C", "collision_rate"), ("T", "timeout_rate")):
             assert r["outcomes"].count(code) / 500 == pytest.approx(r[key], abs=1e-12), (r["agent"], key)
             lo, hi = r[f"{key}_ci"]
@@ -145,6 +147,39 @@ def test_the_amd_machine_differs_from_the_intel_records_in_two_episodes():
             differ += [(r["agent"], r["miss_rate"], 1000 + i) for i, (a, b, n, m) in
                        enumerate(zip(r["outcomes"], old["outcomes"], r["steps"], old["steps"])) if (a, n) != (b, m)]
     assert differ == [("forecast_mpc_constant_velocity", 0.0, 1227), ("forecast_mpc_constant_velocity", 0.3, 1220)]
+
+
+# docs/navigation.md, "Persistent dropouts": collision, success, timeout rates under track misses at 0.3,
+# and first-only / second-only discordant collisions
+QUOTED_TRACK = {"forecast_mpc_oracle": (0.01, 0.968, 0.022), "forecast_mpc_constant_velocity_coast": (0.596, 0.38, 0.024),
+                "forecast_mpc_constant_velocity_coast_tuned": (0.598, 0.402, 0.0),
+                "forecast_mpc_crowdmac_tracks_tuned": (0.63, 0.368, 0.002),
+                "forecast_mpc_crowdmac_tracks": (0.632, 0.356, 0.012),
+                "forecast_mpc_constant_velocity": (0.696, 0.304, 0.0), "reactive": (0.898, 0.102, 0.0)}
+TRACK_PAIRS = {("forecast_mpc_crowdmac_tracks", "forecast_mpc_constant_velocity_coast"): (103, 85),
+               ("forecast_mpc_crowdmac_tracks_tuned", "forecast_mpc_constant_velocity_coast_tuned"): (97, 81),
+               ("forecast_mpc_crowdmac_tracks", "forecast_mpc_constant_velocity"): (73, 105),
+               ("forecast_mpc_constant_velocity_coast", "forecast_mpc_constant_velocity"): (51, 101),
+               ("forecast_mpc_crowdmac_tracks", "reactive"): (32, 165)}
+
+
+def test_track_miss_records_give_the_quoted_numbers():
+    from scripts.collect_navigation_records import MISS_MODE, ROOT, SETS
+
+    list_sources, out, _ = SETS["track_misses_fp32"]
+    assert ROOT / out == TRACK_MISSES and MISS_MODE["track_misses_fp32"] == "track"
+    recs = {r["agent"]: r for r in records(TRACK_MISSES)}
+    assert sorted(recs) == sorted(QUOTED_TRACK) == sorted(agent for agent, *_ in list_sources())
+    for agent, rates in QUOTED_TRACK.items():
+        r = recs[agent]
+        assert (r["collision_rate"], r["success_rate"], r["timeout_rate"]) == pytest.approx(rates)
+    for (a, b), want in TRACK_PAIRS.items():
+        res = compare(episodes_from_records(TRACK_MISSES, f"{a}:0.3"), episodes_from_records(TRACK_MISSES, f"{b}:0.3"))
+        assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want
+    # the same planner under track against iid misses, paired by seed (iid: the tuned-tracks records)
+    res = compare(episodes_from_records(TRACK_MISSES, "forecast_mpc_crowdmac_tracks:0.3"),
+                  episodes_from_records(TUNED_FP32, "forecast_mpc_crowdmac_tracks:0.3"))
+    assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == (213, 54)
 
 
 def test_records_file_errors_name_what_is_wrong(tmp_path):
