@@ -15,8 +15,9 @@ run together on the bf16 machine on 17 Dec, one shared-forecast run per miss rat
 in bf16 (``runs/s23/test``) and forced to fp32 (``CROWDMAC_DTYPE=fp32``, ``runs/s23/fp32``).
 ``--set trackers_tuned_fp32`` gathers ``docs/records/trackers_tuned_fp32.json``: the two trackers'
 planners with the shared setting and with their own (``*_tuned``), on the fp32 machine of 20 Dec
-(``runs/s24/test``). ``--set track_misses_fp32``: the tracks planner and the coasting tracker under
-persistent dropouts (``--miss-mode track``), ``runs/s24/track``.
+(``runs/s24/test``). ``--set track_misses_fp32``: seven planners under persistent dropouts
+(``--miss-mode track``), ``runs/s24/track``; the tracks pair's files there were joined from two
+halves of the seeds by ``agents.evaluate.summarise``.
 """
 
 from __future__ import annotations

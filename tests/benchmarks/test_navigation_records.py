@@ -176,10 +176,33 @@ def test_track_miss_records_give_the_quoted_numbers():
     for (a, b), want in TRACK_PAIRS.items():
         res = compare(episodes_from_records(TRACK_MISSES, f"{a}:0.3"), episodes_from_records(TRACK_MISSES, f"{b}:0.3"))
         assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want
-    # the same planner under track against iid misses, paired by seed (iid: the tuned-tracks records)
-    res = compare(episodes_from_records(TRACK_MISSES, "forecast_mpc_crowdmac_tracks:0.3"),
-                  episodes_from_records(TUNED_FP32, "forecast_mpc_crowdmac_tracks:0.3"))
-    assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == (213, 54)
+    for (a, b), want in {("forecast_mpc_crowdmac_tracks", "forecast_mpc_constant_velocity_coast"): (86, 98),
+                         ("forecast_mpc_crowdmac_tracks_tuned", "forecast_mpc_constant_velocity_coast_tuned"): (80, 97)}.items():
+        res = compare(episodes_from_records(TRACK_MISSES, f"{a}:0.3"), episodes_from_records(TRACK_MISSES, f"{b}:0.3"))
+        assert (res["successes"]["a_only"], res["successes"]["b_only"]) == want
+    # the same planner under track against iid misses, paired by seed, with the iid records quoted
+    iid = {"forecast_mpc_crowdmac_tracks": (TUNED_FP32, (213, 54)), "forecast_mpc_crowdmac_tracks_tuned": (TUNED_FP32, (196, 46)),
+           "forecast_mpc_constant_velocity_coast": (RECORDS, (176, 68)),
+           "forecast_mpc_constant_velocity_coast_tuned": (TRACKERS_FP32, (182, 61)),
+           "forecast_mpc_constant_velocity": (RECORDS, (110, 75)), "reactive": (RECORDS, (38, 34)),
+           "forecast_mpc_oracle": (RECORDS, (0, 0))}
+    for agent, (path, want) in iid.items():
+        res = compare(episodes_from_records(TRACK_MISSES, f"{agent}:0.3"), episodes_from_records(path, f"{agent}:0.3"))
+        assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want, agent
+    # the oracle planner reads detections only in its current map: 2 of 500 outcomes differ
+    track, other = (episodes_from_records(f, "forecast_mpc_oracle:0.3") for f in (TRACK_MISSES, RECORDS))
+    assert sum(x["outcome"] != y["outcome"] for x, y in zip(track, other)) == 2
+
+
+def test_collector_refuses_a_record_of_another_miss_mode(tmp_path):
+    from scripts.collect_navigation_records import load_record
+
+    rec, eps = tmp_path / "r.json", tmp_path / "e.json"
+    rec.write_text(json.dumps({"miss_rate": 0.3, "episodes": 500, "miss_mode": "track"}))
+    eps.write_text(json.dumps([{"seed": 1000 + i, "outcome": "success", "steps": 30} for i in range(500)]))
+    assert load_record(rec, eps, 0.3, "track")["outcomes"] == "S" * 500
+    with pytest.raises(SystemExit, match="expected 0.3 / 500 / iid"):
+        load_record(rec, eps, 0.3)
 
 
 def test_records_file_errors_name_what_is_wrong(tmp_path):
