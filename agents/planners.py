@@ -263,11 +263,12 @@ CROWDMAC_LEAD_GAIN = (1.516, 1.992, 2.37, 2.704, 3.108, 3.182, 3.191, 3.363, 3.5
 # keeps one setting.
 TRACKS_TUNED = MPCParams(w_progress=3.0, w_hard=3.0)  # threshold 0.5, discount 0.8, the candidates: as FORECAST_TUNED
 # The same re-tuning for the trackers that the tracks planner is compared with (20 Dec, the AMD
-# fp32 machine; one grid each, where the tracks planner had three): agents.tune --planner forecast_mpc_constant_velocity[_coast] --episodes 200 (seeds 0-199)
-# --miss-rates 0,0.3, grid threshold {0.42, 0.5, 0.6} x w_progress {1, 2, 3} x w_hard {3, 6}, best mean
-# success. Both picked the same point as the tracks planner: constant velocity 89.5 / 38.5% success at
-# miss 0 / 0.3 (shared setting 88.5 / 34.0%), coasting 88.0 / 62.0% (86.0 / 50.0%). Written out
-# for the same reason as TRACKS_TUNED. On the test seeds: docs/navigation.md.
+# fp32 machine; one grid each, where the tracks planner had three): agents.tune --planner
+# forecast_mpc_constant_velocity[_coast] --episodes 200 (seeds 0-199) --miss-rates 0,0.3, grid
+# threshold {0.42, 0.5, 0.6} x w_progress {1, 2, 3} x w_hard {3, 6}, best mean success. Both
+# picked the same point as the tracks planner: constant velocity 89.5 / 38.5% success at miss 0 /
+# 0.3 (shared setting 88.5 / 34.0%), coasting 88.0 / 62.0% (86.0 / 50.0%). Written out for the same
+# reason as TRACKS_TUNED. On the test seeds: docs/navigation.md.
 CV_TUNED = MPCParams(w_progress=3.0, w_hard=3.0)
 
 

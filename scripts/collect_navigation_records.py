@@ -4,8 +4,9 @@ The evaluations themselves (``python -m agents.evaluate --episodes 500 --json ..
 wrote their files under the git-ignored ``runs/``; this copies each record and its per-seed outcomes
 into ``docs/records/navigation_500.json`` so that the table, its paired tests and
 ``benchmarks/plot_navigation_records.py`` can be checked from the repository alone. It reads only
-files that exist on the machine that ran the evaluations (the 2-core fp32 machine, 16-17 Dec 2026);
-elsewhere it stops and names the first missing one.
+files that exist on the machine that ran the evaluations (for ``--set fp32``, the 2-core fp32
+machine of 16-17 Dec 2026; each set's description says which); elsewhere it stops and names the
+first missing one.
 
 ``python scripts/collect_navigation_records.py [--set NAME] [--out FILE]`` (NAME: a key of ``SETS``)
 
@@ -103,8 +104,9 @@ TRACK_MISS_PLANNERS = ("forecast_mpc_crowdmac_tracks", "forecast_mpc_crowdmac_tr
 
 def sources_track_misses_fp32() -> list[tuple[str, int | None, bool, dict[float, tuple[str, str]]]]:
     """The tracks planner and the coasting tracker, each with the shared and its tuned setting, and
-    constant velocity, ``reactive`` and the oracle planner (alone) under persistent dropouts (``--miss-mode track``, rate 0.3; AMD fp32 machine, 20 Dec, ``runs/s24/track``;
-    the tracks pair ran as two halves of the seeds, joined by the evaluator's own summary)."""
+    constant velocity, ``reactive`` and the oracle planner (alone) under persistent dropouts
+    (``--miss-mode track``, rate 0.3; AMD fp32 machine, 20 Dec, ``runs/s24/track``; the tracks pair
+    ran as two halves of the seeds, joined by the evaluator's own summary)."""
     return [(name, None, True, {0.3: _pair(f"s24/track/{name}")}) for name in TRACK_MISS_PLANNERS]
 
 
