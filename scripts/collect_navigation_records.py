@@ -74,6 +74,13 @@ def sources() -> list[tuple[str, int | None, bool, dict[float, tuple[str, str]]]
 
 
 TUNED_PAIR = ("forecast_mpc_crowdmac_tracks", "forecast_mpc_crowdmac_tracks_tuned")
+Source = tuple[str, int | None, bool, dict[float, tuple[str, str]]]
+
+
+def _planner_sources(names: tuple[str, ...], stem: str, rates: tuple[float, ...] = (0.0, 0.3)) -> list[Source]:
+    """Shipped planners (no training seed), one ``agents.evaluate`` record + per-episode pair per rate;
+    ``stem`` names the files under runs/, with ``{name}`` and ``{r}`` (the rate) filled in."""
+    return [(name, None, True, {r: _pair(stem.format(name=name, r=r)) for r in rates}) for name in names]
 
 
 def sources_tracks_tuned_bf16() -> list[tuple[str, int | None, bool, dict[float, tuple[str, str]]]]:
@@ -82,19 +89,19 @@ def sources_tracks_tuned_bf16() -> list[tuple[str, int | None, bool, dict[float,
                                 for r in (0.0, 0.3)}) for name in TUNED_PAIR]
 
 
-def sources_tracks_tuned_fp32() -> list[tuple[str, int | None, bool, dict[float, tuple[str, str]]]]:
+def sources_tracks_tuned_fp32() -> list[Source]:
     """The same pair with ``CROWDMAC_DTYPE=fp32`` (``agents.evaluate`` output in ``runs/s23/fp32``)."""
-    return [(name, None, True, {r: _pair(f"s23/fp32/{name}_m{r:g}") for r in (0.0, 0.3)}) for name in TUNED_PAIR]
+    return _planner_sources(TUNED_PAIR, "s23/fp32/{name}_m{r:g}")
 
 
 TRACKERS = ("forecast_mpc_constant_velocity", "forecast_mpc_constant_velocity_tuned",
             "forecast_mpc_constant_velocity_coast", "forecast_mpc_constant_velocity_coast_tuned")
 
 
-def sources_trackers_tuned_fp32() -> list[tuple[str, int | None, bool, dict[float, tuple[str, str]]]]:
+def sources_trackers_tuned_fp32() -> list[Source]:
     """The two trackers' planners with the shared setting and with ``CV_TUNED``, each pair on the same
     forecasts (fp32 machine, 20 Dec, ``agents.evaluate`` output in ``runs/s24/test``)."""
-    return [(name, None, True, {r: _pair(f"s24/test/{name}_m{r:g}") for r in (0.0, 0.3)}) for name in TRACKERS]
+    return _planner_sources(TRACKERS, "s24/test/{name}_m{r:g}")
 
 
 TRACK_MISS_PLANNERS = ("forecast_mpc_crowdmac_tracks", "forecast_mpc_crowdmac_tracks_tuned",
@@ -102,12 +109,12 @@ TRACK_MISS_PLANNERS = ("forecast_mpc_crowdmac_tracks", "forecast_mpc_crowdmac_tr
                        "forecast_mpc_constant_velocity", "reactive", "forecast_mpc_oracle")
 
 
-def sources_track_misses_fp32() -> list[tuple[str, int | None, bool, dict[float, tuple[str, str]]]]:
+def sources_track_misses_fp32() -> list[Source]:
     """The tracks planner and the coasting tracker, each with the shared and its tuned setting, and
     constant velocity, ``reactive`` and the oracle planner (alone) under persistent dropouts
     (``--miss-mode track``, rate 0.3; AMD fp32 machine, 20 Dec, ``runs/s24/track``; the tracks pair
     ran as two halves of the seeds, joined by the evaluator's own summary)."""
-    return [(name, None, True, {0.3: _pair(f"s24/track/{name}")}) for name in TRACK_MISS_PLANNERS]
+    return _planner_sources(TRACK_MISS_PLANNERS, "s24/track/{name}", rates=(0.3,))
 
 
 SETS = {

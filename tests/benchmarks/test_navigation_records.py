@@ -21,6 +21,26 @@ def records(path=RECORDS):
     return json.loads(path.read_text())["records"]
 
 
+def records_of_set(name: str) -> tuple[Path, dict]:
+    """Collector set ``name``: its file and records keyed (agent, miss rate), after checking that
+    each record came from the file the set lists for it."""
+    from scripts.collect_navigation_records import ROOT, SETS
+
+    list_sources, out, _ = SETS[name]
+    path = ROOT / out
+    recs = {(r["agent"], r["miss_rate"]): r for r in records(path)}
+    listed = {(agent, rate): f"runs/{files[0]}" for agent, _, _, by_rate in list_sources()
+              for rate, files in by_rate.items()}
+    assert {key: r["source"] for key, r in recs.items()} == listed
+    return path, recs
+
+
+def discordant(path_a, spec_a: str, path_b, spec_b: str) -> tuple[tuple[int, int], tuple[int, int]]:
+    """(successes, collisions) in a only / b only, paired by seed, for two records "AGENT:RATE"."""
+    res = compare(episodes_from_records(path_a, spec_a), episodes_from_records(path_b, spec_b))
+    return tuple((res[k]["a_only"], res[k]["b_only"]) for k in ("successes", "collisions"))
+
+
 @pytest.mark.parametrize("path", [RECORDS, TUNED_BF16, TUNED_FP32, TRACKERS_FP32, TRACK_MISSES], ids=lambda p: p.name)
 def test_every_record_agrees_with_its_own_episodes(path):
     recs = records(path)
@@ -76,22 +96,13 @@ QUOTED = {
 
 @pytest.mark.parametrize("dtype", ["bf16", "fp32"])
 def test_tuned_tracks_planner_records_give_the_quoted_tests(dtype):
-    from scripts.collect_navigation_records import ROOT, SETS
-
-    list_sources, out, _ = SETS[f"tracks_tuned_{dtype}"]
-    path = ROOT / out
-    recs = {(r["agent"], r["miss_rate"]): r for r in records(path)}
-    listed = {(agent, rate): f"runs/{files[0]}" for agent, _, _, by_rate in list_sources()
-              for rate, files in by_rate.items()}
-    assert {key: r["source"] for key, r in recs.items()} == listed
+    path, recs = records_of_set(f"tracks_tuned_{dtype}")
     quoted, want = QUOTED[dtype]
     for key, rates in quoted.items():
         assert (recs[key]["collision_rate"], recs[key]["success_rate"], recs[key]["timeout_rate"]) == pytest.approx(rates)
     for rate, (successes, collisions) in want.items():
-        res = compare(episodes_from_records(path, f"forecast_mpc_crowdmac_tracks_tuned:{rate}"),
-                      episodes_from_records(path, f"forecast_mpc_crowdmac_tracks:{rate}"))
-        assert (res["successes"]["a_only"], res["successes"]["b_only"]) == successes
-        assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == collisions
+        assert discordant(path, f"forecast_mpc_crowdmac_tracks_tuned:{rate}",
+                          path, f"forecast_mpc_crowdmac_tracks:{rate}") == (successes, collisions)
 
 
 # docs/navigation.md and the README quote these: (collision, success, timeout) per (agent, miss rate),
@@ -114,26 +125,15 @@ TRACKS_AGAINST_TRACKERS = {("constant_velocity", 0.0): ((38, 47), (37, 37)), ("c
 
 
 def test_tuned_tracker_records_give_the_quoted_tests():
-    from scripts.collect_navigation_records import ROOT, SETS
-
-    list_sources, out, _ = SETS["trackers_tuned_fp32"]
-    assert ROOT / out == TRACKERS_FP32
-    recs = {(r["agent"], r["miss_rate"]): r for r in records(TRACKERS_FP32)}
-    assert {key: r["source"] for key, r in recs.items()} == {
-        (agent, rate): f"runs/{files[0]}" for agent, _, _, by_rate in list_sources() for rate, files in by_rate.items()}
+    path, recs = records_of_set("trackers_tuned_fp32")
+    assert path == TRACKERS_FP32
     for key, rates in QUOTED_TRACKERS.items():
         assert (recs[key]["collision_rate"], recs[key]["success_rate"], recs[key]["timeout_rate"]) == pytest.approx(rates)
-
-    def counts(res):
-        return ((res["successes"]["a_only"], res["successes"]["b_only"]),
-                (res["collisions"]["a_only"], res["collisions"]["b_only"]))
-
     for (fc, rate), want in TRACKER_TESTS.items():
-        assert counts(compare(episodes_from_records(TRACKERS_FP32, f"forecast_mpc_{fc}_tuned:{rate}"),
-                              episodes_from_records(TRACKERS_FP32, f"forecast_mpc_{fc}:{rate}"))) == want
+        assert discordant(path, f"forecast_mpc_{fc}_tuned:{rate}", path, f"forecast_mpc_{fc}:{rate}") == want
     for (fc, rate), want in TRACKS_AGAINST_TRACKERS.items():
-        assert counts(compare(episodes_from_records(TUNED_FP32, f"forecast_mpc_crowdmac_tracks_tuned:{rate}"),
-                              episodes_from_records(TRACKERS_FP32, f"forecast_mpc_{fc}_tuned:{rate}"))) == want
+        assert discordant(TUNED_FP32, f"forecast_mpc_crowdmac_tracks_tuned:{rate}",
+                          path, f"forecast_mpc_{fc}_tuned:{rate}") == want
 
 
 def test_the_amd_machine_differs_from_the_intel_records_in_two_episodes():
@@ -164,31 +164,28 @@ TRACK_PAIRS = {("forecast_mpc_crowdmac_tracks", "forecast_mpc_constant_velocity_
 
 
 def test_track_miss_records_give_the_quoted_numbers():
-    from scripts.collect_navigation_records import MISS_MODE, ROOT, SETS
+    from scripts.collect_navigation_records import MISS_MODE
 
-    list_sources, out, _ = SETS["track_misses_fp32"]
-    assert ROOT / out == TRACK_MISSES and MISS_MODE["track_misses_fp32"] == "track"
-    recs = {r["agent"]: r for r in records(TRACK_MISSES)}
-    assert sorted(recs) == sorted(QUOTED_TRACK) == sorted(agent for agent, *_ in list_sources())
+    path, by_key = records_of_set("track_misses_fp32")
+    assert path == TRACK_MISSES and MISS_MODE["track_misses_fp32"] == "track"
+    recs = {agent: r for (agent, _), r in by_key.items()}
+    assert sorted(recs) == sorted(QUOTED_TRACK)
     for agent, rates in QUOTED_TRACK.items():
         r = recs[agent]
         assert (r["collision_rate"], r["success_rate"], r["timeout_rate"]) == pytest.approx(rates)
     for (a, b), want in TRACK_PAIRS.items():
-        res = compare(episodes_from_records(TRACK_MISSES, f"{a}:0.3"), episodes_from_records(TRACK_MISSES, f"{b}:0.3"))
-        assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want
+        assert discordant(path, f"{a}:0.3", path, f"{b}:0.3")[1] == want
     for (a, b), want in {("forecast_mpc_crowdmac_tracks", "forecast_mpc_constant_velocity_coast"): (86, 98),
                          ("forecast_mpc_crowdmac_tracks_tuned", "forecast_mpc_constant_velocity_coast_tuned"): (80, 97)}.items():
-        res = compare(episodes_from_records(TRACK_MISSES, f"{a}:0.3"), episodes_from_records(TRACK_MISSES, f"{b}:0.3"))
-        assert (res["successes"]["a_only"], res["successes"]["b_only"]) == want
+        assert discordant(path, f"{a}:0.3", path, f"{b}:0.3")[0] == want
     # the same planner under track against iid misses, paired by seed, with the iid records quoted
     iid = {"forecast_mpc_crowdmac_tracks": (TUNED_FP32, (213, 54)), "forecast_mpc_crowdmac_tracks_tuned": (TUNED_FP32, (196, 46)),
            "forecast_mpc_constant_velocity_coast": (RECORDS, (176, 68)),
            "forecast_mpc_constant_velocity_coast_tuned": (TRACKERS_FP32, (182, 61)),
            "forecast_mpc_constant_velocity": (RECORDS, (110, 75)), "reactive": (RECORDS, (38, 34)),
            "forecast_mpc_oracle": (RECORDS, (0, 0))}
-    for agent, (path, want) in iid.items():
-        res = compare(episodes_from_records(TRACK_MISSES, f"{agent}:0.3"), episodes_from_records(path, f"{agent}:0.3"))
-        assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want, agent
+    for agent, (iid_path, want) in iid.items():
+        assert discordant(path, f"{agent}:0.3", iid_path, f"{agent}:0.3")[1] == want, agent
     # the oracle planner reads detections only in its current map: 2 of 500 outcomes differ
     track, other = (episodes_from_records(f, "forecast_mpc_oracle:0.3") for f in (TRACK_MISSES, RECORDS))
     assert sum(x["outcome"] != y["outcome"] for x, y in zip(track, other)) == 2
