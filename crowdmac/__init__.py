@@ -25,34 +25,37 @@ def weights_path(name: str):
     return WEIGHTS_DIR / (name.replace("/", "_") + ".safetensors")
 
 
-def refiner_path(name: str, tracks: bool = False):
+def refiner_path(name: str, tracks: bool = False, dropouts: bool = False):
     """File of the refinement head shipped for weights ``name`` ("sim" -> weights/sim_refiner.safetensors;
-    with ``tracks``, the head that also reads a tracker's forecast: sim_refiner_tracks.safetensors)."""
+    with ``tracks``, the head that also reads a tracker's forecast: sim_refiner_tracks.safetensors;
+    with ``dropouts``, that head fine-tuned on persistent dropouts too: sim_refiner_tracks_dropouts)."""
     w = weights_path(name)
-    return w.with_name(w.stem + ("_refiner_tracks" if tracks else "_refiner") + ".safetensors")
+    suffix = "_refiner_tracks_dropouts" if dropouts else "_refiner_tracks" if tracks else "_refiner"
+    return w.with_name(w.stem + suffix + ".safetensors")
 
 
 def load_pretrained(name: str = "sim", refined: bool = False, tracks: bool = False, share_base: bool = False,
-                    **kwargs) -> CrowdMACForecaster:
+                    dropouts: bool = False, **kwargs) -> CrowdMACForecaster:
     """A ready forecaster from shipped weights; kwargs go to :class:`CrowdMACForecaster`.
 
     ``refined``: add the shipped convolutional refinement head (``crowdmac.refine``, an extension
     of the paper's model; ``sim`` only). ``tracks``: the refinement head that also reads a coasting
     constant-velocity forecast of the detections (implies ``refined``; the forecaster then wants
-    the detector's points, see :meth:`CrowdMACForecaster.forecast_with_points`). ``share_base``:
+    the detector's points, see :meth:`CrowdMACForecaster.forecast_with_points`). ``dropouts``: that
+    head fine-tuned on iid and persistent (``track``) misses alike (implies ``tracks``). ``share_base``:
     every forecaster of this process loaded so from weights ``name`` (at one dtype) runs one model
     and computes each base forecast once (``crowdmac.shared_base``; the same numbers)."""
-    refiner = None
+    refiner, tracks = None, tracks or dropouts
     if refined or tracks:
         from crowdmac.refine import load_refiner  # noqa: PLC0415
 
-        path = refiner_path(name, tracks)
+        path = refiner_path(name, tracks, dropouts)
         if not path.exists():
             raise ValueError(f"no refiner is shipped for CrowdMAC {name!r} (looked for {path.name})")
         refiner, base = load_refiner(path)
         if base != name:
             raise ValueError(f"{path.name} refines {base!r}, not {name!r}")
-    suffix = "+refiner+tracks" if tracks else "+refiner" if refined else ""
+    suffix = "+refiner+tracks" + ("+dropouts" if dropouts else "") if tracks else "+refiner" if refined else ""
     if not share_base:
         return CrowdMACForecaster(load_weights(weights_path(name)), name=f"crowdmac/{name}{suffix}", refiner=refiner,
                                   **kwargs)

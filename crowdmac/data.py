@@ -189,23 +189,59 @@ def drop_iid(frames: Sequence[np.ndarray], miss_rate: float, rng: np.random.Gene
     return [p[rng.random(len(p)) >= miss_rate] for p in frames]
 
 
+def drop_track(frames: Sequence[np.ndarray], ids: Sequence[np.ndarray], miss_rate: float,
+               mean_dropout_frames: float, rng: np.random.Generator) -> FrameSeq:
+    """Persistent dropouts, the env's ``miss_mode="track"``: each identity's visibility is the same
+    two-state Markov chain (``crowdnav_env.perception.track_transition``), started from its
+    stationary law, so a missed person tends to stay missed for ``mean_dropout_frames``."""
+    from crowdnav_env.perception import track_transition  # noqa: PLC0415 (lazy: the env's code)
+
+    if len(frames) != len(ids) or any(len(p) != len(i) for p, i in zip(frames, ids)):
+        raise ValueError("drop_track: every frame needs one identity per point")
+    if miss_rate >= 1.0:
+        return [p[:0] for p in frames]
+    slots = 1 + max((int(i.max()) for i in ids if len(i)), default=-1)
+    p_lose, p_recover = track_transition(miss_rate, mean_dropout_frames)
+    missing = rng.random(slots) < miss_rate
+    out = []
+    for p, i in zip(frames, ids):
+        u = rng.random(slots)
+        missing = np.where(missing, u >= p_recover, u < p_lose)
+        out.append(p[~missing[i]])
+    return out
+
+
+# How a ClipDataset misses detections: "mixed" draws one of the other two per clip, at even odds.
+MISS_MODES = ("iid", "track", "mixed")
+
+
 class ClipDataset(Dataset):
     """All 20-frame windows of a set of sequences -> (observed, clean), each (20, 80, 80) float32.
 
     ``observed`` equals ``clean`` except that, with ``miss_rate > 0``, its first ``t_obs`` frames
-    come from iid-thinned detections (at that rate, or with ``miss_uniform`` at a rate drawn per
-    clip from U[0, miss_rate], so one model serves every rate). Without augmentation, per-frame
-    maps are rasterised once and cached (evaluation is then just slicing). Randomness is a
-    function of (seed, epoch, index), so a resumed run sees exactly the same samples.
+    come from thinned detections (at that rate, or with ``miss_uniform`` at a rate drawn per
+    clip from U[0, miss_rate], so one model serves every rate). ``miss_mode`` says how: ``iid``
+    (the paper's), ``track`` (persistent dropouts as in the env, which needs each point's
+    identity: sequences given as (frames, centre, ids)) or ``mixed``. Without augmentation,
+    per-frame maps are rasterised once and cached (evaluation is then just slicing). Randomness is
+    a function of (seed, epoch, index), so a resumed run sees exactly the same samples.
     """
 
-    def __init__(self, sequences: list[tuple[FrameSeq, tuple[float, float]]],
+    def __init__(self, sequences: Sequence[tuple],
                  augment: Augment | None = None, miss_rate: float = 0.0, seed: int = 0,
-                 t_obs: int = T_OBS, miss_uniform: bool = False) -> None:
-        self.seqs = [s for s, _ in sequences]
-        self.centres = [c for _, c in sequences]
+                 t_obs: int = T_OBS, miss_uniform: bool = False, miss_mode: str = "iid",
+                 track_mean_dropout_frames: float = 5.0) -> None:
+        if miss_mode not in MISS_MODES:
+            raise ValueError(f"unknown miss_mode {miss_mode!r}; valid choices: {list(MISS_MODES)}")
+        self.seqs = [s[0] for s in sequences]
+        self.centres = [s[1] for s in sequences]
+        self.ids = [s[2] if len(s) > 2 else None for s in sequences]
+        if miss_mode != "iid" and miss_rate > 0 and any(i is None for i in self.ids):
+            raise ValueError(f"miss_mode={miss_mode!r} needs each point's identity; these sequences have "
+                             "none (a clip cache written before identities were stored: delete it to rebuild)")
         self.augment, self.miss_rate, self.seed, self.t_obs = augment, miss_rate, seed, t_obs
-        self.miss_uniform = miss_uniform
+        self.miss_uniform, self.miss_mode = miss_uniform, miss_mode
+        self.track_mean_dropout_frames = track_mean_dropout_frames
         self.epoch = 0
         pairs = [(i, int(s)) for i, seq in enumerate(self.seqs) for s in valid_starts(seq)]
         self.index = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)  # (num_windows, 2)
@@ -245,7 +281,12 @@ class ClipDataset(Dataset):
         observed, seen = clean, list(frames[:self.t_obs])
         if self.miss_rate > 0:
             rate = rng.uniform(0.0, self.miss_rate) if self.miss_uniform else self.miss_rate
-            seen = drop_iid(frames[:self.t_obs], rate, rng)
+            mode = self.miss_mode if self.miss_mode != "mixed" else ("iid", "track")[int(rng.random() < 0.5)]
+            if mode == "iid":
+                seen = drop_iid(frames[:self.t_obs], rate, rng)
+            else:
+                seen = drop_track(frames[:self.t_obs], self.ids[i][s:s + self.t_obs], rate,
+                                  self.track_mean_dropout_frames, rng)
             observed = clean.copy()
             observed[:self.t_obs] = np.stack([rasterize_px(p) for p in seen])
         return torch.from_numpy(np.ascontiguousarray(observed)), torch.from_numpy(
@@ -260,46 +301,60 @@ def eth_ucy_dataset(scene: str, split: str, augment: Augment | None = None,
 
 def simulated_sequences(scenarios: Sequence[str], num_sequences: int, num_frames: int,
                         seed: int, grid: WorldGrid | None = None,
-                        num_pedestrians: int | None = None) -> list[tuple[FrameSeq, tuple[float, float]]]:
-    """Simulated CrowdNav-v0 sequences (true positions) as map-pixel points.
+                        num_pedestrians: int | None = None) -> list[tuple]:
+    """Simulated CrowdNav-v0 sequences (true positions) as map-pixel points, each as
+    ``(frames, centre, ids)`` with every point's identity (for ``track`` misses).
 
-    Uses ``crowdnav_env.clips.simulate_frames`` (imported lazily: it is the env's code). Points go
+    Uses ``crowdnav_env.clips.simulate_tracks`` (imported lazily: it is the env's code). Points go
     through ``WorldGrid.world_to_px``, so ``rasterize_px`` of them is exactly ``WorldGrid.rasterize``.
     """
-    from crowdnav_env.clips import simulate_frames  # noqa: PLC0415 (lazy: optional dependency)
+    from crowdnav_env.clips import simulate_tracks  # noqa: PLC0415 (lazy: optional dependency)
 
     grid = grid or WorldGrid()
     out = []
     for j in range(num_sequences):
         scen = scenarios[j % len(scenarios)]
-        frames = simulate_frames(scen, num_frames, seed + j, num_pedestrians)
+        frames, ids = simulate_tracks(scen, num_frames, seed + j, num_pedestrians)
         seq = [grid.world_to_px(np.asarray(p, dtype=np.float64).reshape(-1, 2)) for p in frames]
-        out.append((seq, (0.5 * grid.size_px, 0.5 * grid.size_px)))
+        out.append((seq, (0.5 * grid.size_px, 0.5 * grid.size_px), [np.asarray(i, np.int64) for i in ids]))
     return out
 
 
-def save_sequences(path: str | Path, seqs: list[tuple[FrameSeq, tuple[float, float]]]) -> None:
-    """Store sequences compactly: concatenated points + per-frame counts (a reusable clip cache)."""
-    pts, counts, lens, centres = [], [], [], []
-    for seq, c in seqs:
+def save_sequences(path: str | Path, seqs: Sequence[tuple]) -> None:
+    """Store sequences compactly: concatenated points + per-frame counts (a reusable clip cache);
+    the points' identities too when every sequence has them (``(frames, centre, ids)``)."""
+    pts, counts, lens, centres, ids = [], [], [], [], []
+    with_ids = bool(seqs) and all(len(s) > 2 for s in seqs)
+    for item in seqs:
+        seq, c = item[0], item[1]
         lens.append(len(seq))
         centres.append(c)
-        for p in seq:
+        for t, p in enumerate(seq):
             pts.append(np.asarray(p, dtype=np.float32).reshape(-1, 2))
             counts.append(len(p))
+            if with_ids:
+                ids.append(np.asarray(item[2][t], dtype=np.int32).reshape(-1))
+    extra = {"ids": np.concatenate(ids) if ids else np.zeros(0, np.int32)} if with_ids else {}
     np.savez_compressed(path, pts=np.concatenate(pts) if pts else np.zeros((0, 2), np.float32),
-                        counts=np.asarray(counts), lens=np.asarray(lens), centres=np.asarray(centres))
+                        counts=np.asarray(counts), lens=np.asarray(lens), centres=np.asarray(centres), **extra)
 
 
-def load_sequences(path: str | Path) -> list[tuple[FrameSeq, tuple[float, float]]]:
-    """Inverse of :func:`save_sequences`."""
+def load_sequences(path: str | Path) -> list[tuple]:
+    """Inverse of :func:`save_sequences`: ``(frames, centre)`` each, or ``(frames, centre, ids)``."""
     with np.load(path) as z:
         pts, counts, lens, centres = (z[k] for k in ("pts", "counts", "lens", "centres"))
+        ids = z["ids"] if "ids" in z.files else None
+    if ids is not None and len(ids) != len(pts):
+        raise ValueError(f"{path}: {len(ids)} identities for {len(pts)} points")
     bounds = np.concatenate([[0], np.cumsum(counts)])
     frames = [pts[bounds[i]:bounds[i + 1]].astype(np.float64) for i in range(len(counts))]
+    idf = None if ids is None else [ids[bounds[i]:bounds[i + 1]].astype(np.int64) for i in range(len(counts))]
     fb = np.concatenate([[0], np.cumsum(lens)])
-    return [(frames[fb[j]:fb[j + 1]], (float(centres[j][0]), float(centres[j][1])))
-            for j in range(len(lens))]
+    out = []
+    for j in range(len(lens)):
+        item = (frames[fb[j]:fb[j + 1]], (float(centres[j][0]), float(centres[j][1])))
+        out.append(item if idf is None else item + (idf[fb[j]:fb[j + 1]],))
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> None:

@@ -13,8 +13,8 @@ sharpen the near future and, where someone was missed, continue the track of the
 The refiner maps (past 8, CrowdMAC's decoded past 8, CrowdMAC's future 12) -> future 12, as a
 correction of CrowdMAC's future that starts at zero (the last layer is zero-initialised), clamped
 at >= 0. It is trained on the same simulated clips and miss-detections as the ``sim`` weights,
-with MSE against the clean future; CrowdMAC itself is frozen (its bf16 inference runs without
-gradients, which keeps training cheap on a CPU).
+with MSE against the clean future; CrowdMAC itself is frozen (its inference, bf16 where the CPU
+has native bf16, runs without gradients, which keeps training cheap on a CPU).
 """
 
 from __future__ import annotations
@@ -167,6 +167,8 @@ class Args:
     """peak AdamW learning rate (100 samples of linear warm-up)"""
     miss_rate: float = 0.5
     """per-clip miss rate drawn from U[0, miss_rate] (the sim weights' recipe)"""
+    miss_mode: str = "iid"
+    """how training misses fall: iid, track (the env's persistent dropouts) or mixed (one of the two per clip)"""
     eval_every: int = 4_000
     """validate and checkpoint every this many samples"""
     val_limit: int = 600
@@ -190,7 +192,9 @@ class Args:
     tracks: bool = False
     """also feed the refiner a coasting constant-velocity forecast of the same detections (crowdmac_tracks)"""
     val_miss_rate: float = 0.0
-    """> 0: also validate with iid misses at this rate, and select on the mean of the two AD_JS"""
+    """> 0: also validate with misses at this rate, and select on the mean of the clean and the missed AD_JS"""
+    val_miss_modes: str = "iid"
+    """the validation sets' kinds of misses at --val-miss-rate (comma-separated: iid,track validates on both)"""
     init_from: str = ""
     """start from these refiner weights (same channels); a --tracks refiner's tracker inputs start at zero"""
     quantile: float = 0.0
@@ -246,7 +250,7 @@ def training_loss(pred: torch.Tensor, target: torch.Tensor, quantile: float = 0.
 
 def _frozen_forecast(model, past: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     with torch.inference_mode():
-        fut, dec = model.forecast(past.to(torch.bfloat16), observed=True)
+        fut, dec = model.forecast(past.to(next(model.parameters()).dtype), observed=True)
     return fut.float().clone(), dec.float().clone()
 
 
@@ -265,11 +269,14 @@ def main(argv: Sequence[str] | None = None) -> None:
     torch.set_flush_denormal(True)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    base = load_pretrained(args.base, dtype=torch.bfloat16)
+    from crowdmac.forecaster import default_dtype  # noqa: PLC0415
+
+    base = load_pretrained(args.base, dtype=default_dtype())  # the dtype the env's forecasts run at here
     if base.cfg.visible_weight <= 0:
         raise ValueError(f"--base {args.base!r} has no denoising decoder (visible_weight 0); the refiner needs one")
     model = base.model
-    data_args = TrainArgs(data="sim", miss_rate=args.miss_rate, miss_uniform=True, seed=args.seed,
+    data_args = TrainArgs(data="sim", miss_rate=args.miss_rate, miss_uniform=True, miss_mode=args.miss_mode,
+                          seed=args.seed,
                           sim_cache=args.sim_cache, sim_sequences=args.sim_sequences,
                           sim_frames=args.sim_frames, total_samples=args.total_samples, lr=args.lr,
                           warmup_samples=100)
@@ -278,7 +285,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     if args.val_miss_rate > 0:
         from crowdmac.data import ClipDataset  # noqa: PLC0415
 
-        val_sets.append(ClipDataset(list(zip(val_ds.seqs, val_ds.centres)), miss_rate=args.val_miss_rate, seed=900))
+        val_seqs = list(zip(val_ds.seqs, val_ds.centres, val_ds.ids))
+        val_sets += [ClipDataset(val_seqs, miss_rate=args.val_miss_rate, seed=900, miss_mode=mode)
+                     for mode in args.val_miss_modes.split(",")]
     track_frames = RefinerConfig().t_pred if args.tracks else 0
     refiner = ConvRefiner(RefinerConfig(channels=args.channels, track_frames=track_frames))
     if args.init_from:
@@ -302,8 +311,9 @@ def main(argv: Sequence[str] | None = None) -> None:
         ``val_miss_rate`` the mean of the clean and the missed-detection AD_JS."""
         res = [validate_refiner(model, refiner, d, args.val_limit) for d in val_sets]
         if len(res) > 1:
-            bar.write(f"  val AD clean {res[0][0]:.4f}, at {args.val_miss_rate:g} misses {res[1][0]:.4f}")
-        return (sum(r[0] for r in res) / len(res), res[0][1])
+            missed = ", ".join(f"{m} {r[0]:.4f}" for m, r in zip(args.val_miss_modes.split(","), res[1:]))
+            bar.write(f"  val AD clean {res[0][0]:.4f}, at {args.val_miss_rate:g} misses: {missed}")
+        return (0.5 * res[0][0] + 0.5 * sum(r[0] for r in res[1:]) / max(1, len(res) - 1), res[0][1])
 
     log = out / "log.csv"
     if not log.exists():

@@ -94,6 +94,8 @@ class Args:
     """iid miss-detection on the observed inputs during training (robustness training)"""
     miss_uniform: bool = False
     """draw each clip's miss rate from U[0, miss_rate] instead of using miss_rate itself"""
+    miss_mode: str = "iid"
+    """how training misses fall: iid (the paper's), track (the env's persistent dropouts; sim data only) or mixed (one of the two per clip)"""
     precision: str = "bf16"
     """bf16 (fp32 master weights) or fp32"""
     eval_every: int = 5_000
@@ -139,6 +141,9 @@ def build_data(args: Args) -> tuple[ClipDataset, ClipDataset]:
     """(train, val) datasets; val never augmented, never the test split."""
     aug = Augment() if args.augment else None
     if args.data == "eth_ucy":
+        if args.miss_mode != "iid":
+            raise ValueError(f"miss_mode={args.miss_mode!r} needs identities, which the ETH-UCY maps here do not keep; "
+                             "use --data sim or --miss-mode iid")
         return (eth_ucy_dataset(args.scene, "train", aug, args.miss_rate, args.seed, args.miss_uniform),
                 eth_ucy_dataset(args.scene, "val"))
     if args.data != "sim":
@@ -151,7 +156,8 @@ def build_data(args: Args) -> tuple[ClipDataset, ClipDataset]:
             path.parent.mkdir(parents=True, exist_ok=True)
             save_sequences(path, simulated_sequences(scen, n, args.sim_frames, seed))
         seqs[split] = load_sequences(path)
-    return (ClipDataset(seqs["train"], aug, args.miss_rate, args.seed, miss_uniform=args.miss_uniform),
+    return (ClipDataset(seqs["train"], aug, args.miss_rate, args.seed, miss_uniform=args.miss_uniform,
+                        miss_mode=args.miss_mode),
             ClipDataset(seqs["val"]))
 
 

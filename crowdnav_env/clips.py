@@ -23,6 +23,14 @@ def simulate_frames(scenario: str, num_frames: int, seed: int, num_pedestrians: 
     The crowd evolves exactly as in ``CrowdNav-v0`` with the default invisible robot (which does not
     affect it). ``seed`` fixes everything.
     """
+    return simulate_tracks(scenario, num_frames, seed, num_pedestrians, replay_scene)[0]
+
+
+def simulate_tracks(scenario: str, num_frames: int, seed: int, num_pedestrians: int | None = None,
+                    replay_scene: str = "zara1") -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """:func:`simulate_frames` and, per frame, each position's identity ``(N_t,)`` int: the crowd's
+    slot, the unit the env's ``track`` miss-detection keeps a dropout on (a respawned pedestrian
+    keeps their slot, as in the env). Why: persistent dropouts need to know who is who."""
     if scenario not in SCENARIOS:
         raise ValueError(f"unknown scenario {scenario!r}; valid choices: {sorted(SCENARIOS)}")
     if num_frames < 1:
@@ -35,9 +43,10 @@ def simulate_frames(scenario: str, num_frames: int, seed: int, num_pedestrians: 
         n = sc.default_num_pedestrians if num_pedestrians is None else int(num_pedestrians)
         start, goal = sc.robot_start_goal(rng)
         crowd = CrowdSimulation(sc, n, rng, start, goal)
-    frames = []
+    frames, ids = [], []
     for t in range(WARMUP_FRAMES + num_frames):
         if t >= WARMUP_FRAMES:
             frames.append(crowd.pos[crowd.active].copy())
+            ids.append(np.flatnonzero(crowd.active))
         crowd.step_frame(None)
-    return frames
+    return frames, ids

@@ -52,6 +52,15 @@ class DetectionConfig:
         return self
 
 
+def track_transition(miss_rate: float, mean_dropout_frames: float) -> tuple[float, float]:
+    """(P(seen -> missed), P(missed -> seen)) per frame of the ``track`` chain: dropouts last
+    ``mean_dropout_frames`` on average and the stationary missed fraction is ``miss_rate`` (< 1).
+    Shared with the forecasters' training data (``crowdmac.data.drop_track``), so a model trained
+    on persistent dropouts meets the env's own."""
+    p_recover = 1.0 / mean_dropout_frames
+    return min(1.0, miss_rate * p_recover / (1.0 - miss_rate)), p_recover
+
+
 @dataclass
 class Detections:
     """One frame's detector output."""
@@ -79,8 +88,7 @@ class DetectionModel:
         if r >= 1.0:
             self._missing[:] = True
             return self._missing.copy()
-        p_recover = 1.0 / self.config.track_mean_dropout_frames
-        p_lose = min(1.0, r * p_recover / (1.0 - r))  # stationary missed fraction = r
+        p_lose, p_recover = track_transition(r, self.config.track_mean_dropout_frames)
         u = self.rng.random(n)
         self._missing = np.where(self._missing, u >= p_recover, u < p_lose)
         return self._missing.copy()

@@ -62,18 +62,61 @@ def test_map_scale_and_augmentation_mass():
 def test_simulated_source(monkeypatch, tmp_path):
     fake = types.ModuleType("crowdnav_env.clips")
 
-    def simulate_frames(scenario, num_frames, seed, num_pedestrians=None):
+    def simulate_tracks(scenario, num_frames, seed, num_pedestrians=None):
         rng = np.random.default_rng(seed)
-        return [rng.uniform(-7, 7, size=(5, 2)) for _ in range(num_frames)]
+        return [rng.uniform(-7, 7, size=(5, 2)) for _ in range(num_frames)], [np.arange(5)] * num_frames
 
-    fake.simulate_frames = simulate_frames
+    fake.simulate_tracks = simulate_tracks
     monkeypatch.setitem(sys.modules, "crowdnav_env.clips", fake)
     seqs = D.simulated_sequences(["crossing"], 2, 24, seed=0)
     D.save_sequences(tmp_path / "s.npz", seqs)
     back = D.load_sequences(tmp_path / "s.npz")
+    assert all(np.array_equal(a, b) for s, t in zip(seqs, back) for a, b in zip(s[2], t[2]))  # identities kept
     ds = D.ClipDataset(back)
     assert len(ds) == 2 * 5
     np.testing.assert_allclose(ds[0][1].sum((1, 2)).numpy(), 5.0, rtol=1e-4)
+    D.save_sequences(tmp_path / "old.npz", [s[:2] for s in seqs])  # a cache without identities
+    with pytest.raises(ValueError, match="identity"):
+        D.ClipDataset(D.load_sequences(tmp_path / "old.npz"), miss_rate=0.3, miss_mode="track")
+
+
+def _people_in_every_frame(n: int = 40, frames: int = 20, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    return [rng.uniform(10, 70, size=(n, 2)) for _ in range(frames)], [np.arange(n)] * frames
+
+
+def test_drop_track_misses_the_rate_in_long_dropouts():
+    frames, ids = _people_in_every_frame(400, 200)
+    rng = np.random.default_rng(0)
+    kept = D.drop_track(frames, ids, 0.3, 5.0, rng)
+    seen = np.zeros((len(frames), 400), dtype=bool)  # who is seen when: equal rows in equal order
+    for t, (p, k) in enumerate(zip(frames, kept)):
+        seen[t] = (p[:, None, :] == k[None, :, :]).all(-1).any(1)
+    assert abs(1.0 - seen.mean() - 0.3) < 0.02  # the stationary missed fraction
+    starts = (~seen[1:] & seen[:-1]).sum()  # dropouts begun
+    assert abs((~seen[1:]).sum() / starts - 5.0) < 0.5  # they last 5 frames on average
+    iid = np.stack([(p[:, None, :] == k[None, :, :]).all(-1).any(1)
+                    for p, k in zip(frames, D.drop_iid(frames, 0.3, rng))])
+    assert (~iid[1:] & iid[:-1]).sum() > 2 * starts  # iid misses break up into many more, shorter ones
+    with pytest.raises(ValueError, match="identity"):
+        D.drop_track(frames, ids[:-1], 0.3, 5.0, rng)
+
+
+def test_clip_dataset_track_and_mixed_modes():
+    frames, ids = _people_in_every_frame()
+    seqs = [(frames, (40.0, 40.0), ids)]
+    clean = D.ClipDataset(seqs)[0][0]
+    for mode in ("track", "mixed"):
+        ds = D.ClipDataset(seqs, miss_rate=0.5, seed=1, miss_mode=mode)
+        obs, target = ds[0]
+        assert np.array_equal(target.numpy(), clean.numpy())
+        assert float(obs[:8].sum()) < float(clean[:8].sum())  # some people are missed
+        assert np.array_equal(obs[8:].numpy(), clean[8:].numpy())  # the future stays clean
+        assert np.array_equal(ds[0][0].numpy(), obs.numpy())  # deterministic per (seed, epoch, k)
+    iid = D.ClipDataset(seqs, miss_rate=0.5, seed=1)
+    assert not np.array_equal(iid[0][0].numpy(), D.ClipDataset(seqs, miss_rate=0.5, seed=1, miss_mode="track")[0][0].numpy())
+    with pytest.raises(ValueError, match="miss_mode"):
+        D.ClipDataset(seqs, miss_rate=0.5, miss_mode="bursts")
 
 
 def test_miss_uniform_draws_a_rate_per_clip():

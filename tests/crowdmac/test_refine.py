@@ -127,15 +127,32 @@ def test_a_tracks_forecaster_takes_the_point_route(tmp_path):
         fc.forecast_with_points(past, pts * 2)
 
 
+def test_shipped_dropouts_head_is_a_tracks_head_of_its_own():
+    fc = crowdmac.load_pretrained("sim", dropouts=True)
+    assert crowdmac.refiner_path("sim", dropouts=True).name == "sim_refiner_tracks_dropouts.safetensors"
+    assert fc.needs_points and fc.name == "crowdmac/sim+refiner+tracks+dropouts"
+    pts = [[np.array([[20.0 + k, 40.0], [60.0, 10.0 + k]]) for k in range(8)]]
+    from crowdnav_env.density import rasterize_px
+    from crowdnav_env.forecasters import FORECASTERS, run_forecast
+
+    past = np.stack([rasterize_px(p) for p in pts[0]])[None].astype(np.float32)  # (1, 8, 80, 80)
+    out = run_forecast(fc, past, pts)
+    assert out.shape == (1, 12, 80, 80) and (out >= 0).all()
+    assert not np.allclose(out, run_forecast(crowdmac.load_pretrained("sim", tracks=True), past, pts))  # other weights
+    assert "crowdmac_tracks_dropouts" in FORECASTERS
+
+
 def test_refine_cli_tracks_warm_start_and_resume_guard(tmp_path):
     src = ConvRefiner(RefinerConfig(channels=4))
     save_refiner(src, tmp_path / "src.safetensors", base="sim")
     common = ["--out", str(tmp_path / "run"), "--sim-cache", str(tmp_path / "cache"), "--sim-sequences", "2",
               "--sim-frames", "24", "--batch-size", "4", "--eval-every", "8", "--val-limit", "4",
               "--channels", "4", "--threads", "1", "--total-samples", "8"]
-    main(common + ["--tracks", "--val-miss-rate", "0.3", "--init-from", str(tmp_path / "src.safetensors")])
+    main(common + ["--tracks", "--val-miss-rate", "0.3", "--init-from", str(tmp_path / "src.safetensors"),
+                   "--miss-mode", "mixed", "--val-miss-modes", "iid,track"])  # persistent dropouts need identities
     ck = torch.load(tmp_path / "run" / "last.pt", weights_only=True)
     assert ck["config"]["track_frames"] == 12 and ck["samples_seen"] == 8
+    assert ck["args"]["miss_mode"] == "mixed" and ck["args"]["val_miss_modes"] == "iid,track"
     with pytest.raises(ValueError, match="same --tracks"):
         main(common + ["--resume", "--total-samples", "16"])
 

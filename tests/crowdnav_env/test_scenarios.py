@@ -80,3 +80,18 @@ def test_eth_ucy_replay_follows_the_recording():
     got = np.sort(env._crowd.pos[env._crowd.active], axis=0)
     np.testing.assert_allclose(got, np.sort(xy, axis=0), atol=1e-6)
     assert env._crowd.t == t0 + 1
+
+
+@pytest.mark.parametrize("name", ["crossing", "eth_ucy"])
+def test_simulated_tracks_name_each_position_by_its_pedestrian(name):
+    from crowdnav_env.clips import simulate_tracks
+
+    frames, ids = simulate_tracks(name, 30, 3)
+    assert all(np.array_equal(a, b) for a, b in zip(frames, simulate_frames(name, 30, 3)))
+    steps = []
+    for t in range(len(frames) - 1):
+        assert len(ids[t]) == len(frames[t]) and len(set(ids[t])) == len(ids[t])
+        common, i, j = np.intersect1d(ids[t], ids[t + 1], return_indices=True)
+        steps += list(np.hypot(*(frames[t + 1][j] - frames[t][i]).T))
+    # the same identity one frame later is the same person walking (a respawn jumps; they are rare)
+    assert np.median(steps) < 1.0 and np.mean(np.asarray(steps) < 1.2) > 0.95
