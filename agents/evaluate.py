@@ -333,8 +333,11 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any] | list[dict[str, A
                     help="torch threads for a learned forecaster/policy (batch-1 inference: more threads on a "
                          "busy 2-core machine measured 20x slower)")
     ap.add_argument("--workers", type=int, default=1,
-                    help="processes to spread the episodes over (one per core; the same outcomes of the same seeds)")
+                    help="processes to spread the episodes over (one per core; the same outcomes of the same "
+                         "seeds); with several agents each process takes a run of seeds and they share forecasts in it")
     a = ap.parse_args(argv)
+    if a.workers < 1:
+        ap.error(f"--workers must be >= 1, got {a.workers}")
     seeds = parse_seeds(a.seeds) if a.seeds else None
     many = len(a.agent) > 1
     if many:
@@ -344,15 +347,13 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any] | list[dict[str, A
         for flag, value in (("--forecaster", a.forecaster), ("--video", a.video)):
             if value is not None:
                 ap.error(f"{flag} takes one agent")
-        if a.workers != 1:
-            ap.error("--workers splits one agent's episodes; several agents share forecasts in one process")
         labels = [_file_label(n) for n in a.agent]
         if len(set(labels)) < len(labels) and (a.json or a.per_episode):
             ap.error(f"agents {a.agent} would write to the same {{agent}} file: give distinct names")
         from .shared_evaluation import evaluate_agents
 
         results = evaluate_agents(a.agent, a.episodes, a.miss_rate, a.miss_mode, a.scenario, seeds,
-                                  progress=not a.no_progress, threads=a.threads)
+                                  progress=not a.no_progress, threads=a.threads, workers=a.workers)
     else:
         results = [evaluate(a.agent[0], a.episodes, a.miss_rate, a.miss_mode, a.scenario, seeds, a.forecaster,
                             progress=not a.no_progress, return_episodes=True, video=a.video, threads=a.threads,

@@ -77,14 +77,72 @@ def evaluate_sharing_forecasts(agents: Sequence[str | Path | Any], episodes: int
     return [(summarise(eps, name, miss_rate, miss_mode), eps) for name, eps in zip(names, runs)]
 
 
+_LOADED: dict[tuple, list[Any]] = {}  # an evaluation worker's agents, loaded once for all its chunks
+
+
+def _agents_chunk(job: tuple) -> list[tuple[dict[str, Any], list[dict[str, Any]]]]:
+    """One worker's share of :func:`evaluate_agents`: the same call on a contiguous run of seeds,
+    with the agents this process loaded for its first chunk (one process would reuse them too)."""
+    agents, seeds, miss_rate, miss_mode, scenario, threads, flush_denormal = job
+    if flush_denormal:
+        import torch
+
+        torch.set_flush_denormal(True)
+    if tuple(agents) not in _LOADED:
+        _LOADED[tuple(agents)] = [resolve_agent(a) for a in agents]
+    loaded = _LOADED[tuple(agents)]
+    out = evaluate_agents(loaded, len(seeds), miss_rate, miss_mode, scenario, seeds, progress=False, threads=threads)
+    return [(dict(rec, agent=name) if isinstance(name, str) else rec, eps)  # a name stays the name given
+            for name, (rec, eps) in zip(agents, out)]
+
+
 def evaluate_agents(agents: Sequence[str | Path | Any], episodes: int = 500, miss_rate: float = 0.0,
                     miss_mode: str = "iid", scenario: str = "crossing", seeds: Sequence[int] | None = None,
-                    progress: bool = True, threads: int | None = 1) -> list[tuple[dict[str, Any], list[dict[str, Any]]]]:
+                    progress: bool = True, threads: int | None = 1,
+                    workers: int = 1) -> list[tuple[dict[str, Any], list[dict[str, Any]]]]:
     """``(record, per-episode list)`` per agent, in order: the agents that read a forecaster other
     than the oracle share forecasts (:func:`evaluate_sharing_forecasts`), the others are evaluated
-    alone (:func:`agents.evaluate.evaluate`); each gets the episodes it gets alone either way."""
+    alone (:func:`agents.evaluate.evaluate`); each gets the episodes it gets alone either way.
+
+    ``workers`` > 1 hands short contiguous runs of the seeds to that many spawned processes (agents
+    given by name or path; each process loads them once) and joins each agent's episodes in seed
+    order: the same episodes, since an episode depends only on its seed
+    (:func:`agents.evaluate.run_episodes_parallel`) and the memo forgets each seed's forecasts anyway."""
     from . import forecaster_of
-    from .evaluate import evaluate
+    from .evaluate import evaluate, flushes_denormals
+
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    if workers > 1:
+        import multiprocessing as mp
+
+        all_seeds = [int(s) for s in (TEST_SEEDS if seeds is None else seeds)]
+        if episodes > len(all_seeds):
+            raise ValueError(f"{episodes} episodes requested but only {len(all_seeds)} seeds given")
+        all_seeds = all_seeds[:episodes]
+        size = max(1, -(-len(all_seeds) // (workers * 8)))  # small runs, so that the workers finish together
+        jobs = [(list(agents), all_seeds[i:i + size], miss_rate, miss_mode, scenario, threads, flushes_denormals())
+                for i in range(0, len(all_seeds), size)]
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(all_seeds), desc=f"{len(agents)} agents sharing forecasts, miss={miss_rate} "
+                       f"({workers} workers)", leave=False, file=sys.stderr)
+        parts = []
+        with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
+            for part in pool.imap(_agents_chunk, jobs):  # imap keeps the seed order
+                parts.append(part)
+                if bar is not None:
+                    bar.update(len(part[0][1]))
+        if bar is not None:
+            bar.close()
+        out = []
+        for i in range(len(agents)):
+            eps = [e for part in parts for e in part[i][1]]
+            rec = parts[0][i][0]
+            out.append((summarise(eps, rec["agent"], rec["miss_rate"], rec["miss_mode"]), eps))
+        return out
 
     specs = [forecaster_of(str(a)) if isinstance(a, (str, Path)) else getattr(a, "forecaster", None) for a in agents]
     shareable = [i for i, spec in enumerate(specs) if shares_forecasts(spec)]

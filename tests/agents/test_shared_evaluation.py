@@ -121,7 +121,9 @@ def test_evaluate_cli_with_several_agents_writes_one_file_each(tmp_path, capsys)
         alone = main(["--agent", name, *common, "--per-episode", str(tmp_path / "alone.json")])
         assert (tmp_path / f"{name}.json").read_text() == json.dumps(rec, indent=2) == json.dumps(alone, indent=2)
         assert (tmp_path / f"{name}.episodes.json").read_text() == (tmp_path / "alone.json").read_text()
-    for bad in (["--json", str(tmp_path / "all.json")], ["--workers", "2"], ["--forecaster", "oracle"]):
+    # two processes, each a run of the seeds with the agents sharing forecasts: the same records
+    assert json.dumps(main(["--agent", *names, *common, "--workers", "2"])) == json.dumps(recs)
+    for bad in (["--json", str(tmp_path / "all.json")], ["--workers", "0"], ["--forecaster", "oracle"]):
         with pytest.raises(SystemExit):
             main(["--agent", *names, *common, *bad])
     assert "{agent}" in capsys.readouterr().err
