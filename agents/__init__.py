@@ -5,9 +5,10 @@
 
 * planners: ``straight``, ``reactive``, ``forecast_mpc`` (CrowdMAC forecasts) and
   ``forecast_mpc_<forecaster>`` (e.g. ``forecast_mpc_oracle``, ``forecast_mpc_constant_velocity_coast``,
-  ``forecast_mpc_crowdmac_refined``, ``forecast_mpc_crowdmac_tracks``), and
+  ``forecast_mpc_crowdmac_refined``, ``forecast_mpc_crowdmac_tracks``,
+  ``forecast_mpc_crowdmac_tracks_dropouts``), and
   the ``*_tuned`` planners (the tracks planner and the two trackers, each with its caution tuned
-  for its own forecaster);
+  for its own forecaster; the dropouts head's borrows the tracks planner's);
 * shipped policies: ``agents/trained/<name>.zip`` (+ ``<name>.json`` with the training command);
   ``"ppo_past"`` loads ``ppo_past_s<lowest seed>``, :func:`seeds_of` lists every seed;
 * a path to any ``.zip`` saved by ``python -m agents.train``.
@@ -39,23 +40,27 @@ def _split_seed(stem: str) -> tuple[str, int | None]:
 def available(crowdmac: bool | None = None) -> list[str]:
     """Every loadable agent name: planners (``forecast_mpc*`` with the forecasters worth comparing)
     and shipped policies by base name (``ppo_past``, ...). ``crowdmac=None``: include what needs
-    CrowdMAC only when its weights (and, for ``crowdmac_refined`` / ``crowdmac_tracks``, the
+    CrowdMAC only when its weights (and, for ``crowdmac_refined`` / ``crowdmac_tracks[_dropouts]``, the
     refiner's) exist; a shipped policy needs the forecaster named in its sidecar."""
-    refiner = tracks = crowdmac
+    refiner = tracks = dropouts = crowdmac
     if crowdmac is None:
         try:
             import crowdmac as cm
 
             crowdmac, refiner = cm.weights_path("sim").exists(), cm.refiner_path("sim").exists()
             tracks = cm.refiner_path("sim", tracks=True).exists()
+            dropouts = cm.refiner_path("sim", dropouts=True).exists()
         except ImportError:
-            crowdmac = refiner = tracks = False
+            crowdmac = refiner = tracks = dropouts = False
     names = ["straight", "reactive", "forecast_mpc_persistence", "forecast_mpc_constant_velocity",
              "forecast_mpc_constant_velocity_tuned", "forecast_mpc_constant_velocity_coast",
              "forecast_mpc_constant_velocity_coast_tuned", "forecast_mpc_oracle"]
     names += (["forecast_mpc"] if crowdmac else []) + (["forecast_mpc_crowdmac_refined"] if crowdmac and refiner else [])
     names += ["forecast_mpc_crowdmac_tracks", "forecast_mpc_crowdmac_tracks_tuned"] if crowdmac and tracks else []
-    ready = {"crowdmac": crowdmac, "crowdmac_refined": crowdmac and refiner, "crowdmac_tracks": crowdmac and tracks}
+    names += ["forecast_mpc_crowdmac_tracks_dropouts", "forecast_mpc_crowdmac_tracks_dropouts_tuned"] \
+        if crowdmac and dropouts else []
+    ready = {"crowdmac": crowdmac, "crowdmac_refined": crowdmac and refiner, "crowdmac_tracks": crowdmac and tracks,
+             "crowdmac_tracks_dropouts": crowdmac and dropouts}
     bases = sorted({_split_seed(s)[0] for s in shipped()})
     return names + [b for b in bases if ready.get(_shipped_forecaster(b), True)]
 

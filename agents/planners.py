@@ -278,6 +278,8 @@ NAMED_PLANNERS: dict[str, tuple[MPCParams, str | None]] = {
     "forecast_mpc": (FORECAST_TUNED, "crowdmac"),
     "forecast_mpc_calibrated": (replace(FORECAST_TUNED, lead_gain=CROWDMAC_LEAD_GAIN), "crowdmac"),  # per-lead-time margin
     "forecast_mpc_crowdmac_tracks_tuned": (TRACKS_TUNED, "crowdmac_tracks"),  # its own caution, not the shared one
+    # the head fine-tuned on persistent dropouts too, with the tracks head's caution (not re-tuned for it)
+    "forecast_mpc_crowdmac_tracks_dropouts_tuned": (TRACKS_TUNED, "crowdmac_tracks_dropouts"),
     # the trackers with the same re-tuning, for a comparison with the line above on equal terms
     "forecast_mpc_constant_velocity_tuned": (CV_TUNED, "constant_velocity"),
     "forecast_mpc_constant_velocity_coast_tuned": (CV_TUNED, "constant_velocity_coast"),

@@ -48,7 +48,7 @@ QUICK_RATES = (0.0, 0.3, 0.5)
 SIM_SCENES = ("crossing", "corridor", "bottleneck")
 ETH_SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
 SIM_MODES = ("iid", "track", "occlusion")
-LEARNED = ("crowdmac", "crowdmac_refined", "crowdmac_tracks", "crowdmac_nomask", "convlstm")
+LEARNED = ("crowdmac", "crowdmac_refined", "crowdmac_tracks", "crowdmac_tracks_dropouts", "crowdmac_nomask", "convlstm")
 BASELINES = ("persistence", "mean", "flow", "constant_velocity", "constant_velocity_coast")
 DEFAULT_WINDOWS = 10  # per setting in the default run, which fits 5 minutes on 2 cores (README); docs/results: 32
 
@@ -120,6 +120,10 @@ def load_learned(kind: str, weights: str):
             import crowdmac
 
             return crowdmac.load_pretrained(weights, tracks=True, share_base=True), None
+        if kind == "crowdmac_tracks_dropouts":  # that head fine-tuned on persistent dropouts too: sim only
+            import crowdmac
+
+            return crowdmac.load_pretrained(weights, dropouts=True, share_base=True), None
         if kind == "crowdmac_nomask":
             import crowdmac
 

@@ -152,7 +152,8 @@ def write_navigation(evals, jobs, done, stems: dict, rates, episodes: int, out: 
             per_episode[(seeds[0], rate)] = per_episode[(name, rate)]
     (out / "navigation.json").write_text(json.dumps(records, indent=1))
     tests = []
-    for learned in ("forecast_mpc", "forecast_mpc_crowdmac_refined", "forecast_mpc_crowdmac_tracks"):  # CrowdMAC's
+    for learned in ("forecast_mpc", "forecast_mpc_crowdmac_refined", "forecast_mpc_crowdmac_tracks",
+                    "forecast_mpc_crowdmac_tracks_dropouts"):  # CrowdMAC's
         if learned not in names:
             continue
         for other in ("forecast_mpc_constant_velocity", "forecast_mpc_constant_velocity_coast", "reactive",

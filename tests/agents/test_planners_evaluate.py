@@ -58,6 +58,11 @@ def test_tuned_planners_are_the_exceptions():
     names = agents.available(crowdmac=True)
     assert names.index("forecast_mpc_crowdmac_tracks_tuned") == names.index("forecast_mpc_crowdmac_tracks") + 1
     assert "forecast_mpc_crowdmac_tracks_tuned" not in agents.available(crowdmac=False)
+    # the head fine-tuned on persistent dropouts, with the shared caution and with the tracks head's
+    p = make_planner("forecast_mpc_crowdmac_tracks_dropouts_tuned")
+    assert p.params == TRACKS_TUNED and p.forecaster == "crowdmac_tracks_dropouts"
+    assert make_planner("forecast_mpc_crowdmac_tracks_dropouts").params == FORECAST_TUNED
+    assert names.index("forecast_mpc_crowdmac_tracks_dropouts_tuned") == names.index("forecast_mpc_crowdmac_tracks_dropouts") + 1
     # the trackers with the same re-tuning (a grid of their own on seeds 0-199 picked the same point)
     from agents.planners import CV_TUNED, NAMED_PLANNERS
 

@@ -13,6 +13,8 @@ TUNED_BF16 = RECORDS.with_name("tracks_tuned_bf16.json")
 TUNED_FP32 = RECORDS.with_name("tracks_tuned_fp32.json")
 TRACKERS_FP32 = RECORDS.with_name("trackers_tuned_fp32.json")
 TRACK_MISSES = RECORDS.with_name("track_misses_fp32.json")
+DROPOUTS_IID = RECORDS.with_name("dropouts_head_fp32.json")  # the first 250 test seeds
+DROPOUTS_TRACK = RECORDS.with_name("dropouts_head_track_fp32.json")
 KEYS = {"agent", "miss_mode", "miss_rate", "episodes", "success_rate", "collision_rate", "timeout_rate",
         "nav_time_s", "path_length_m", "min_distance_m", "discomfort_freq"}
 
@@ -41,16 +43,18 @@ def discordant(path_a, spec_a: str, path_b, spec_b: str) -> tuple[tuple[int, int
     return tuple((res[k]["a_only"], res[k]["b_only"]) for k in ("successes", "collisions"))
 
 
-@pytest.mark.parametrize("path", [RECORDS, TUNED_BF16, TUNED_FP32, TRACKERS_FP32, TRACK_MISSES], ids=lambda p: p.name)
+@pytest.mark.parametrize("path", [RECORDS, TUNED_BF16, TUNED_FP32, TRACKERS_FP32, TRACK_MISSES, DROPOUTS_IID,
+                                  DROPOUTS_TRACK], ids=lambda p: p.name)
 def test_every_record_agrees_with_its_own_episodes(path):
     recs = records(path)
     assert len({(r["agent"], r["training_seed"], r["miss_rate"]) for r in recs}) == len(recs)
-    mode = "track" if path == TRACK_MISSES else "iid"
+    mode = "track" if path in (TRACK_MISSES, DROPOUTS_TRACK) else "iid"
+    n = 250 if path == DROPOUTS_IID else 500
     for r in recs:
-        assert KEYS <= set(r) and r["episodes"] == len(r["outcomes"]) == len(r["steps"]) == 500
+        assert KEYS <= set(r) and r["episodes"] == len(r["outcomes"]) == len(r["steps"]) == n
         assert r["miss_mode"] == mode and r["first_seed"] == 1000 and r["miss_rate"] in (0.0, 0.3)
         for code, key in (("S", "success_rate"), ("C", "collision_rate"), ("T", "timeout_rate")):
-            assert r["outcomes"].count(code) / 500 == pytest.approx(r[key], abs=1e-12), (r["agent"], key)
+            assert r["outcomes"].count(code) / n == pytest.approx(r[key], abs=1e-12), (r["agent"], key)
             lo, hi = r[f"{key}_ci"]
             assert lo <= r[key] <= hi
         arrived = [n for c, n in zip(r["outcomes"], r["steps"]) if c == "S"]
@@ -189,6 +193,46 @@ def test_track_miss_records_give_the_quoted_numbers():
     # the oracle planner reads detections only in its current map: 2 of 500 outcomes differ
     track, other = (episodes_from_records(f, "forecast_mpc_oracle:0.3") for f in (TRACK_MISSES, RECORDS))
     assert sum(x["outcome"] != y["outcome"] for x, y in zip(track, other)) == 2
+
+
+# docs/navigation.md, "The tracks head trained on dropouts too": (collision, success, timeout) under
+# track misses at 0.3, and (successes, collisions) first-only / second-only against the earlier records
+QUOTED_DROPOUTS_TRACK = {"forecast_mpc_crowdmac_tracks_dropouts": (0.6, 0.374, 0.026),
+                         "forecast_mpc_crowdmac_tracks_dropouts_tuned": (0.614, 0.382, 0.004)}
+DROPOUTS_TRACK_PAIRS = {("", "forecast_mpc_crowdmac_tracks"): ((52, 43), (40, 56)),
+                        ("", "forecast_mpc_constant_velocity_coast"): ((81, 84), (87, 85)),
+                        ("", "forecast_mpc_constant_velocity"): ((105, 70), (68, 116)),
+                        ("_tuned", "forecast_mpc_crowdmac_tracks_tuned"): ((49, 42), (43, 51)),
+                        ("_tuned", "forecast_mpc_constant_velocity_coast_tuned"): ((82, 92), (91, 83))}
+
+
+def test_dropouts_head_track_records_give_the_quoted_numbers():
+    path, by_key = records_of_set("dropouts_head_track_fp32")
+    assert path == DROPOUTS_TRACK
+    for agent, rates in QUOTED_DROPOUTS_TRACK.items():
+        r = by_key[(agent, 0.3)]
+        assert (r["collision_rate"], r["success_rate"], r["timeout_rate"]) == pytest.approx(rates)
+    for (suffix, other), want in DROPOUTS_TRACK_PAIRS.items():
+        got = discordant(path, f"forecast_mpc_crowdmac_tracks_dropouts{suffix}:0.3", TRACK_MISSES, f"{other}:0.3")
+        assert got == want, (suffix, other)
+
+
+def test_dropouts_head_iid_records_give_the_quoted_numbers():
+    # the first 250 test seeds at iid 0.3; the others' records cut to the same seeds
+    path, by_key = records_of_set("dropouts_head_fp32")
+    assert path == DROPOUTS_IID
+    quoted = {"": ((0.308, 0.604, 0.088), {("forecast_mpc_crowdmac_tracks", TUNED_FP32): ((22, 26), (26, 24)),
+                                              ("forecast_mpc_constant_velocity_coast", RECORDS): ((59, 39), (34, 56)),
+                                              ("forecast_mpc_constant_velocity", RECORDS): ((88, 29), (20, 101))}),
+              "_tuned": ((0.324, 0.668, 0.008), {("forecast_mpc_crowdmac_tracks_tuned", TUNED_FP32): ((26, 32), (34, 25)),
+                                                  ("forecast_mpc_constant_velocity_coast_tuned", TRACKERS_FP32): ((48, 40), (40, 47))})}
+    for suffix, (rates, pairs) in quoted.items():
+        r = by_key[(f"forecast_mpc_crowdmac_tracks_dropouts{suffix}", 0.3)]
+        assert (r["collision_rate"], r["success_rate"], r["timeout_rate"]) == pytest.approx(rates)
+        mine = episodes_from_records(path, f"forecast_mpc_crowdmac_tracks_dropouts{suffix}:0.3")
+        for (other, other_path), want in pairs.items():
+            res = compare(mine, episodes_from_records(other_path, f"{other}:0.3")[:250])
+            assert tuple((res[k]["a_only"], res[k]["b_only"]) for k in ("successes", "collisions")) == want, other
 
 
 def test_collector_refuses_a_record_of_another_miss_mode(tmp_path):
