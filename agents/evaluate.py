@@ -209,6 +209,13 @@ def _worker_chunk(seeds: list[int]) -> list[dict[str, Any]]:
     return run_episodes(_WORKER["agent"], seeds, progress=False, **_WORKER["kwargs"])
 
 
+def seed_chunks(seeds: Sequence[int], workers: int) -> list[list[int]]:
+    """``seeds`` in short contiguous runs, about 8 per worker, so that the workers finish together."""
+    seeds = [int(s) for s in seeds]
+    size = max(1, math.ceil(len(seeds) / (workers * 8)))
+    return [seeds[i:i + size] for i in range(0, len(seeds), size)]
+
+
 def run_episodes_parallel(agent: Any, seeds: Sequence[int], workers: int, miss_rate: float, miss_mode: str = "iid",
                           scenario: str = "crossing", forecaster: Any = None, progress: bool = True,
                           threads: int | None = 1) -> list[dict[str, Any]]:
@@ -229,8 +236,7 @@ def run_episodes_parallel(agent: Any, seeds: Sequence[int], workers: int, miss_r
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     kwargs = {"miss_rate": miss_rate, "miss_mode": miss_mode, "scenario": scenario, "forecaster": forecaster}
-    size = max(1, math.ceil(len(seeds) / (workers * 8)))
-    chunks = [seeds[i:i + size] for i in range(0, len(seeds), size)]
+    chunks = seed_chunks(seeds, workers)
     bar = None
     if progress:
         from tqdm import tqdm

@@ -77,23 +77,23 @@ def evaluate_sharing_forecasts(agents: Sequence[str | Path | Any], episodes: int
     return [(summarise(eps, name, miss_rate, miss_mode), eps) for name, eps in zip(names, runs)]
 
 
-_LOADED: dict[tuple, list[Any]] = {}  # an evaluation worker's agents, loaded once for all its chunks
+_WORKER: dict[str, Any] = {}  # an evaluation worker's agents (as given and loaded) and arguments
 
 
-def _agents_chunk(job: tuple) -> list[tuple[dict[str, Any], list[dict[str, Any]]]]:
-    """One worker's share of :func:`evaluate_agents`: the same call on a contiguous run of seeds,
-    with the agents this process loaded for its first chunk (one process would reuse them too)."""
-    agents, seeds, miss_rate, miss_mode, scenario, threads, flush_denormal = job
+def _init_agents_worker(agents: list, kwargs: dict[str, Any], flush_denormal: bool) -> None:
     if flush_denormal:
         import torch
 
         torch.set_flush_denormal(True)
-    if tuple(agents) not in _LOADED:
-        _LOADED[tuple(agents)] = [resolve_agent(a) for a in agents]
-    loaded = _LOADED[tuple(agents)]
-    out = evaluate_agents(loaded, len(seeds), miss_rate, miss_mode, scenario, seeds, progress=False, threads=threads)
+    _WORKER.update(names=agents, loaded=[resolve_agent(a) for a in agents], kwargs=kwargs)
+
+
+def _agents_chunk(seeds: list[int]) -> list[tuple[dict[str, Any], list[dict[str, Any]]]]:
+    """One worker's share of :func:`evaluate_agents`: the same call on a contiguous run of seeds,
+    with the agents the worker loaded once (one process would reuse them too)."""
+    out = evaluate_agents(_WORKER["loaded"], len(seeds), seeds=seeds, progress=False, **_WORKER["kwargs"])
     return [(dict(rec, agent=name) if isinstance(name, str) else rec, eps)  # a name stays the name given
-            for name, (rec, eps) in zip(agents, out)]
+            for name, (rec, eps) in zip(_WORKER["names"], out)]
 
 
 def evaluate_agents(agents: Sequence[str | Path | Any], episodes: int = 500, miss_rate: float = 0.0,
@@ -109,29 +109,28 @@ def evaluate_agents(agents: Sequence[str | Path | Any], episodes: int = 500, mis
     order: the same episodes, since an episode depends only on its seed
     (:func:`agents.evaluate.run_episodes_parallel`) and the memo forgets each seed's forecasts anyway."""
     from . import forecaster_of
-    from .evaluate import evaluate, flushes_denormals
+    from .evaluate import evaluate, flushes_denormals, seed_chunks
 
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     if workers > 1:
         import multiprocessing as mp
 
-        all_seeds = [int(s) for s in (TEST_SEEDS if seeds is None else seeds)]
+        all_seeds = list(TEST_SEEDS if seeds is None else seeds)
         if episodes > len(all_seeds):
             raise ValueError(f"{episodes} episodes requested but only {len(all_seeds)} seeds given")
-        all_seeds = all_seeds[:episodes]
-        size = max(1, -(-len(all_seeds) // (workers * 8)))  # small runs, so that the workers finish together
-        jobs = [(list(agents), all_seeds[i:i + size], miss_rate, miss_mode, scenario, threads, flushes_denormals())
-                for i in range(0, len(all_seeds), size)]
+        chunks = seed_chunks(all_seeds[:episodes], workers)
+        kwargs = {"miss_rate": miss_rate, "miss_mode": miss_mode, "scenario": scenario, "threads": threads}
         bar = None
         if progress:
             from tqdm import tqdm
 
-            bar = tqdm(total=len(all_seeds), desc=f"{len(agents)} agents sharing forecasts, miss={miss_rate} "
+            bar = tqdm(total=episodes, desc=f"{len(agents)} agents sharing forecasts, miss={miss_rate} "
                        f"({workers} workers)", leave=False, file=sys.stderr)
         parts = []
-        with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
-            for part in pool.imap(_agents_chunk, jobs):  # imap keeps the seed order
+        with mp.get_context("spawn").Pool(min(workers, len(chunks)), _init_agents_worker,
+                                          (list(agents), kwargs, flushes_denormals())) as pool:
+            for part in pool.imap(_agents_chunk, chunks):  # imap keeps the seed order
                 parts.append(part)
                 if bar is not None:
                     bar.update(len(part[0][1]))

@@ -313,7 +313,9 @@ def main(argv: Sequence[str] | None = None) -> None:
         if len(res) > 1:
             missed = ", ".join(f"{m} {r[0]:.4f}" for m, r in zip(args.val_miss_modes.split(","), res[1:]))
             bar.write(f"  val AD clean {res[0][0]:.4f}, at {args.val_miss_rate:g} misses: {missed}")
-        return (0.5 * res[0][0] + 0.5 * sum(r[0] for r in res[1:]) / max(1, len(res) - 1), res[0][1])
+        if len(res) == 1:
+            return res[0]
+        return (0.5 * res[0][0] + 0.5 * sum(r[0] for r in res[1:]) / (len(res) - 1), res[0][1])
 
     log = out / "log.csv"
     if not log.exists():
