@@ -20,8 +20,10 @@ planners with the shared setting and with their own (``*_tuned``), on the fp32 m
 (``--miss-mode track``), ``runs/s24/track``; the tracks pair's files there were joined from two
 halves of the seeds by ``agents.evaluate.summarise``. ``--set dropouts_head_fp32`` /
 ``dropouts_head_track_fp32``: the tracks head fine-tuned on persistent dropouts too
-(``crowdmac_tracks_dropouts``), both settings, under iid misses at 0.3 (the first 250 test seeds)
-and under track misses at 0.3 (21 Dec, ``runs/s25``; ``agents.evaluate --workers 2`` with both agents).
+(``crowdmac_tracks_dropouts``), both settings, under iid misses at 0.3 (seeds 1000-1249 on 21 Dec,
+``runs/s25/test``, and 1250-1499 in a second session that day, ``runs/s26/test2``, joined into
+``runs/s26/test`` by the evaluator's own summary) and under track misses at 0.3 (``runs/s25/track``;
+``agents.evaluate --workers 2`` with both agents).
 """
 
 from __future__ import annotations
@@ -125,9 +127,9 @@ DROPOUTS_PAIR = ("forecast_mpc_crowdmac_tracks_dropouts", "forecast_mpc_crowdmac
 
 def sources_dropouts_head_fp32() -> list[Source]:
     """The tracks head fine-tuned on persistent dropouts too, with the shared setting and with
-    ``TRACKS_TUNED``, on the same forecasts, iid misses at 0.3, the first 250 test seeds (AMD fp32
-    machine, 21 Dec, ``runs/s25/test``; the session's time did not allow 500)."""
-    return _planner_sources(DROPOUTS_PAIR, "s25/test/{name}_m{r:g}", rates=(0.3,))
+    ``TRACKS_TUNED``, on the same forecasts, iid misses at 0.3 (AMD fp32 machine, 21 Dec; two halves
+    of the test seeds joined in ``runs/s26/test``)."""
+    return _planner_sources(DROPOUTS_PAIR, "s26/test/{name}_m{r:g}", rates=(0.3,))
 
 
 def sources_dropouts_head_track_fp32() -> list[Source]:
@@ -159,7 +161,7 @@ SETS = {
                           "forecast_mpc_constant_velocity_coast, each with the shared setting and its tuned one "
                           "on the same forecasts; forecast_mpc_constant_velocity, reactive and forecast_mpc_oracle."),
     "dropouts_head_fp32": (sources_dropouts_head_fp32, "docs/records/dropouts_head_fp32.json",
-                           "250-episode test records (seeds 1000-1249, crossing, iid misses at 0.3), 2-core fp32 machine "
+                           "500-episode test records (seeds 1000-1499, crossing, iid misses at 0.3), 2-core fp32 machine "
                            "(AMD EPYC, AVX2), 21 Dec 2026: forecast_mpc_crowdmac_tracks_dropouts (the tracks head "
                            "fine-tuned on iid and persistent misses) with the shared planner setting and with "
                            "TRACKS_TUNED (forecast_mpc_crowdmac_tracks_dropouts_tuned), on the same forecasts."),
@@ -170,23 +172,22 @@ SETS = {
                                  "and with TRACKS_TUNED, on the same forecasts."),
 }
 MISS_MODE = {"track_misses_fp32": "track", "dropouts_head_track_fp32": "track"}  # the sets not of iid misses
-EPISODES = {"dropouts_head_fp32": 250}  # the sets of fewer than all 500 test seeds (the first N)
 ABOUT_CODES = (" outcomes: one letter per seed in order (S success, C collision, T timeout); "
                "steps: the episode lengths (0.4 s each).")
 
 
-def load_record(rec_path: Path, eps_path: Path, rate: float, miss_mode: str = "iid", episodes: int = 500) -> dict:
+def load_record(rec_path: Path, eps_path: Path, rate: float, miss_mode: str = "iid") -> dict:
     """One evaluation's record with its outcomes and lengths in seed order; refuses anything that is
-    not the first ``episodes`` test episodes of ``crossing`` at ``rate`` with ``miss_mode`` misses."""
+    not the 500 test episodes of ``crossing`` at ``rate`` with ``miss_mode`` misses."""
     rec = json.loads(rec_path.read_text())
     rec = rec[0] if isinstance(rec, list) else rec
     eps = json.loads(eps_path.read_text())
     seeds = [e["seed"] for e in eps]
-    if seeds != list(range(1000, 1000 + episodes)):
-        raise SystemExit(f"{eps_path}: seeds are not the test seeds 1000-{999 + episodes} in order")
-    if abs(rec["miss_rate"] - rate) > 1e-9 or rec["episodes"] != episodes or rec["miss_mode"] != miss_mode:
+    if seeds != list(range(1000, 1500)):
+        raise SystemExit(f"{eps_path}: seeds are not the test seeds 1000-1499 in order")
+    if abs(rec["miss_rate"] - rate) > 1e-9 or rec["episodes"] != 500 or rec["miss_mode"] != miss_mode:
         raise SystemExit(f"{rec_path}: miss rate {rec['miss_rate']} / {rec['episodes']} episodes / {rec['miss_mode']}, "
-                         f"expected {rate} / {episodes} / {miss_mode}")
+                         f"expected {rate} / 500 / {miss_mode}")
     rec["outcomes"] = "".join(OUTCOME_CODE[e["outcome"]] for e in eps)
     rec["steps"] = [e["steps"] for e in eps]
     return rec
@@ -205,7 +206,7 @@ def main(argv: list[str] | None = None) -> None:
             for p in (rec_path, eps_path):
                 if not p.exists():
                     raise SystemExit(f"missing {p}: this script runs only where the evaluations ran")
-            rec = load_record(rec_path, eps_path, rate, MISS_MODE.get(a.set, "iid"), EPISODES.get(a.set, 500))
+            rec = load_record(rec_path, eps_path, rate, MISS_MODE.get(a.set, "iid"))
             evaluated_as = rec["agent"]  # what agents.evaluate called it: a name, a seed's name or a path
             if seed is None:  # a planner: its exact name (forecast_mpc_crowdmac_tracks is inside ..._tuned)
                 name_ok = evaluated_as == agent

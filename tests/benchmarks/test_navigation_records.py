@@ -13,7 +13,7 @@ TUNED_BF16 = RECORDS.with_name("tracks_tuned_bf16.json")
 TUNED_FP32 = RECORDS.with_name("tracks_tuned_fp32.json")
 TRACKERS_FP32 = RECORDS.with_name("trackers_tuned_fp32.json")
 TRACK_MISSES = RECORDS.with_name("track_misses_fp32.json")
-DROPOUTS_IID = RECORDS.with_name("dropouts_head_fp32.json")  # the first 250 test seeds
+DROPOUTS_IID = RECORDS.with_name("dropouts_head_fp32.json")
 DROPOUTS_TRACK = RECORDS.with_name("dropouts_head_track_fp32.json")
 KEYS = {"agent", "miss_mode", "miss_rate", "episodes", "success_rate", "collision_rate", "timeout_rate",
         "nav_time_s", "path_length_m", "min_distance_m", "discomfort_freq"}
@@ -49,7 +49,7 @@ def test_every_record_agrees_with_its_own_episodes(path):
     recs = records(path)
     assert len({(r["agent"], r["training_seed"], r["miss_rate"]) for r in recs}) == len(recs)
     mode = "track" if path in (TRACK_MISSES, DROPOUTS_TRACK) else "iid"
-    n = 250 if path == DROPOUTS_IID else 500
+    n = 500
     for r in recs:
         assert KEYS <= set(r) and r["episodes"] == len(r["outcomes"]) == len(r["steps"]) == n
         assert r["miss_mode"] == mode and r["first_seed"] == 1000 and r["miss_rate"] in (0.0, 0.3)
@@ -218,20 +218,20 @@ def test_dropouts_head_track_records_give_the_quoted_numbers():
 
 
 def test_dropouts_head_iid_records_give_the_quoted_numbers():
-    # the first 250 test seeds at iid 0.3; the others' records cut to the same seeds
+    # docs/navigation.md: iid misses at 0.3, all 500 test seeds (two halves joined)
     path, by_key = records_of_set("dropouts_head_fp32")
     assert path == DROPOUTS_IID
-    quoted = {"": ((0.308, 0.604, 0.088), {("forecast_mpc_crowdmac_tracks", TUNED_FP32): ((22, 26), (26, 24)),
-                                              ("forecast_mpc_constant_velocity_coast", RECORDS): ((59, 39), (34, 56)),
-                                              ("forecast_mpc_constant_velocity", RECORDS): ((88, 29), (20, 101))}),
-              "_tuned": ((0.324, 0.668, 0.008), {("forecast_mpc_crowdmac_tracks_tuned", TUNED_FP32): ((26, 32), (34, 25)),
-                                                  ("forecast_mpc_constant_velocity_coast_tuned", TRACKERS_FP32): ((48, 40), (40, 47))})}
+    quoted = {"": ((0.326, 0.566, 0.108), {("forecast_mpc_crowdmac_tracks", TUNED_FP32): ((42, 55), (54, 48)),
+                                              ("forecast_mpc_constant_velocity_coast", RECORDS): ((109, 96), (83, 110)),
+                                              ("forecast_mpc_constant_velocity", RECORDS): ((163, 67), (54, 204))}),
+              "_tuned": ((0.344, 0.632, 0.024), {("forecast_mpc_crowdmac_tracks_tuned", TUNED_FP32): ((56, 66), (66, 59)),
+                                                  ("forecast_mpc_constant_velocity_coast_tuned", TRACKERS_FP32): ((95, 91), (90, 96))})}
     for suffix, (rates, pairs) in quoted.items():
         r = by_key[(f"forecast_mpc_crowdmac_tracks_dropouts{suffix}", 0.3)]
         assert (r["collision_rate"], r["success_rate"], r["timeout_rate"]) == pytest.approx(rates)
         mine = episodes_from_records(path, f"forecast_mpc_crowdmac_tracks_dropouts{suffix}:0.3")
         for (other, other_path), want in pairs.items():
-            res = compare(mine, episodes_from_records(other_path, f"{other}:0.3")[:250])
+            res = compare(mine, episodes_from_records(other_path, f"{other}:0.3"))
             assert tuple((res[k]["a_only"], res[k]["b_only"]) for k in ("successes", "collisions")) == want, other
 
 
