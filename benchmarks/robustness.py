@@ -18,10 +18,12 @@ AD_JS / FD_JS use the CrowdMAC paper's metric (DESIGN §7). Robustness as a numb
 AD_JS against the miss rate (least squares over the rates). Writes ``forecast.json``,
 ``forecast.md`` and ``forecast_robustness.png`` to ``--out``.
 
-The default run is sized for 5 minutes on 2 cores (README): the first 10 windows of each sim setting,
-10 evenly spaced windows of each ETH-UCY scene and 6 navigation episodes per cell (the output says
-so). ``docs/results`` is ``--windows 32 --episodes 20``; ``--full`` uses every window and 500
-episodes; ``--quick`` fewer windows and rates, same code path. Both parts' jobs share one pool of
+The default run is sized for 5 minutes on the slowest 2-core machine measured (README,
+docs/speed.md): forecasts at miss rates 0, 0.1, 0.3 and 0.5 on the first 8 windows of each sim
+setting and 8 evenly spaced windows of each ETH-UCY scene, and 4 navigation episodes per cell (the
+output says so). ``docs/results`` is ``--windows 32 --episodes 20 --rates 0 0.1 0.2 0.3 0.4 0.5``;
+``--full`` uses every 0.1 of miss rate, every window and 500 episodes; ``--quick`` fewer windows and
+rates, same code path. Both parts' jobs share one pool of
 processes. Same arguments, same numbers, at any ``--workers`` (``benchmarks/parallel.py``).
 """
 
@@ -43,7 +45,8 @@ from benchmarks.parallel import JobList, run_job_lists, usable_cores  # noqa: E4
 from benchmarks.robustness_navigation import DEFAULT_EPISODES  # noqa: E402
 from benchmarks.robustness_report import forecast_table, plot_forecast, slope  # noqa: E402
 
-MISS_RATES = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5)
+MISS_RATES = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5)  # --full (and docs/results, with --rates)
+DEFAULT_RATES = (0.0, 0.1, 0.3, 0.5)  # the default run's forecast settings: every 0.1 would not fit its 5 minutes
 QUICK_RATES = (0.0, 0.3, 0.5)
 SIM_SCENES = ("crossing", "corridor", "bottleneck")
 ETH_SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
@@ -54,7 +57,8 @@ LEARNED = ("crowdmac", "crowdmac_refined", "crowdmac_tracks", "crowdmac_tracks_d
 CROWDMAC_HEADS = {"crowdmac": {}, "crowdmac_refined": {"refined": True}, "crowdmac_tracks": {"tracks": True},
                   "crowdmac_tracks_dropouts": {"dropouts": True}}
 BASELINES = ("persistence", "mean", "flow", "constant_velocity", "constant_velocity_coast")
-DEFAULT_WINDOWS = 10  # per setting in the default run, which fits 5 minutes on 2 cores (README); docs/results: 32
+DEFAULT_WINDOWS = 8  # per setting in the default run, sized for 5 minutes on a slow 2-core machine (docs/speed.md);
+# docs/results: 32
 
 
 # --- window sets ---------------------------------------------------------------------------------
@@ -192,7 +196,7 @@ def window_counts(args) -> tuple[int, int | None]:
 def forecast_part(args, argv: list[str] | None) -> JobList:
     """The forecast settings as jobs; their ``finish`` writes ``forecast.json``, ``forecast.md`` and
     the plot (before the navigation part's files), and returns the records, in the grid's order."""
-    rates = tuple(args.rates) if args.rates else (QUICK_RATES if args.quick else MISS_RATES)
+    rates = tuple(args.rates) if args.rates else (QUICK_RATES if args.quick else (MISS_RATES if args.full else DEFAULT_RATES))
     n_sim, n_eth = window_counts(args)
     wanted = frozenset(args.forecasters) if args.forecasters else frozenset(BASELINES + LEARNED)
     settings = [("sim", s, m, r) for s in args.sim_scenes for m in SIM_MODES for r in rates]
@@ -249,7 +253,7 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--part", choices=["forecast", "navigation", "all"], default="all")
     p.add_argument("--quick", action="store_true", help="fewer windows and rates (about a minute)")
-    p.add_argument("--full", action="store_true", help="every ETH-UCY test window, 240 sim windows per setting")
+    p.add_argument("--full", action="store_true", help="every ETH-UCY test window, 240 sim windows per setting, miss rates every 0.1, 500 episodes per navigation cell")
     p.add_argument("--windows", type=int, default=None, help=f"windows per setting (default {DEFAULT_WINDOWS}; docs/results: 32)")
     p.add_argument("--threads", type=int, default=1,
                    help="torch threads (1: small tensors, and robust when other jobs share the CPU)")
@@ -263,7 +267,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--sim-scenes", nargs="*", default=list(SIM_SCENES))
     p.add_argument("--eth-scenes", nargs="*", default=list(ETH_SCENES))
     p.add_argument("--forecasters", nargs="*", default=None, help="only these forecasters (default: all)")
-    p.add_argument("--rates", nargs="*", type=float, default=None, help="miss rates (default 0, 0.1, ..., 0.5)")
+    p.add_argument("--rates", nargs="*", type=float, default=None, help="forecast miss rates (default 0, 0.1, 0.3, 0.5; --full: 0, 0.1, ..., 0.5)")
     args = p.parse_args(argv)
     for flag, value in (("--windows", args.windows), ("--episodes", args.episodes)):
         if value is not None and value < 1:  # 0 must not fall back to the default unnoticed

@@ -27,11 +27,13 @@ LAYOUT_CONTROL = "ppo_persistence"
 PPO_COMPARISONS = (*((name, "ppo_past") for name in FORECAST_POLICIES), (LAYOUT_CONTROL, "ppo_past"),
                    *((name, LAYOUT_CONTROL) for name in FORECAST_POLICIES))
 POLICY_SEEDS_COMPARED = ("ppo_past", *FORECAST_POLICIES, LAYOUT_CONTROL, "ppo_oracle")  # every shipped seed is evaluated
-DEFAULT_EPISODES = 6  # per (agent, miss rate) in the default run, which fits 5 minutes on 2 cores (README);
-# docs/results: 20; --episodes 500 for the protocol
+DEFAULT_EPISODES = 4  # per (agent, miss rate) in the default run, sized to fit 5 minutes on the slowest 2-core
+# machine measured (docs/speed.md); docs/results: 20; --episodes 500 for the protocol
 
 
-SEEDS_PER_SHARED_JOB = 10  # a shared job's seeds: enough to load its agents once, few enough to keep both cores busy
+# a shared job's seeds: few, so that the dearest jobs (CrowdMAC's family, ~20 s a seed on a slow core) pack
+# evenly onto the cores; a process loads its agents once whatever the job size (_AGENTS)
+SEEDS_PER_SHARED_JOB = 2
 _AGENTS: dict[str, object] = {}  # this process's loaded agents (a worker runs many jobs)
 
 

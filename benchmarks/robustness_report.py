@@ -75,6 +75,11 @@ def plot_forecast(records: list[dict], path: str | Path) -> None:
 
     groups = _groups(records)
     keys = sorted(groups)
+    # one colour per forecaster in every panel, and one legend for all: panels hold different sets
+    # (ETH-UCY has no refinement heads but has crowdmac_nomask), so per-panel colour cycles would disagree
+    names = sorted({name for by_f in groups.values() for name in by_f})
+    colours = dict(zip(names, plt.get_cmap("tab20")(np.linspace(0, 1, 20))[:len(names)] if len(names) <= 20
+                       else plt.get_cmap("turbo")(np.linspace(0, 1, len(names)))))
     fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.8), squeeze=False)
     for ax, key in zip(axes[0], keys):
         by_f = groups[key]
@@ -82,12 +87,17 @@ def plot_forecast(records: list[dict], path: str | Path) -> None:
             rates = sorted(by_f[name])
             ads = [np.mean([x[0] for x in by_f[name][r]]) for r in rates]
             style = dict(lw=2.5, marker="o") if name.startswith("crowdmac") else dict(lw=1.3, marker=".")
-            ax.plot(rates, ads, label=name, **style)
+            ax.plot(rates, ads, label=name, color=colours[name], **style)
         ax.set_title(f"{key[0]} ({key[1]} misses)")
         ax.set_xlabel("miss-detection rate")
         ax.set_ylabel("AD_JS (lower is better)")
         ax.grid(alpha=0.3)
-    axes[0][-1].legend(fontsize=8, loc="best")
+    handles = {}
+    for ax in axes[0]:
+        for line in ax.get_lines():
+            handles.setdefault(line.get_label(), line)
+    ordered = [n for n in names if n in handles]
+    fig.legend([handles[n] for n in ordered], ordered, fontsize=8, loc="center left", bbox_to_anchor=(1.0, 0.5))
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")  # the legend stands right of the panels
     plt.close(fig)

@@ -133,9 +133,12 @@ def test_navigation_jobs_share_a_forecaster_family_per_rate():
     seeds = list(range(1000, 1000 + SEEDS_PER_SHARED_JOB + 3))
     jobs = evaluation_jobs(evals, seeds, 1)
     crowdmac = ("forecast_mpc_crowdmac_refined", "ppo_crowdmac", "ppo_crowdmac_s1", "forecast_mpc")  # one base model
-    first, rest = tuple(seeds[:SEEDS_PER_SHARED_JOB]), tuple(seeds[SEEDS_PER_SHARED_JOB:])
+    k = SEEDS_PER_SHARED_JOB
+    parts = [tuple(seeds[i:i + k]) for i in range(0, len(seeds), k)]  # the last one shorter
+    assert len(parts) >= 2 and len(parts[-1]) < k
+    first = parts[0]
     assert sorted(job[:3] for job in jobs) == sorted(
-        [(crowdmac, r, part) for r in (0.0, 0.3) for part in (first, rest)]
+        [(crowdmac, r, part) for r in (0.0, 0.3) for part in parts]
         + [((n,), r, tuple(seeds)) for n in ("straight", "ppo_oracle", "forecast_mpc_oracle",
                                               "forecast_mpc_constant_velocity") for r in (0.0, 0.3)])  # oracle: alone
     assert all(job[3] == 1 for job in jobs)
