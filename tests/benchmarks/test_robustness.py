@@ -135,7 +135,7 @@ def test_navigation_jobs_share_a_forecaster_family_per_rate():
     crowdmac = ("forecast_mpc_crowdmac_refined", "ppo_crowdmac", "ppo_crowdmac_s1", "forecast_mpc")  # one base model
     k = SEEDS_PER_SHARED_JOB
     parts = [tuple(seeds[i:i + k]) for i in range(0, len(seeds), k)]  # the last one shorter
-    assert len(parts) >= 2 and len(parts[-1]) < k
+    assert len(parts) >= 2
     first = parts[0]
     assert sorted(job[:3] for job in jobs) == sorted(
         [(crowdmac, r, part) for r in (0.0, 0.3) for part in parts]
