@@ -20,9 +20,9 @@ planners with the shared setting and with their own (``*_tuned``), on the fp32 m
 (``--miss-mode track``), ``runs/s24/track``; the tracks pair's files there were joined from two
 halves of the seeds by ``agents.evaluate.summarise``. ``--set dropouts_head_fp32`` /
 ``dropouts_head_track_fp32``: the tracks head fine-tuned on persistent dropouts too
-(``crowdmac_tracks_dropouts``), both settings, under iid misses at 0.3 (seeds 1000-1249 on 21 Dec,
-``runs/s25/test``, and 1250-1499 in a second session that day, ``runs/s26/test2``, joined into
-``runs/s26/test`` by the evaluator's own summary) and under track misses at 0.3 (``runs/s25/track``;
+(``crowdmac_tracks_dropouts``), both settings, under iid misses at 0 and at 0.3 (at 0.3 seeds
+1000-1249 on 21 Dec, ``runs/s25/test``, and 1250-1499 in a second session that day,
+``runs/s26/test2``, joined into ``runs/s26/test`` by the evaluator's own summary) and under track misses at 0.3 (``runs/s25/track``;
 ``agents.evaluate --workers 2`` with both agents).
 """
 
@@ -127,9 +127,9 @@ DROPOUTS_PAIR = ("forecast_mpc_crowdmac_tracks_dropouts", "forecast_mpc_crowdmac
 
 def sources_dropouts_head_fp32() -> list[Source]:
     """The tracks head fine-tuned on persistent dropouts too, with the shared setting and with
-    ``TRACKS_TUNED``, on the same forecasts, iid misses at 0.3 (AMD fp32 machine, 21 Dec; two halves
-    of the test seeds joined in ``runs/s26/test``)."""
-    return _planner_sources(DROPOUTS_PAIR, "s26/test/{name}_m{r:g}", rates=(0.3,))
+    ``TRACKS_TUNED``, on the same forecasts, iid misses at 0 and 0.3 (AMD fp32 machine, 21 Dec; at
+    0.3 two halves of the test seeds joined, all in ``runs/s26/test``)."""
+    return _planner_sources(DROPOUTS_PAIR, "s26/test/{name}_m{r:g}")
 
 
 def sources_dropouts_head_track_fp32() -> list[Source]:
@@ -161,7 +161,7 @@ SETS = {
                           "forecast_mpc_constant_velocity_coast, each with the shared setting and its tuned one "
                           "on the same forecasts; forecast_mpc_constant_velocity, reactive and forecast_mpc_oracle."),
     "dropouts_head_fp32": (sources_dropouts_head_fp32, "docs/records/dropouts_head_fp32.json",
-                           "500-episode test records (seeds 1000-1499, crossing, iid misses at 0.3), 2-core fp32 machine "
+                           "500-episode test records (seeds 1000-1499, crossing, iid misses at 0 and 0.3), 2-core fp32 machine "
                            "(AMD EPYC, AVX2), 21 Dec 2026: forecast_mpc_crowdmac_tracks_dropouts (the tracks head "
                            "fine-tuned on iid and persistent misses) with the shared planner setting and with "
                            "TRACKS_TUNED (forecast_mpc_crowdmac_tracks_dropouts_tuned), on the same forecasts."),

@@ -218,21 +218,31 @@ def test_dropouts_head_track_records_give_the_quoted_numbers():
 
 
 def test_dropouts_head_iid_records_give_the_quoted_numbers():
-    # docs/navigation.md: iid misses at 0.3, all 500 test seeds (two halves joined)
+    # docs/navigation.md: iid misses at 0 and 0.3, all 500 test seeds (at 0.3 two halves joined);
+    # (collision, success, timeout), then (successes, collisions) this head only / the other only
     path, by_key = records_of_set("dropouts_head_fp32")
     assert path == DROPOUTS_IID
-    quoted = {"": ((0.326, 0.566, 0.108), {("forecast_mpc_crowdmac_tracks", TUNED_FP32): ((42, 55), (54, 48)),
-                                              ("forecast_mpc_constant_velocity_coast", RECORDS): ((109, 96), (83, 110)),
-                                              ("forecast_mpc_constant_velocity", RECORDS): ((163, 67), (54, 204))}),
-              "_tuned": ((0.344, 0.632, 0.024), {("forecast_mpc_crowdmac_tracks_tuned", TUNED_FP32): ((56, 66), (66, 59)),
-                                                  ("forecast_mpc_constant_velocity_coast_tuned", TRACKERS_FP32): ((95, 91), (90, 96))})}
-    for suffix, (rates, pairs) in quoted.items():
-        r = by_key[(f"forecast_mpc_crowdmac_tracks_dropouts{suffix}", 0.3)]
+    quoted = {
+        ("", 0.3): ((0.326, 0.566, 0.108), {("forecast_mpc_crowdmac_tracks", TUNED_FP32): ((42, 55), (54, 48)),
+                                             ("forecast_mpc_constant_velocity_coast", RECORDS): ((109, 96), (83, 110)),
+                                             ("forecast_mpc_constant_velocity", RECORDS): ((163, 67), (54, 204))}),
+        ("_tuned", 0.3): ((0.344, 0.632, 0.024), {
+            ("forecast_mpc_crowdmac_tracks_tuned", TUNED_FP32): ((56, 66), (66, 59)),
+            ("forecast_mpc_constant_velocity_coast_tuned", TRACKERS_FP32): ((95, 91), (90, 96))}),
+        ("", 0.0): ((0.062, 0.818, 0.120), {("forecast_mpc_crowdmac_tracks", TUNED_FP32): ((31, 34), (18, 18)),
+                                             ("forecast_mpc_constant_velocity_coast", RECORDS): ((34, 65), (30, 32)),
+                                             ("forecast_mpc_constant_velocity", RECORDS): ((30, 69), (29, 32))}),
+        ("_tuned", 0.0): ((0.088, 0.894, 0.018), {
+            ("forecast_mpc_crowdmac_tracks_tuned", TUNED_FP32): ((29, 21), (22, 23)),
+            ("forecast_mpc_constant_velocity_coast_tuned", TRACKERS_FP32): ((34, 35), (28, 31))}),
+    }
+    assert set(by_key) == {(f"forecast_mpc_crowdmac_tracks_dropouts{suffix}", rate) for suffix, rate in quoted}
+    for (suffix, rate), (rates, pairs) in quoted.items():
+        r = by_key[(f"forecast_mpc_crowdmac_tracks_dropouts{suffix}", rate)]
         assert (r["collision_rate"], r["success_rate"], r["timeout_rate"]) == pytest.approx(rates)
-        mine = episodes_from_records(path, f"forecast_mpc_crowdmac_tracks_dropouts{suffix}:0.3")
         for (other, other_path), want in pairs.items():
-            res = compare(mine, episodes_from_records(other_path, f"{other}:0.3"))
-            assert tuple((res[k]["a_only"], res[k]["b_only"]) for k in ("successes", "collisions")) == want, other
+            got = discordant(path, f"forecast_mpc_crowdmac_tracks_dropouts{suffix}:{rate}", other_path, f"{other}:{rate}")
+            assert got == want, (suffix, rate, other)
 
 
 def test_collector_refuses_a_record_of_another_miss_mode(tmp_path):
