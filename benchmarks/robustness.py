@@ -224,9 +224,11 @@ def forecast_part(args, argv: list[str] | None) -> JobList:
 def write_forecast(records: list[dict], out: Path, n_sim: int, n_eth: int | None, argv: list[str] | None) -> list[dict]:
     (out / "forecast.json").write_text(json.dumps(records, indent=1))
     table = forecast_table(records)
-    subset = (f" ({n_sim} windows per sim setting, every ETH-UCY window)" if n_eth is None else
+    rates = sorted({r["miss_rate"] for r in records})
+    some_rates = "" if tuple(rates) == MISS_RATES else f"; miss rates {', '.join(f'{r:g}' for r in rates)}"
+    subset = (f" ({n_sim} windows per sim setting, every ETH-UCY window{some_rates})" if n_eth is None else
               f" (a subset of windows: the first {n_sim} of each sim setting, {n_eth} evenly spaced of each "
-              "ETH-UCY scene; --full for all)")
+              f"ETH-UCY scene{some_rates}; --full for all)")
     command = " ".join(["python benchmarks/robustness.py", *(sys.argv[1:] if argv is None else argv)])
     header = f"# Forecast robustness{subset}\n\nCommand: `{command}`\n\n"
     (out / "forecast.md").write_text(header + table)
