@@ -22,8 +22,8 @@ The default run is sized for 5 minutes on the slowest 2-core machine measured (R
 docs/speed.md): forecasts at miss rates 0, 0.1, 0.3 and 0.5 on the first 8 windows of each sim
 setting and 8 evenly spaced windows of each ETH-UCY scene, and 4 navigation episodes per cell (the
 output says so). ``docs/results`` is ``--windows 32 --episodes 20 --rates 0 0.1 0.2 0.3 0.4 0.5``;
-``--full`` uses every 0.1 of miss rate, every window and 500 episodes; ``--quick`` fewer windows and
-rates, same code path. Both parts' jobs share one pool of
+``--full`` uses every 0.1 of miss rate, every window and 500 episodes; ``--quick`` fewer rates, sim
+windows and agents, same code path. Both parts' jobs share one pool of
 processes. Same arguments, same numbers, at any ``--workers`` (``benchmarks/parallel.py``).
 """
 

@@ -74,7 +74,7 @@ def evaluation_jobs(evals: list[tuple[str, float]], seeds: list[int], threads: i
     form jobs of :data:`SEEDS_PER_SHARED_JOB` seeds each; every other agent is a job of its own over
     every seed. Why: a learned forecast is most of an evaluation's time (see
     :func:`_evaluation_cost`); in a shared job each variant's forecast is computed once for all
-    its agents, and CrowdMAC's base pass once for all ten."""
+    its agents, and CrowdMAC's base pass once for all twelve."""
     from agents import forecaster_of
 
     groups: dict[tuple, list[str]] = {}

@@ -78,8 +78,12 @@ def plot_forecast(records: list[dict], path: str | Path) -> None:
     # one colour per forecaster in every panel, and one legend for all: panels hold different sets
     # (ETH-UCY has no refinement heads but has crowdmac_nomask), so per-panel colour cycles would disagree
     names = sorted({name for by_f in groups.values() for name in by_f})
-    colours = dict(zip(names, plt.get_cmap("tab20")(np.linspace(0, 1, 20))[:len(names)] if len(names) <= 20
-                       else plt.get_cmap("turbo")(np.linspace(0, 1, len(names)))))
+    if len(names) <= 20:  # tab20's ten hues first, then their light twins: neighbours in name order differ in hue
+        palette = plt.get_cmap("tab20").colors
+        palette = [palette[i] for i in (*range(0, 20, 2), *range(1, 20, 2))]
+    else:
+        palette = plt.get_cmap("turbo")(np.linspace(0, 1, len(names)))
+    colours = dict(zip(names, palette))
     fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.8), squeeze=False)
     for ax, key in zip(axes[0], keys):
         by_f = groups[key]

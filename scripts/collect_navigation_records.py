@@ -22,7 +22,9 @@ halves of the seeds by ``agents.evaluate.summarise``. ``--set dropouts_head_fp32
 ``dropouts_head_track_fp32``: the tracks head fine-tuned on persistent dropouts too
 (``crowdmac_tracks_dropouts``), both settings, under iid misses at 0 and at 0.3 (at 0.3 seeds
 1000-1249 on 21 Dec, ``runs/s25/test``, and 1250-1499 in a second session that day,
-``runs/s26/test2``, joined into ``runs/s26/test`` by the evaluator's own summary) and under track misses at 0.3 (``runs/s25/track``;
+``runs/s26/test2``, joined into ``runs/s26/test`` by the evaluator's own summary; at 0 all 500
+in that second session, ``--workers 2``, written to ``runs/s26/test0`` and copied into
+``runs/s26/test``) and under track misses at 0.3 (``runs/s25/track``;
 ``agents.evaluate --workers 2`` with both agents).
 """
 
