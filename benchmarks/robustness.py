@@ -52,10 +52,6 @@ SIM_SCENES = ("crossing", "corridor", "bottleneck")
 ETH_SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
 SIM_MODES = ("iid", "track", "occlusion")
 LEARNED = ("crowdmac", "crowdmac_refined", "crowdmac_tracks", "crowdmac_tracks_dropouts", "crowdmac_nomask", "convlstm")
-# load_pretrained's switches per CrowdMAC variant: the conv refinement head (crowdmac.refine), the head
-# that also reads a tracker's forecast, and that head fine-tuned on persistent dropouts too
-CROWDMAC_HEADS = {"crowdmac": {}, "crowdmac_refined": {"refined": True}, "crowdmac_tracks": {"tracks": True},
-                  "crowdmac_tracks_dropouts": {"dropouts": True}}
 BASELINES = ("persistence", "mean", "flow", "constant_velocity", "constant_velocity_coast")
 DEFAULT_WINDOWS = 8  # per setting in the default run, sized for 5 minutes on a slow 2-core machine (docs/speed.md);
 # docs/results: 32
@@ -116,13 +112,11 @@ def eth_windows(scene: str, rate: float, n_windows: int | None, seed: int = 0):
 def load_learned(kind: str, weights: str):
     """A learned forecaster, or None (with the reason) when its weights are not shipped."""
     try:
-        if kind in CROWDMAC_HEADS:  # plain CrowdMAC or one of its refinement heads (sim only)
-            import crowdmac
+        import crowdmac
 
-            return crowdmac.load_pretrained(weights, share_base=True, **CROWDMAC_HEADS[kind]), None
+        if kind in crowdmac.HEADS:  # plain CrowdMAC or one of its refinement heads (sim only)
+            return crowdmac.load_pretrained(weights, share_base=True, **crowdmac.HEADS[kind]), None
         if kind == "crowdmac_nomask":
-            import crowdmac
-
             return crowdmac.load_pretrained(f"{weights}_nomask"), None
         if kind == "convlstm":
             from crowdmac.convlstm import load_pretrained as load_convlstm

@@ -34,6 +34,13 @@ def refiner_path(name: str, tracks: bool = False, dropouts: bool = False):
     return w.with_name(w.stem + suffix + ".safetensors")
 
 
+# load_pretrained's switches per CrowdMAC variant, by forecaster name: the conv refinement head
+# (crowdmac.refine), the head that also reads a tracker's forecast, and that head fine-tuned on
+# persistent dropouts too (sim only). The env's forecasters and the robustness benchmark read it.
+HEADS: dict[str, dict[str, bool]] = {"crowdmac": {}, "crowdmac_refined": {"refined": True},
+                                     "crowdmac_tracks": {"tracks": True}, "crowdmac_tracks_dropouts": {"dropouts": True}}
+
+
 def load_pretrained(name: str = "sim", refined: bool = False, tracks: bool = False, share_base: bool = False,
                     dropouts: bool = False, **kwargs) -> CrowdMACForecaster:
     """A ready forecaster from shipped weights; kwargs go to :class:`CrowdMACForecaster`.

@@ -192,21 +192,19 @@ def drop_iid(frames: Sequence[np.ndarray], miss_rate: float, rng: np.random.Gene
 def drop_track(frames: Sequence[np.ndarray], ids: Sequence[np.ndarray], miss_rate: float,
                mean_dropout_frames: float, rng: np.random.Generator) -> FrameSeq:
     """Persistent dropouts, the env's ``miss_mode="track"``: each identity's visibility is the same
-    two-state Markov chain (``crowdnav_env.perception.track_transition``), started from its
-    stationary law, so a missed person tends to stay missed for ``mean_dropout_frames``."""
-    from crowdnav_env.perception import track_transition  # noqa: PLC0415 (lazy: the env's code)
+    two-state Markov chain, stepped as the env steps it (``crowdnav_env.perception.track_step``)
+    from its stationary law, so a missed person tends to stay missed for ``mean_dropout_frames``."""
+    from crowdnav_env.perception import track_step  # noqa: PLC0415 (lazy: the env's code)
 
     if len(frames) != len(ids) or any(len(p) != len(i) for p, i in zip(frames, ids)):
         raise ValueError("drop_track: every frame needs one identity per point")
     if miss_rate >= 1.0:
         return [p[:0] for p in frames]
     slots = 1 + max((int(i.max()) for i in ids if len(i)), default=-1)
-    p_lose, p_recover = track_transition(miss_rate, mean_dropout_frames)
     missing = rng.random(slots) < miss_rate
     out = []
     for p, i in zip(frames, ids):
-        u = rng.random(slots)
-        missing = np.where(missing, u >= p_recover, u < p_lose)
+        missing = track_step(missing, miss_rate, mean_dropout_frames, rng)
         out.append(p[~missing[i]])
     return out
 

@@ -193,16 +193,15 @@ def remembered(f: Forecaster, max_gb: float) -> Forecaster:
     return MemoForecaster(f, max_bytes=int(max_gb * 2**30))
 
 
-def _crowdmac(refined: bool = False, tracks: bool = False, dropouts: bool = False) -> Forecaster:
-    name = "crowdmac_tracks_dropouts" if dropouts else "crowdmac_tracks" if tracks else \
-        "crowdmac_refined" if refined else "crowdmac"
+def _crowdmac(name: str = "crowdmac") -> Forecaster:
+    """CrowdMAC on the ``sim`` weights, plain or with the head ``crowdmac.HEADS[name]`` names."""
     try:
         import crowdmac
     except ImportError as exc:  # pragma: no cover - depends on the install
         raise ValueError(f"forecaster={name!r} needs torch and the crowdmac package "
                          "(pip install -e '.[forecast]')") from exc
     # one model behind the three variants of a process (crowdmac.shared_base: the same numbers)
-    return crowdmac.load_pretrained("sim", refined=refined, tracks=tracks, dropouts=dropouts, share_base=True)
+    return crowdmac.load_pretrained("sim", share_base=True, **crowdmac.HEADS[name])
 
 
 def _lazy(module: str, attr: str) -> Callable[[], Forecaster]:
@@ -219,11 +218,11 @@ FORECASTERS: dict[str, Callable[[], Forecaster]] = {
     "mean": MeanForecaster,
     "oracle": OracleForecaster,
     "crowdmac": _crowdmac,
-    "crowdmac_refined": lambda: _crowdmac(refined=True),  # + the conv refinement head (crowdmac.refine)
+    "crowdmac_refined": lambda: _crowdmac("crowdmac_refined"),  # + the conv refinement head (crowdmac.refine)
     # + a refinement head that also reads a coasting constant-velocity forecast of the detections
-    "crowdmac_tracks": lambda: _crowdmac(tracks=True),
+    "crowdmac_tracks": lambda: _crowdmac("crowdmac_tracks"),
     # the same head fine-tuned on persistent dropouts as well as iid misses (crowdmac.refine --miss-mode mixed)
-    "crowdmac_tracks_dropouts": lambda: _crowdmac(dropouts=True),
+    "crowdmac_tracks_dropouts": lambda: _crowdmac("crowdmac_tracks_dropouts"),
     "flow": _lazy("crowdnav_env.baselines", "FlowForecaster"),
     "constant_velocity": _lazy("crowdnav_env.baselines", "ConstantVelocityForecaster"),
     "constant_velocity_coast": _lazy("crowdnav_env.baselines", "CoastingCVForecaster"),

@@ -54,11 +54,21 @@ class DetectionConfig:
 
 def track_transition(miss_rate: float, mean_dropout_frames: float) -> tuple[float, float]:
     """(P(seen -> missed), P(missed -> seen)) per frame of the ``track`` chain: dropouts last
-    ``mean_dropout_frames`` on average and the stationary missed fraction is ``miss_rate`` (< 1).
-    Shared with the forecasters' training data (``crowdmac.data.drop_track``), so a model trained
-    on persistent dropouts meets the env's own."""
+    ``mean_dropout_frames`` on average and the stationary missed fraction is ``miss_rate`` (< 1)."""
     p_recover = 1.0 / mean_dropout_frames
     return min(1.0, miss_rate * p_recover / (1.0 - miss_rate)), p_recover
+
+
+def track_step(missing: np.ndarray, miss_rate: float, mean_dropout_frames: float,
+               rng: np.random.Generator) -> np.ndarray:
+    """One frame of the ``track`` chain: who is missed now, given who was (bool ``(N,)``). One
+    uniform draw per person (none at ``miss_rate`` >= 1, where everyone stays missed). The env's
+    detector and ``crowdmac.data.drop_track`` both step with this, so they draw alike."""
+    if miss_rate >= 1.0:
+        return np.ones_like(missing, dtype=bool)
+    p_lose, p_recover = track_transition(miss_rate, mean_dropout_frames)
+    u = rng.random(len(missing))
+    return np.where(missing, u >= p_recover, u < p_lose)
 
 
 @dataclass
@@ -84,13 +94,8 @@ class DetectionModel:
     def _track_step(self, n: int) -> np.ndarray:
         if self._missing.shape[0] != n:
             self.reset(n)
-        r = self.config.miss_rate
-        if r >= 1.0:
-            self._missing[:] = True
-            return self._missing.copy()
-        p_lose, p_recover = track_transition(r, self.config.track_mean_dropout_frames)
-        u = self.rng.random(n)
-        self._missing = np.where(self._missing, u >= p_recover, u < p_lose)
+        self._missing = track_step(self._missing, self.config.miss_rate, self.config.track_mean_dropout_frames,
+                                   self.rng)
         return self._missing.copy()
 
     def _occluded(self, pos: np.ndarray, camera: np.ndarray, present: np.ndarray) -> np.ndarray:
