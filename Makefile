@@ -5,13 +5,13 @@ BIN := $(VENV)/bin
 
 .PHONY: venv run test demo speed clean
 
-# Reinstalled when pyproject.toml changes (new or changed dependencies; removed ones stay: make clean).
-$(BIN)/activate-done: pyproject.toml
+# Reinstalled when pyproject.toml or constraints.txt changes (new or changed dependencies; removed ones stay: make clean).
+$(BIN)/activate-done: pyproject.toml constraints.txt
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	# The CPU build of torch from local disk, before anything can pull a CUDA build.
 	$(BIN)/pip install -q torch==2.13.0
-	$(BIN)/pip install -q -e ".[forecast,agents,dev]"
+	$(BIN)/pip install -q -c constraints.txt -e ".[forecast,agents,dev]"
 	touch $@
 
 venv: $(BIN)/activate-done
