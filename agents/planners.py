@@ -12,7 +12,9 @@ MPC is run on different beliefs about the next 4.8 s, so collision differences a
   differences between them are the forecasts'. The ``*_tuned`` planners are the exceptions, each
   with its caution tuned for its own forecaster on validation seeds: the tracks planner
   (``TRACKS_TUNED``) and the two trackers it is compared with (``CV_TUNED``), so that that
-  comparison does not rest on a setting tuned for another forecast.
+  comparison does not rest on a setting tuned for another forecast. The head fine-tuned on
+  dropouts has both the tracks planner's (``..._dropouts_tuned``) and its own (``..._dropouts_retuned``,
+  ``DROPOUTS_TUNED``).
 
 Candidate plans (vectorised numpy, no loops over candidates): a first segment at one of 24
 headings (relative to the goal direction) x 3 speeds for 0.8 s, 2.4 s or the whole horizon, then
@@ -270,6 +272,15 @@ TRACKS_TUNED = MPCParams(w_progress=3.0, w_hard=3.0)  # threshold 0.5, discount 
 # 0.3 (shared setting 88.5 / 34.0%), coasting 88.0 / 62.0% (86.0 / 50.0%). Written out for the same
 # reason as TRACKS_TUNED. On the test seeds: docs/navigation.md.
 CV_TUNED = MPCParams(w_progress=3.0, w_hard=3.0)
+# The dropouts head's own caution (``forecast_mpc_crowdmac_tracks_dropouts_retuned``; the ``_tuned``
+# name borrows TRACKS_TUNED and keeps it, so that its records reproduce). 21 Dec, AMD fp32 machine:
+# agents.tune --planner forecast_mpc_crowdmac_tracks_dropouts_tuned --episodes 200 (seeds 0-199), the
+# trackers' grid threshold {0.42, 0.5, 0.6} x w_progress {1, 2, 3} x w_hard {3, 6}, one process per miss
+# rate (0 and 0.3, joined by the same rule: best mean success). Each rate alone picked the same point:
+# 88.5 / 58.0% success, 5.5 / 39.5% collisions at miss 0 / 0.3; TRACKS_TUNED 88.5 / 57.5%, 7.5 / 40.5%
+# (one validation episode apart). Threshold 0.42 turned arrivals into timeouts (10-28.5% at miss 0),
+# 0.6 into collisions (12.5-18%). On the test seeds: docs/navigation.md.
+DROPOUTS_TUNED = MPCParams(w_progress=2.0, w_hard=3.0)  # threshold 0.5, discount 0.8, the candidates: as FORECAST_TUNED
 
 
 # Planners whose name is not ``forecast_mpc_<forecaster>`` on FORECAST_TUNED: (params, forecaster).
@@ -280,6 +291,7 @@ NAMED_PLANNERS: dict[str, tuple[MPCParams, str | None]] = {
     "forecast_mpc_crowdmac_tracks_tuned": (TRACKS_TUNED, "crowdmac_tracks"),  # its own caution, not the shared one
     # the head fine-tuned on persistent dropouts too, with the tracks head's caution (not re-tuned for it)
     "forecast_mpc_crowdmac_tracks_dropouts_tuned": (TRACKS_TUNED, "crowdmac_tracks_dropouts"),
+    "forecast_mpc_crowdmac_tracks_dropouts_retuned": (DROPOUTS_TUNED, "crowdmac_tracks_dropouts"),  # its own
     # the trackers with the same re-tuning, for a comparison with the line above on equal terms
     "forecast_mpc_constant_velocity_tuned": (CV_TUNED, "constant_velocity"),
     "forecast_mpc_constant_velocity_coast_tuned": (CV_TUNED, "constant_velocity_coast"),

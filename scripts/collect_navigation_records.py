@@ -25,7 +25,9 @@ halves of the seeds by ``agents.evaluate.summarise``. ``--set dropouts_head_fp32
 ``runs/s26/test2``, joined into ``runs/s26/test`` by the evaluator's own summary; at 0 all 500
 in that second session, ``--workers 2``, written to ``runs/s26/test0`` and copied into
 ``runs/s26/test``) and under track misses at 0.3 (``runs/s25/track``;
-``agents.evaluate --workers 2`` with both agents).
+``agents.evaluate --workers 2`` with both agents). ``--set dropouts_head_retuned_fp32``: that head
+with its own caution (``forecast_mpc_crowdmac_tracks_dropouts_retuned``) at miss 0, ``runs/s27/test``
+(a third session on 21 Dec, ``agents.evaluate --workers 2``).
 """
 
 from __future__ import annotations
@@ -139,6 +141,11 @@ def sources_dropouts_head_track_fp32() -> list[Source]:
     return _planner_sources(DROPOUTS_PAIR, "s25/track/{name}", rates=(0.3,))
 
 
+def sources_dropouts_head_retuned_fp32() -> list[Source]:
+    """The same head with its own caution (``DROPOUTS_TUNED``), iid misses at 0 (``runs/s27/test``)."""
+    return _planner_sources(("forecast_mpc_crowdmac_tracks_dropouts_retuned",), "s27/test/{name}_m{r:g}", rates=(0.0,))
+
+
 SETS = {
     "fp32": (sources, "docs/records/navigation_500.json",
              "500-episode test records (seeds 1000-1499, crossing, iid misses), 2-core fp32 machine, 16-17 Dec 2026."),
@@ -167,6 +174,10 @@ SETS = {
                            "(AMD EPYC, AVX2), 21 Dec 2026: forecast_mpc_crowdmac_tracks_dropouts (the tracks head "
                            "fine-tuned on iid and persistent misses) with the shared planner setting and with "
                            "TRACKS_TUNED (forecast_mpc_crowdmac_tracks_dropouts_tuned), on the same forecasts."),
+    "dropouts_head_retuned_fp32": (sources_dropouts_head_retuned_fp32, "docs/records/dropouts_head_retuned_fp32.json",
+                                   "500-episode test records (seeds 1000-1499, crossing, iid misses at 0), 2-core fp32 "
+                                   "machine (AMD EPYC, AVX2), 21 Dec 2026: forecast_mpc_crowdmac_tracks_dropouts_retuned "
+                                   "(the dropouts head with its own caution, DROPOUTS_TUNED, tuned on seeds 0-199)."),
     "dropouts_head_track_fp32": (sources_dropouts_head_track_fp32, "docs/records/dropouts_head_track_fp32.json",
                                  "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
                                  "(miss_mode track, rate 0.3, mean 5 frames), 2-core fp32 machine (AMD EPYC, AVX2), "

@@ -76,6 +76,21 @@ def test_tuned_planners_are_the_exceptions():
         assert no_crowdmac.index(f"forecast_mpc_{fc}_tuned") == no_crowdmac.index(f"forecast_mpc_{fc}") + 1
 
 
+def test_dropouts_head_has_its_own_caution_beside_the_borrowed_one():
+    from dataclasses import replace
+
+    from agents.planners import DROPOUTS_TUNED, FORECAST_TUNED, TRACKS_TUNED
+
+    p = make_planner("forecast_mpc_crowdmac_tracks_dropouts_retuned")
+    assert p.params == DROPOUTS_TUNED != TRACKS_TUNED and p.forecaster == "crowdmac_tracks_dropouts"
+    # the point its own grid on seeds 0-199 picked; only the caution differs from the shared setting
+    assert (DROPOUTS_TUNED.threshold, DROPOUTS_TUNED.w_progress, DROPOUTS_TUNED.w_hard) == (0.5, 2.0, 3.0)
+    assert replace(DROPOUTS_TUNED, w_progress=FORECAST_TUNED.w_progress, w_hard=FORECAST_TUNED.w_hard) == FORECAST_TUNED
+    assert agents.forecaster_of("forecast_mpc_crowdmac_tracks_dropouts_retuned") == "crowdmac_tracks_dropouts"
+    # evaluated by name, like forecast_mpc_calibrated, but not in the default run (its 5-minute budget)
+    assert "forecast_mpc_crowdmac_tracks_dropouts_retuned" not in agents.available(crowdmac=True)
+
+
 def test_progress_term_stops_orbiting_the_goal():
     """Nobody around, goal 3 m east, last action 15 deg off the goal direction, point-robot loop. Every
     plan reaches the goal within the horizon (end cost 0), so without w_progress the smoothness term

@@ -15,6 +15,7 @@ TRACKERS_FP32 = RECORDS.with_name("trackers_tuned_fp32.json")
 TRACK_MISSES = RECORDS.with_name("track_misses_fp32.json")
 DROPOUTS_IID = RECORDS.with_name("dropouts_head_fp32.json")
 DROPOUTS_TRACK = RECORDS.with_name("dropouts_head_track_fp32.json")
+DROPOUTS_RETUNED = RECORDS.with_name("dropouts_head_retuned_fp32.json")
 KEYS = {"agent", "miss_mode", "miss_rate", "episodes", "success_rate", "collision_rate", "timeout_rate",
         "nav_time_s", "path_length_m", "min_distance_m", "discomfort_freq"}
 
@@ -44,7 +45,7 @@ def discordant(path_a, spec_a: str, path_b, spec_b: str) -> tuple[tuple[int, int
 
 
 @pytest.mark.parametrize("path", [RECORDS, TUNED_BF16, TUNED_FP32, TRACKERS_FP32, TRACK_MISSES, DROPOUTS_IID,
-                                  DROPOUTS_TRACK], ids=lambda p: p.name)
+                                  DROPOUTS_TRACK, DROPOUTS_RETUNED], ids=lambda p: p.name)
 def test_every_record_agrees_with_its_own_episodes(path):
     recs = records(path)
     assert len({(r["agent"], r["training_seed"], r["miss_rate"]) for r in recs}) == len(recs)
@@ -243,6 +244,23 @@ def test_dropouts_head_iid_records_give_the_quoted_numbers():
         for (other, other_path), want in pairs.items():
             got = discordant(path, f"forecast_mpc_crowdmac_tracks_dropouts{suffix}:{rate}", other_path, f"{other}:{rate}")
             assert got == want, (suffix, rate, other)
+
+
+def test_dropouts_head_retuned_record_gives_the_quoted_numbers():
+    # docs/navigation.md: the dropouts head with its own caution at miss 0; (collision, success,
+    # timeout), then (successes, collisions) this planner only / the other only
+    path, by_key = records_of_set("dropouts_head_retuned_fp32")
+    assert path == DROPOUTS_RETUNED and set(by_key) == {("forecast_mpc_crowdmac_tracks_dropouts_retuned", 0.0)}
+    r = by_key[("forecast_mpc_crowdmac_tracks_dropouts_retuned", 0.0)]
+    assert (r["collision_rate"], r["success_rate"], r["timeout_rate"]) == pytest.approx((0.066, 0.884, 0.050))
+    assert r["success_rate_ci"][1] < 0.91
+    pairs = {("forecast_mpc_crowdmac_tracks_dropouts_tuned", DROPOUTS_IID): ((19, 24), (12, 23)),
+             ("forecast_mpc_crowdmac_tracks_dropouts", DROPOUTS_IID): ((56, 23), (21, 19)),
+             ("forecast_mpc_crowdmac_tracks_tuned", TUNED_FP32): ((29, 26), (16, 28)),
+             ("forecast_mpc_constant_velocity_coast_tuned", TRACKERS_FP32): ((38, 44), (23, 37)),
+             ("forecast_mpc_oracle", RECORDS): ((11, 54), (33, 4))}
+    for (other, other_path), want in pairs.items():
+        assert discordant(path, "forecast_mpc_crowdmac_tracks_dropouts_retuned:0.0", other_path, f"{other}:0.0") == want, other
 
 
 def test_collector_refuses_a_record_of_another_miss_mode(tmp_path):
