@@ -43,18 +43,28 @@ def test_every_forecast_planner_shares_one_setting():
     assert PLANNER_V0 == MPCParams() and MPCParams().w_progress == 0.0  # the first setting, reproducible
 
 
-def test_tuned_planners_are_the_exceptions():
+@pytest.mark.parametrize("name, params, forecaster, caution", [
+    ("forecast_mpc_crowdmac_tracks_tuned", "TRACKS_TUNED", "crowdmac_tracks", (0.5, 3.0, 3.0)),
+    ("forecast_mpc_crowdmac_tracks_dropouts_retuned", "DROPOUTS_TUNED", "crowdmac_tracks_dropouts", (0.5, 2.0, 3.0))])
+def test_a_planner_tuned_for_its_forecast_differs_only_in_caution(name, params, forecaster, caution):
     from dataclasses import replace
 
+    from agents import planners
+
+    params = getattr(planners, params)
+    p = make_planner(name)
+    assert p.params == params != planners.FORECAST_TUNED and p.forecaster == forecaster
+    # the setting validated on seeds 0-199 and tested in docs/navigation.md
+    assert (params.threshold, params.w_progress, params.w_hard) == caution
+    # only the caution differs: the candidates, horizon and margin threshold are the shared ones
+    shared = planners.FORECAST_TUNED
+    assert replace(params, w_progress=shared.w_progress, w_hard=shared.w_hard) == shared
+    assert agents.forecaster_of(name) == forecaster
+
+
+def test_tuned_planners_are_the_exceptions():
     from agents.planners import FORECAST_TUNED, TRACKS_TUNED
 
-    p = make_planner("forecast_mpc_crowdmac_tracks_tuned")
-    assert p.params == TRACKS_TUNED != FORECAST_TUNED and p.forecaster == "crowdmac_tracks"
-    # the setting validated on seeds 0-199 and tested in docs/navigation.md
-    assert (TRACKS_TUNED.threshold, TRACKS_TUNED.w_progress, TRACKS_TUNED.w_hard) == (0.5, 3.0, 3.0)
-    # only the caution differs: the candidates, horizon and margin threshold are the shared ones
-    assert replace(TRACKS_TUNED, w_progress=FORECAST_TUNED.w_progress, w_hard=FORECAST_TUNED.w_hard) == FORECAST_TUNED
-    assert agents.forecaster_of("forecast_mpc_crowdmac_tracks_tuned") == "crowdmac_tracks"
     names = agents.available(crowdmac=True)
     assert names.index("forecast_mpc_crowdmac_tracks_tuned") == names.index("forecast_mpc_crowdmac_tracks") + 1
     assert "forecast_mpc_crowdmac_tracks_tuned" not in agents.available(crowdmac=False)
@@ -77,16 +87,9 @@ def test_tuned_planners_are_the_exceptions():
 
 
 def test_dropouts_head_has_its_own_caution_beside_the_borrowed_one():
-    from dataclasses import replace
+    from agents.planners import DROPOUTS_TUNED, TRACKS_TUNED
 
-    from agents.planners import DROPOUTS_TUNED, FORECAST_TUNED, TRACKS_TUNED
-
-    p = make_planner("forecast_mpc_crowdmac_tracks_dropouts_retuned")
-    assert p.params == DROPOUTS_TUNED != TRACKS_TUNED and p.forecaster == "crowdmac_tracks_dropouts"
-    # the point its own grid on seeds 0-199 picked; only the caution differs from the shared setting
-    assert (DROPOUTS_TUNED.threshold, DROPOUTS_TUNED.w_progress, DROPOUTS_TUNED.w_hard) == (0.5, 2.0, 3.0)
-    assert replace(DROPOUTS_TUNED, w_progress=FORECAST_TUNED.w_progress, w_hard=FORECAST_TUNED.w_hard) == FORECAST_TUNED
-    assert agents.forecaster_of("forecast_mpc_crowdmac_tracks_dropouts_retuned") == "crowdmac_tracks_dropouts"
+    assert DROPOUTS_TUNED != TRACKS_TUNED
     # evaluated by name, like forecast_mpc_calibrated, but not in the default run (its 5-minute budget)
     assert "forecast_mpc_crowdmac_tracks_dropouts_retuned" not in agents.available(crowdmac=True)
 
