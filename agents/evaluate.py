@@ -189,17 +189,7 @@ def run_episode(env: CrowdNavEnv, agent: Any, seed: int, frames: list | None = N
 _WORKER: dict[str, Any] = {}  # one evaluation worker's agent and episode arguments (spawned process)
 
 
-def flushes_denormals() -> bool:
-    """Whether this thread's floating point flushes denormal results to zero (``torch.set_flush_denormal``
-    sets the CPU's FTZ/DAZ flags, which numpy and numba share)."""
-    return bool((np.array([2.2250738585072014e-308]) / 4)[0] == 0.0)  # the smallest normal double / 4
-
-
-def _init_worker(agent: Any, kwargs: dict[str, Any], threads: int | None, flush_denormal: bool) -> None:
-    if flush_denormal:
-        import torch
-
-        torch.set_flush_denormal(True)
+def _init_worker(agent: Any, kwargs: dict[str, Any], threads: int | None) -> None:
     _WORKER["agent"], _WORKER["kwargs"] = resolve_agent(agent), kwargs
     if threads is not None:  # after loading, as in evaluate(): PolicyAgent.load sets 1 thread for itself
         set_threads(threads)
@@ -225,33 +215,20 @@ def run_episodes_parallel(agent: Any, seeds: Sequence[int], workers: int, miss_r
     deterministic agent, forecasters and planners draw nothing at random), so which process runs
     it does not matter. Outcomes, step counts and metrics are the same (a min gap once differed by
     1 ulp between processes, from the numba cache; ``crowdnav_env.social_force`` fixed that). Each
-    worker is spawned (torch's thread pools do not survive a fork) and loads the agent once; ``agent`` must then be a name, a path or a picklable object.
-    Seeds go out in small contiguous chunks so that the workers finish together. A fresh process
-    does not inherit the float mode, so a worker flushes denormals when this process does
-    (``benchmarks/robustness.py`` sets it) and computes what this process would.
+    worker (:func:`agents.workers.spawn_map`: spawned, in this process's float mode) loads the
+    agent once; ``agent`` must then be a name, a path or a picklable object. Seeds go out in
+    small contiguous chunks so that the workers finish together.
     """
-    import multiprocessing as mp
+    from .workers import spawn_map
 
     seeds = [int(s) for s in seeds]
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     kwargs = {"miss_rate": miss_rate, "miss_mode": miss_mode, "scenario": scenario, "forecaster": forecaster}
-    chunks = seed_chunks(seeds, workers)
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(seeds), desc=f"{getattr(agent, 'name', agent)} miss={miss_rate} ({workers} workers)",
-                   leave=False, file=sys.stderr)
-    out: list[dict[str, Any]] = []
-    with mp.get_context("spawn").Pool(workers, _init_worker, (agent, kwargs, threads, flushes_denormals())) as pool:
-        for part in pool.imap(_worker_chunk, chunks):  # imap keeps the chunks' order
-            out += part
-            if bar is not None:
-                bar.update(len(part))
-    if bar is not None:
-        bar.close()
-    return out
+    parts = spawn_map(_worker_chunk, seed_chunks(seeds, workers), workers, _init_worker, (agent, kwargs, threads),
+                      desc=f"{getattr(agent, 'name', agent)} miss={miss_rate}", unit="episode", total=len(seeds),
+                      count=len, progress=progress)
+    return [e for part in parts for e in part]
 
 
 def summarise(episodes: list[dict[str, Any]], agent: str, miss_rate: float, miss_mode: str) -> dict[str, Any]:

@@ -80,11 +80,7 @@ def evaluate_sharing_forecasts(agents: Sequence[str | Path | Any], episodes: int
 _WORKER: dict[str, Any] = {}  # an evaluation worker's agents (as given and loaded) and arguments
 
 
-def _init_agents_worker(agents: list, kwargs: dict[str, Any], flush_denormal: bool) -> None:
-    if flush_denormal:
-        import torch
-
-        torch.set_flush_denormal(True)
+def _init_agents_worker(agents: list, kwargs: dict[str, Any]) -> None:
     _WORKER.update(names=agents, loaded=[resolve_agent(a) for a in agents], kwargs=kwargs)
 
 
@@ -109,33 +105,19 @@ def evaluate_agents(agents: Sequence[str | Path | Any], episodes: int = 500, mis
     order: the same episodes, since an episode depends only on its seed
     (:func:`agents.evaluate.run_episodes_parallel`) and the memo forgets each seed's forecasts anyway."""
     from . import forecaster_of
-    from .evaluate import evaluate, flushes_denormals, seed_chunks
+    from .evaluate import evaluate, seed_chunks
+    from .workers import spawn_map
 
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     if workers > 1:
-        import multiprocessing as mp
-
         all_seeds = list(TEST_SEEDS if seeds is None else seeds)
         if episodes > len(all_seeds):
             raise ValueError(f"{episodes} episodes requested but only {len(all_seeds)} seeds given")
-        chunks = seed_chunks(all_seeds[:episodes], workers)
         kwargs = {"miss_rate": miss_rate, "miss_mode": miss_mode, "scenario": scenario, "threads": threads}
-        bar = None
-        if progress:
-            from tqdm import tqdm
-
-            bar = tqdm(total=episodes, desc=f"{len(agents)} agents sharing forecasts, miss={miss_rate} "
-                       f"({workers} workers)", leave=False, file=sys.stderr)
-        parts = []
-        with mp.get_context("spawn").Pool(min(workers, len(chunks)), _init_agents_worker,
-                                          (list(agents), kwargs, flushes_denormals())) as pool:
-            for part in pool.imap(_agents_chunk, chunks):  # imap keeps the seed order
-                parts.append(part)
-                if bar is not None:
-                    bar.update(len(part[0][1]))
-        if bar is not None:
-            bar.close()
+        parts = spawn_map(_agents_chunk, seed_chunks(all_seeds[:episodes], workers), workers, _init_agents_worker,
+                          (list(agents), kwargs), desc=f"{len(agents)} agents sharing forecasts, miss={miss_rate}",
+                          unit="seed", total=episodes, count=lambda part: len(part[0][1]), progress=progress)
         out = []
         for i in range(len(agents)):
             eps = [e for part in parts for e in part[i][1]]

@@ -5,19 +5,18 @@ setting, one agent at one miss rate: batch-1 policies and 1 torch thread), so on
 processes finish it up to N times sooner, and one pool for the whole list pays the processes'
 start-up (torch, numba, SB3 imports) once instead of once per evaluation.
 
-A job computes what it would in the calling process: the same inputs, the same torch thread
-count, and the caller's float mode (a spawned process does not inherit flushed denormals). The
-jobs' random draws all come from seeds inside the job, so which process runs it does not matter.
-Processes used to differ in one way: a numba kernel loaded from the cache could compute a
-pedestrian position 1 ulp away from the same kernel compiled in the process, and the gap could
-grow over an episode. ``crowdnav_env.social_force`` now inlines its nested kernels, and a test
-checks that a compiling and a cache-loading process give the same episode to the bit. The tests
-of this module's callers still compare floats to 1e-12, a margin for what no run has shown.
+A job computes what it would in the calling process (:mod:`agents.workers`: the same inputs,
+the same torch thread count, the caller's float mode). The jobs' random draws all come from seeds
+inside the job, so which process runs it does not matter. Processes used to differ in one way: a
+numba kernel loaded from the cache could compute a pedestrian position 1 ulp away from the same
+kernel compiled in the process, and the gap could grow over an episode.
+``crowdnav_env.social_force`` now inlines its nested kernels, and a test checks that a compiling
+and a cache-loading process give the same episode to the bit. The tests of this module's callers
+still compare floats to 1e-12, a margin for what no run has shown.
 """
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import os
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
@@ -31,51 +30,37 @@ def usable_cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _init_worker(threads: int | None, flush_denormal: bool) -> None:
+def _set_torch_threads(threads: int) -> None:
     try:
         import torch
     except ImportError:  # pragma: no cover
         return
-    if threads is not None:
-        torch.set_num_threads(threads)
-    if flush_denormal:
-        torch.set_flush_denormal(True)
+    torch.set_num_threads(threads)
 
 
 def run_jobs(fn: Callable[[Any], Any], jobs: Sequence[Any], workers: int, threads: int | None = 1,
              desc: str = "jobs", cost: Callable[[Any], float] | None = None, unit: str = "job") -> list[Any]:
-    """``[fn(job) for job in jobs]``, over ``workers`` spawned processes when ``workers`` > 1.
+    """``[fn(job) for job in jobs]``, over ``workers`` spawned processes when ``workers`` > 1
+    (:func:`agents.workers.spawn_map`: results in the jobs' order, this process's float mode).
 
     ``fn`` must be a module-level function and the jobs picklable. ``threads`` is each worker's
     torch thread count. ``cost`` (optional) estimates a job's run time: the dearest are sent
-    first so that no long job is left for the end while the other processes idle; the results
-    are still returned in the jobs' order. An exception in a job is raised here, and a worker
-    that dies (killed for memory, say) raises ``BrokenProcessPool`` instead of hanging the run.
-    With ``workers`` <= 1 (or a single job) everything runs here, in order, as a plain loop,
-    and this process's thread count is left as it is.
+    first so that no long job is left for the end while the other processes idle. An exception
+    in a job is raised here, and a worker that dies (killed for memory, say) raises
+    ``BrokenProcessPool`` instead of hanging the run. With ``workers`` <= 1 (or a single job)
+    everything runs here, in order, as a plain loop, and this process's thread count is left as it is.
     """
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
     from tqdm import tqdm
 
-    from agents.evaluate import flushes_denormals  # the float mode test lives beside the evaluator's workers
+    from agents.workers import spawn_map
 
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     jobs = list(jobs)
     if workers == 1 or len(jobs) <= 1:
         return [fn(job) for job in tqdm(jobs, desc=desc, unit=unit)]
-    order = sorted(range(len(jobs)), key=lambda i: -cost(jobs[i])) if cost else list(range(len(jobs)))
-    results: list[Any] = [None] * len(jobs)
-    n = min(workers, len(jobs))
-    ctx = mp.get_context("spawn")  # torch's thread pools do not survive a fork
-    with ProcessPoolExecutor(n, mp_context=ctx, initializer=_init_worker, initargs=(threads, flushes_denormals())) as pool, \
-            tqdm(total=len(jobs), desc=f"{desc} ({n} processes)", unit=unit) as bar:
-        futures = {pool.submit(fn, jobs[i]): i for i in order}  # the executor starts them in this order
-        for future in as_completed(futures):
-            results[futures[future]] = future.result()
-            bar.update(1)
-    return results
+    return spawn_map(fn, jobs, workers, None if threads is None else _set_torch_threads,
+                     () if threads is None else (threads,), desc=desc, unit=unit, cost=cost)
 
 
 @dataclass

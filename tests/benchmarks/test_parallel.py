@@ -6,7 +6,7 @@ from benchmarks.parallel import run_jobs, usable_cores
 def square_and_mode(x: int) -> tuple[int, int, bool]:
     import torch
 
-    from agents.evaluate import flushes_denormals
+    from agents.workers import flushes_denormals
 
     return x * x, torch.get_num_threads(), flushes_denormals()
 
