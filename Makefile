@@ -28,7 +28,8 @@ test: venv
 	$(BIN)/python -m pytest -q
 
 speed: venv
-	$(BIN)/pip install -q -e ".[bench]"
+	# The constraints keep the packages the results depend on where they are; jupedsim itself is not pinned.
+	$(BIN)/pip install -q -c constraints.txt -e ".[bench]"
 	$(BIN)/python benchmarks/speed.py
 
 clean:
