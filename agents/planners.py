@@ -14,7 +14,7 @@ MPC is run on different beliefs about the next 4.8 s, so collision differences a
   (``TRACKS_TUNED``) and the two trackers it is compared with (``CV_TUNED``), so that that
   comparison does not rest on a setting tuned for another forecast. The head fine-tuned on
   dropouts has both the tracks planner's (``..._dropouts_tuned``) and its own (``..._dropouts_retuned``,
-  ``DROPOUTS_TUNED``).
+  ``DROPOUTS_TUNED``); fused with the coasting tracker it has ``MAX_COAST_TUNED``.
 
 Candidate plans (vectorised numpy, no loops over candidates): a first segment at one of 24
 headings (relative to the goal direction) x 3 speeds for 0.8 s, 2.4 s or the whole horizon, then
@@ -281,6 +281,14 @@ CV_TUNED = MPCParams(w_progress=3.0, w_hard=3.0)
 # (one validation episode apart). Threshold 0.42 turned arrivals into timeouts (10-28.5% at miss 0),
 # 0.6 into collisions (12.5-18%). On the test seeds: docs/navigation.md.
 DROPOUTS_TUNED = MPCParams(w_progress=2.0, w_hard=3.0)  # threshold 0.5, discount 0.8, the candidates: as FORECAST_TUNED
+# The same head and the coasting tracker fused, cell by cell the larger of their forecasts
+# (``crowdnav_env.forecasters.MaxForecaster``; ``forecast_mpc_crowdmac_tracks_dropouts_max_coast_tuned``).
+# 21 Dec, AMD fp32 machine (runs/s28/val_max.py): seeds 0-199 at miss 0 only (the rate of the issue's
+# success goal), two processes of 100 seeds, grid threshold {0.5, 0.6, 0.7} x w_progress {2, 3} x w_hard
+# {3, 6}, best success: 91.0% success, 6.5% collisions, 2.5% timeouts. The union looks more occupied,
+# so the margin moved up: at threshold 0.5 (DROPOUTS_TUNED) it timed out 9% (84.5% success); at 0.7,
+# past the 0.61 of contact distance, it collided 31-33%. On the test seeds: docs/navigation.md.
+MAX_COAST_TUNED = MPCParams(threshold=0.6, w_progress=2.0, w_hard=3.0)  # discount 0.8, the candidates: as FORECAST_TUNED
 
 
 # Planners whose name is not ``forecast_mpc_<forecaster>`` on FORECAST_TUNED: (params, forecaster).
@@ -292,6 +300,8 @@ NAMED_PLANNERS: dict[str, tuple[MPCParams, str | None]] = {
     # the head fine-tuned on persistent dropouts too, with the tracks head's caution (not re-tuned for it)
     "forecast_mpc_crowdmac_tracks_dropouts_tuned": (TRACKS_TUNED, "crowdmac_tracks_dropouts"),
     "forecast_mpc_crowdmac_tracks_dropouts_retuned": (DROPOUTS_TUNED, "crowdmac_tracks_dropouts"),  # its own
+    # that head and the coasting tracker, the larger forecast of the two in every cell, its own caution
+    "forecast_mpc_crowdmac_tracks_dropouts_max_coast_tuned": (MAX_COAST_TUNED, "crowdmac_tracks_dropouts_max_coast"),
     # the trackers with the same re-tuning, for a comparison with the line above on equal terms
     "forecast_mpc_constant_velocity_tuned": (CV_TUNED, "constant_velocity"),
     "forecast_mpc_constant_velocity_coast_tuned": (CV_TUNED, "constant_velocity_coast"),

@@ -193,6 +193,38 @@ def remembered(f: Forecaster, max_gb: float) -> Forecaster:
     return MemoForecaster(f, max_bytes=int(max_gb * 2**30))
 
 
+class MaxForecaster:
+    """The cell-wise larger of two forecasts: anyone either forecaster expects somewhere is there.
+
+    Why: a planner that avoids the union of two beliefs fails only where both miss a person. On the
+    500 test seeds at miss 0 the planners on CrowdMAC's dropouts-trained tracks head and on the
+    coasting tracker collide on mostly different seeds (23 and 37 collisions that the other avoids),
+    so their errors are in large part complementary. The price is caution: more cells look occupied.
+    Both parts must forecast from what the robot observes (not the oracle).
+    """
+
+    t_obs = T_OBS
+    t_pred = T_PRED
+
+    def __init__(self, first: str | Forecaster, second: str | Forecaster, name: str = "max"):
+        self.parts = (resolve_forecaster(first), resolve_forecaster(second))
+        if any(f is None or is_oracle(f) for f in self.parts):
+            raise ValueError(f"MaxForecaster needs two forecasters of the observations, got {first!r} and {second!r}")
+        self.name = name
+        self.needs_points = any(uses_points(f) for f in self.parts)
+
+    def __call__(self, past: np.ndarray) -> np.ndarray:
+        past = check_past(past, self.t_obs)
+        return np.maximum(*(run_forecast(f, past) for f in self.parts))  # (B, 12, H, W)
+
+    def forecast_with_points(self, past: np.ndarray, points: list) -> np.ndarray:
+        """As ``__call__``, each part also given the detections if it reads them (``run_forecast``)."""
+        past = check_past(past, self.t_obs)
+        if len(points) != past.shape[0]:
+            raise ValueError(f"points for {len(points)} samples, maps for {past.shape[0]}")
+        return np.maximum(*(run_forecast(f, past, points) for f in self.parts))  # (B, 12, H, W)
+
+
 def _crowdmac(name: str = "crowdmac") -> Forecaster:
     """CrowdMAC on the ``sim`` weights, plain or with the head ``crowdmac.HEADS[name]`` names."""
     try:
@@ -223,6 +255,9 @@ FORECASTERS: dict[str, Callable[[], Forecaster]] = {
     "crowdmac_tracks": lambda: _crowdmac("crowdmac_tracks"),
     # the same head fine-tuned on persistent dropouts as well as iid misses (crowdmac.refine --miss-mode mixed)
     "crowdmac_tracks_dropouts": lambda: _crowdmac("crowdmac_tracks_dropouts"),
+    # the larger of that head's and the coasting tracker's forecast, cell by cell (MaxForecaster)
+    "crowdmac_tracks_dropouts_max_coast": lambda: MaxForecaster("crowdmac_tracks_dropouts", "constant_velocity_coast",
+                                                                name="crowdmac_tracks_dropouts_max_coast"),
     "flow": _lazy("crowdnav_env.baselines", "FlowForecaster"),
     "constant_velocity": _lazy("crowdnav_env.baselines", "ConstantVelocityForecaster"),
     "constant_velocity_coast": _lazy("crowdnav_env.baselines", "CoastingCVForecaster"),

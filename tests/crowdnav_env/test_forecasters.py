@@ -114,3 +114,30 @@ def test_remembered_wraps_every_forecaster_but_the_oracle():
     assert remembered(f, 0) is f
     assert remembered(OracleForecaster(), 1.0).__class__ is OracleForecaster
     assert isinstance(remembered(ConstantVelocityForecaster(), 1.0), MemoForecaster)
+
+
+def test_max_forecaster_keeps_the_larger_forecast_cell_by_cell_and_routes_the_points():
+    from crowdnav_env import CrowdNavEnv
+    from crowdnav_env.baselines import CoastingCVForecaster
+    from crowdnav_env.forecasters import MaxForecaster, run_forecast, uses_points
+
+    env = CrowdNavEnv(miss_rate=0.3)
+    obs, _ = env.reset(seed=4)
+    past, points = obs["density"][None], [env.detections_px()]
+    both = MaxForecaster(PersistenceForecaster(), CoastingCVForecaster())
+    assert uses_points(both) and both.needs_points  # one part reads the detections, so the whole does
+    first, second = run_forecast(PersistenceForecaster(), past), run_forecast(CoastingCVForecaster(), past, points)
+    got = run_forecast(both, past, points)
+    np.testing.assert_array_equal(got, np.maximum(first, second))
+    assert (got > first).any() and (got > second).any()  # each part adds somewhere: neither is redundant
+    assert not np.array_equal(both(past), got)  # maps alone: the tracker finds people as map peaks instead
+    remembered = MemoForecaster(both)
+    np.testing.assert_array_equal(run_forecast(remembered, past, points), got)
+    with pytest.raises(ValueError, match="points for 2 samples"):
+        both.forecast_with_points(past, points * 2)
+    with pytest.raises(ValueError, match="two forecasters of the observations"):
+        MaxForecaster("persistence", OracleForecaster())
+    with pytest.raises(ValueError, match="unknown forecaster"):
+        MaxForecaster("persistence", "nope")
+    with pytest.raises(ValueError, match="shape"):
+        both(past[0])
