@@ -9,8 +9,10 @@
   ``forecast_mpc_crowdmac_tracks_dropouts``), and
   the ``*_tuned`` planners (the tracks planner and the two trackers, each with its caution tuned
   for its own forecaster; the dropouts head's borrows the tracks planner's, and
-  ``forecast_mpc_crowdmac_tracks_dropouts_retuned`` has its own, by name only: not in
-  :func:`available`, which the default benchmark run drives);
+  ``forecast_mpc_crowdmac_tracks_dropouts_retuned`` has its own; so has
+  ``forecast_mpc_crowdmac_tracks_dropouts_max_coast_tuned``, on the cell-wise larger of that head's
+  and the coasting tracker's forecasts; these two by name only: not in :func:`available`, which
+  the default benchmark run drives);
 * shipped policies: ``agents/trained/<name>.zip`` (+ ``<name>.json`` with the training command);
   ``"ppo_past"`` loads ``ppo_past_s<lowest seed>``, :func:`seeds_of` lists every seed;
 * a path to any ``.zip`` saved by ``python -m agents.train``.

@@ -27,7 +27,9 @@ in that second session, ``--workers 2``, written to ``runs/s26/test0`` and copie
 ``runs/s26/test``) and under track misses at 0.3 (``runs/s25/track``;
 ``agents.evaluate --workers 2`` with both agents). ``--set dropouts_head_retuned_fp32``: that head
 with its own caution (``forecast_mpc_crowdmac_tracks_dropouts_retuned``) at miss 0, ``runs/s27/test``
-(a third session on 21 Dec, ``agents.evaluate --workers 2``).
+(a third session on 21 Dec, ``agents.evaluate --workers 2``). ``--set max_coast_fp32``: the planner
+on the cell-wise larger of that head's and the coasting tracker's forecast
+(``forecast_mpc_crowdmac_tracks_dropouts_max_coast_tuned``), ``runs/s28/test`` (a fourth session).
 """
 
 from __future__ import annotations
@@ -146,6 +148,16 @@ def sources_dropouts_head_retuned_fp32() -> list[Source]:
     return _planner_sources(("forecast_mpc_crowdmac_tracks_dropouts_retuned",), "s27/test/{name}_m{r:g}", rates=(0.0,))
 
 
+MAX_COAST_RATES = (0.0,)  # the miss rates the fused planner was run at on the test seeds
+
+
+def sources_max_coast_fp32() -> list[Source]:
+    """The dropouts head fused with the coasting tracker (``MaxForecaster``), ``MAX_COAST_TUNED``, iid
+    misses (``runs/s28/test``)."""
+    return _planner_sources(("forecast_mpc_crowdmac_tracks_dropouts_max_coast_tuned",), "s28/test/{name}_m{r:g}",
+                            rates=MAX_COAST_RATES)
+
+
 SETS = {
     "fp32": (sources, "docs/records/navigation_500.json",
              "500-episode test records (seeds 1000-1499, crossing, iid misses), 2-core fp32 machine, 16-17 Dec 2026."),
@@ -178,6 +190,11 @@ SETS = {
                                    "500-episode test records (seeds 1000-1499, crossing, iid misses at 0), 2-core fp32 "
                                    "machine (AMD EPYC, AVX2), 21 Dec 2026: forecast_mpc_crowdmac_tracks_dropouts_retuned "
                                    "(the dropouts head with its own caution, DROPOUTS_TUNED, tuned on seeds 0-199)."),
+    "max_coast_fp32": (sources_max_coast_fp32, "docs/records/max_coast_fp32.json",
+                       "500-episode test records (seeds 1000-1499, crossing, iid misses), 2-core fp32 machine (AMD "
+                       "EPYC, AVX2), 21 Dec 2026: forecast_mpc_crowdmac_tracks_dropouts_max_coast_tuned (the "
+                       "cell-wise larger of the dropouts head's and the coasting tracker's forecasts, "
+                       "MAX_COAST_TUNED, tuned on seeds 0-199 at miss 0)."),
     "dropouts_head_track_fp32": (sources_dropouts_head_track_fp32, "docs/records/dropouts_head_track_fp32.json",
                                  "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
                                  "(miss_mode track, rate 0.3, mean 5 frames), 2-core fp32 machine (AMD EPYC, AVX2), "

@@ -16,6 +16,7 @@ TRACK_MISSES = RECORDS.with_name("track_misses_fp32.json")
 DROPOUTS_IID = RECORDS.with_name("dropouts_head_fp32.json")
 DROPOUTS_TRACK = RECORDS.with_name("dropouts_head_track_fp32.json")
 DROPOUTS_RETUNED = RECORDS.with_name("dropouts_head_retuned_fp32.json")
+MAX_COAST = RECORDS.with_name("max_coast_fp32.json")
 KEYS = {"agent", "miss_mode", "miss_rate", "episodes", "success_rate", "collision_rate", "timeout_rate",
         "nav_time_s", "path_length_m", "min_distance_m", "discomfort_freq"}
 
@@ -45,7 +46,7 @@ def discordant(path_a, spec_a: str, path_b, spec_b: str) -> tuple[tuple[int, int
 
 
 @pytest.mark.parametrize("path", [RECORDS, TUNED_BF16, TUNED_FP32, TRACKERS_FP32, TRACK_MISSES, DROPOUTS_IID,
-                                  DROPOUTS_TRACK, DROPOUTS_RETUNED], ids=lambda p: p.name)
+                                  DROPOUTS_TRACK, DROPOUTS_RETUNED, MAX_COAST], ids=lambda p: p.name)
 def test_every_record_agrees_with_its_own_episodes(path):
     recs = records(path)
     assert len({(r["agent"], r["training_seed"], r["miss_rate"]) for r in recs}) == len(recs)
@@ -246,21 +247,36 @@ def test_dropouts_head_iid_records_give_the_quoted_numbers():
             assert got == want, (suffix, rate, other)
 
 
-def test_dropouts_head_retuned_record_gives_the_quoted_numbers():
-    # docs/navigation.md: the dropouts head with its own caution at miss 0; (collision, success,
-    # timeout), then (successes, collisions) this planner only / the other only
-    path, by_key = records_of_set("dropouts_head_retuned_fp32")
-    assert path == DROPOUTS_RETUNED and set(by_key) == {("forecast_mpc_crowdmac_tracks_dropouts_retuned", 0.0)}
-    r = by_key[("forecast_mpc_crowdmac_tracks_dropouts_retuned", 0.0)]
-    assert (r["collision_rate"], r["success_rate"], r["timeout_rate"]) == pytest.approx((0.066, 0.884, 0.050))
-    assert r["success_rate_ci"][1] < 0.91
-    pairs = {("forecast_mpc_crowdmac_tracks_dropouts_tuned", DROPOUTS_IID): ((19, 24), (12, 23)),
-             ("forecast_mpc_crowdmac_tracks_dropouts", DROPOUTS_IID): ((56, 23), (21, 19)),
-             ("forecast_mpc_crowdmac_tracks_tuned", TUNED_FP32): ((29, 26), (16, 28)),
-             ("forecast_mpc_constant_velocity_coast_tuned", TRACKERS_FP32): ((38, 44), (23, 37)),
-             ("forecast_mpc_oracle", RECORDS): ((11, 54), (33, 4))}
+# docs/navigation.md: planners run alone at miss 0, one record each. Per set: the agent, its
+# (collision, success, timeout) rates, then (successes, collisions) this planner only / the other only.
+ONE_PLANNER_SETS = {
+    "dropouts_head_retuned_fp32": ("forecast_mpc_crowdmac_tracks_dropouts_retuned", (0.066, 0.884, 0.050), {
+        ("forecast_mpc_crowdmac_tracks_dropouts_tuned", DROPOUTS_IID): ((19, 24), (12, 23)),
+        ("forecast_mpc_crowdmac_tracks_dropouts", DROPOUTS_IID): ((56, 23), (21, 19)),
+        ("forecast_mpc_crowdmac_tracks_tuned", TUNED_FP32): ((29, 26), (16, 28)),
+        ("forecast_mpc_constant_velocity_coast_tuned", TRACKERS_FP32): ((38, 44), (23, 37)),
+        ("forecast_mpc_oracle", RECORDS): ((11, 54), (33, 4))}),
+    "max_coast_fp32": ("forecast_mpc_crowdmac_tracks_dropouts_max_coast_tuned", (0.102, 0.882, 0.016), {
+        ("forecast_mpc_crowdmac_tracks_dropouts_retuned", DROPOUTS_RETUNED): ((38, 39), (37, 19)),
+        ("forecast_mpc_crowdmac_tracks_dropouts_tuned", DROPOUTS_IID): ((30, 36), (34, 27)),
+        ("forecast_mpc_crowdmac_tracks_dropouts", DROPOUTS_IID): ((67, 35), (43, 23)),
+        ("forecast_mpc_constant_velocity_coast_tuned", TRACKERS_FP32): ((33, 40), (35, 31)),
+        ("forecast_mpc_constant_velocity_coast", RECORDS): ((45, 44), (41, 23)),
+        ("forecast_mpc_oracle", RECORDS): ((10, 54), (49, 2))}),
+}
+
+
+@pytest.mark.parametrize("set_name", sorted(ONE_PLANNER_SETS))
+def test_a_one_planner_record_gives_the_quoted_numbers(set_name):
+    agent, rates, pairs = ONE_PLANNER_SETS[set_name]
+    path, by_key = records_of_set(set_name)
+    assert (agent, 0.0) in by_key
+    r = by_key[(agent, 0.0)]
+    assert (r["collision_rate"], r["success_rate"], r["timeout_rate"]) == pytest.approx(rates)
+    lo, hi = r["success_rate_ci"]
+    assert lo < 0.90 < hi < 0.91  # as quoted: below 0.90, an interval that does not exclude it
     for (other, other_path), want in pairs.items():
-        assert discordant(path, "forecast_mpc_crowdmac_tracks_dropouts_retuned:0.0", other_path, f"{other}:0.0") == want, other
+        assert discordant(path, f"{agent}:0.0", other_path, f"{other}:0.0") == want, other
 
 
 def test_collector_refuses_a_record_of_another_miss_mode(tmp_path):
