@@ -200,7 +200,8 @@ class MaxForecaster:
     500 test seeds at miss 0 the planners on CrowdMAC's dropouts-trained tracks head and on the
     coasting tracker collide on mostly different seeds (23 and 37 collisions that the other avoids),
     so their errors are in large part complementary. The price is caution: more cells look occupied.
-    Both parts must forecast from what the robot observes (not the oracle).
+    (Measured: it did not raise the planner's success; docs/navigation.md.) Both parts must forecast
+    from what the robot observes (not the oracle).
     """
 
     t_obs = T_OBS
