@@ -27,7 +27,7 @@ in that second session, ``--workers 2``, written to ``runs/s26/test0`` and copie
 ``runs/s26/test``) and under track misses at 0.3 (``runs/s25/track``;
 ``agents.evaluate --workers 2`` with both agents). ``--set dropouts_head_retuned_fp32``: that head
 with its own caution (``forecast_mpc_crowdmac_tracks_dropouts_retuned``) at miss 0, ``runs/s27/test``
-(a third session on 21 Dec, ``agents.evaluate --workers 2``). ``--set max_coast_fp32``: the planner
+(a third session on 21 Dec, ``agents.evaluate --workers 2``), and at 0.3, ``runs/s28/test`` (a fourth). ``--set max_coast_fp32``: the planner
 on the cell-wise larger of that head's and the coasting tracker's forecast
 (``forecast_mpc_crowdmac_tracks_dropouts_max_coast_tuned``), ``runs/s28/test`` (a fourth session).
 """
@@ -144,8 +144,12 @@ def sources_dropouts_head_track_fp32() -> list[Source]:
 
 
 def sources_dropouts_head_retuned_fp32() -> list[Source]:
-    """The same head with its own caution (``DROPOUTS_TUNED``), iid misses at 0 (``runs/s27/test``)."""
-    return _planner_sources(("forecast_mpc_crowdmac_tracks_dropouts_retuned",), "s27/test/{name}_m{r:g}", rates=(0.0,))
+    """The same head with its own caution (``DROPOUTS_TUNED``), iid misses at 0 (``runs/s27/test``) and
+    at 0.3 (the next session, ``runs/s28/test``)."""
+    name = "forecast_mpc_crowdmac_tracks_dropouts_retuned"
+    at_0, = _planner_sources((name,), "s27/test/{name}_m{r:g}", rates=(0.0,))
+    at_03, = _planner_sources((name,), "s28/test/{name}_m{r:g}", rates=(0.3,))
+    return [(name, None, True, {**at_0[3], **at_03[3]})]
 
 
 MAX_COAST_RATES = (0.0,)  # the miss rates the fused planner was run at on the test seeds
@@ -187,8 +191,8 @@ SETS = {
                            "fine-tuned on iid and persistent misses) with the shared planner setting and with "
                            "TRACKS_TUNED (forecast_mpc_crowdmac_tracks_dropouts_tuned), on the same forecasts."),
     "dropouts_head_retuned_fp32": (sources_dropouts_head_retuned_fp32, "docs/records/dropouts_head_retuned_fp32.json",
-                                   "500-episode test records (seeds 1000-1499, crossing, iid misses at 0), 2-core fp32 "
-                                   "machine (AMD EPYC, AVX2), 21 Dec 2026: forecast_mpc_crowdmac_tracks_dropouts_retuned "
+                                   "500-episode test records (seeds 1000-1499, crossing, iid misses at 0 and 0.3), 2-core "
+                                   "fp32 machine (AMD EPYC, AVX2), 21 Dec 2026: forecast_mpc_crowdmac_tracks_dropouts_retuned "
                                    "(the dropouts head with its own caution, DROPOUTS_TUNED, tuned on seeds 0-199)."),
     "max_coast_fp32": (sources_max_coast_fp32, "docs/records/max_coast_fp32.json",
                        "500-episode test records (seeds 1000-1499, crossing, iid misses), 2-core fp32 machine (AMD "

@@ -247,36 +247,48 @@ def test_dropouts_head_iid_records_give_the_quoted_numbers():
             assert got == want, (suffix, rate, other)
 
 
-# docs/navigation.md: planners run alone at miss 0, one record each. Per set: the agent, its
-# (collision, success, timeout) rates, then (successes, collisions) this planner only / the other only.
+# docs/navigation.md: planners run alone, one record per miss rate. Per set: the agent, and per rate
+# its (collision, success, timeout) rates, then (successes, collisions) this planner only / the other only.
 ONE_PLANNER_SETS = {
-    "dropouts_head_retuned_fp32": ("forecast_mpc_crowdmac_tracks_dropouts_retuned", (0.066, 0.884, 0.050), {
-        ("forecast_mpc_crowdmac_tracks_dropouts_tuned", DROPOUTS_IID): ((19, 24), (12, 23)),
-        ("forecast_mpc_crowdmac_tracks_dropouts", DROPOUTS_IID): ((56, 23), (21, 19)),
-        ("forecast_mpc_crowdmac_tracks_tuned", TUNED_FP32): ((29, 26), (16, 28)),
-        ("forecast_mpc_constant_velocity_coast_tuned", TRACKERS_FP32): ((38, 44), (23, 37)),
-        ("forecast_mpc_oracle", RECORDS): ((11, 54), (33, 4))}),
-    "max_coast_fp32": ("forecast_mpc_crowdmac_tracks_dropouts_max_coast_tuned", (0.102, 0.882, 0.016), {
-        ("forecast_mpc_crowdmac_tracks_dropouts_retuned", DROPOUTS_RETUNED): ((38, 39), (37, 19)),
-        ("forecast_mpc_crowdmac_tracks_dropouts_tuned", DROPOUTS_IID): ((30, 36), (34, 27)),
-        ("forecast_mpc_crowdmac_tracks_dropouts", DROPOUTS_IID): ((67, 35), (43, 23)),
-        ("forecast_mpc_constant_velocity_coast_tuned", TRACKERS_FP32): ((33, 40), (35, 31)),
-        ("forecast_mpc_constant_velocity_coast", RECORDS): ((45, 44), (41, 23)),
-        ("forecast_mpc_oracle", RECORDS): ((10, 54), (49, 2))}),
+    "dropouts_head_retuned_fp32": ("forecast_mpc_crowdmac_tracks_dropouts_retuned", {
+        0.0: ((0.066, 0.884, 0.050), {
+            ("forecast_mpc_crowdmac_tracks_dropouts_tuned", DROPOUTS_IID): ((19, 24), (12, 23)),
+            ("forecast_mpc_crowdmac_tracks_dropouts", DROPOUTS_IID): ((56, 23), (21, 19)),
+            ("forecast_mpc_crowdmac_tracks_tuned", TUNED_FP32): ((29, 26), (16, 28)),
+            ("forecast_mpc_constant_velocity_coast_tuned", TRACKERS_FP32): ((38, 44), (23, 37)),
+            ("forecast_mpc_oracle", RECORDS): ((11, 54), (33, 4))}),
+        0.3: ((0.346, 0.610, 0.044), {
+            ("forecast_mpc_crowdmac_tracks_dropouts_tuned", DROPOUTS_IID): ((47, 58), (55, 54)),
+            ("forecast_mpc_crowdmac_tracks_dropouts", DROPOUTS_IID): ((84, 62), (71, 61)),
+            ("forecast_mpc_crowdmac_tracks_tuned", TUNED_FP32): ((56, 77), (72, 64)),
+            ("forecast_mpc_constant_velocity_coast_tuned", TRACKERS_FP32): ((91, 98), (92, 97)),
+            ("forecast_mpc_constant_velocity_coast", RECORDS): ((112, 77), (83, 100)),
+            ("forecast_mpc_constant_velocity", RECORDS): ((172, 54), (48, 188)),
+            ("forecast_mpc_oracle", RECORDS): ((5, 184), (171, 3))})}),
+    "max_coast_fp32": ("forecast_mpc_crowdmac_tracks_dropouts_max_coast_tuned", {
+        0.0: ((0.102, 0.882, 0.016), {
+            ("forecast_mpc_crowdmac_tracks_dropouts_retuned", DROPOUTS_RETUNED): ((38, 39), (37, 19)),
+            ("forecast_mpc_crowdmac_tracks_dropouts_tuned", DROPOUTS_IID): ((30, 36), (34, 27)),
+            ("forecast_mpc_crowdmac_tracks_dropouts", DROPOUTS_IID): ((67, 35), (43, 23)),
+            ("forecast_mpc_constant_velocity_coast_tuned", TRACKERS_FP32): ((33, 40), (35, 31)),
+            ("forecast_mpc_constant_velocity_coast", RECORDS): ((45, 44), (41, 23)),
+            ("forecast_mpc_oracle", RECORDS): ((10, 54), (49, 2))})}),
 }
 
 
 @pytest.mark.parametrize("set_name", sorted(ONE_PLANNER_SETS))
 def test_a_one_planner_record_gives_the_quoted_numbers(set_name):
-    agent, rates, pairs = ONE_PLANNER_SETS[set_name]
+    agent, by_rate = ONE_PLANNER_SETS[set_name]
     path, by_key = records_of_set(set_name)
-    assert (agent, 0.0) in by_key
-    r = by_key[(agent, 0.0)]
-    assert (r["collision_rate"], r["success_rate"], r["timeout_rate"]) == pytest.approx(rates)
-    lo, hi = r["success_rate_ci"]
-    assert lo < 0.90 < hi < 0.91  # as quoted: below 0.90, an interval that does not exclude it
-    for (other, other_path), want in pairs.items():
-        assert discordant(path, f"{agent}:0.0", other_path, f"{other}:0.0") == want, other
+    assert set(by_key) == {(agent, rate) for rate in by_rate}
+    for rate, (rates, pairs) in by_rate.items():
+        r = by_key[(agent, rate)]
+        assert (r["collision_rate"], r["success_rate"], r["timeout_rate"]) == pytest.approx(rates), rate
+        if rate == 0.0:
+            lo, hi = r["success_rate_ci"]
+            assert lo < 0.90 < hi < 0.91  # as quoted: below 0.90, an interval that does not exclude it
+        for (other, other_path), want in pairs.items():
+            assert discordant(path, f"{agent}:{rate}", other_path, f"{other}:{rate}") == want, (rate, other)
 
 
 def test_collector_refuses_a_record_of_another_miss_mode(tmp_path):
