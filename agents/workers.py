@@ -6,12 +6,14 @@ hand work to processes. Each needs the same three things: spawned processes (tor
 do not survive a fork), this process's float mode in them (a spawned process does not inherit
 flushed denormals, and a flushed denormal can change an episode), and results joined in the
 order the work was given, with a worker that dies (killed for memory, say) raising
-``BrokenProcessPool`` instead of hanging the run, as ``multiprocessing.Pool`` would.
+``BrokenProcessPool`` instead of hanging the run, as ``multiprocessing.Pool`` would. On Linux the
+workers also end when the process that spawned them is killed.
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import sys
 from typing import Any, Callable, Sequence
 
@@ -24,7 +26,29 @@ def flushes_denormals() -> bool:
     return bool((np.array([2.2250738585072014e-308]) / 4)[0] == 0.0)  # the smallest normal double / 4
 
 
-def _init_spawned(flush_denormal: bool, initializer: Callable[..., None] | None, initargs: tuple) -> None:
+def _die_with_parent(parent_pid: int) -> None:
+    """Ask Linux to end this worker when the process that spawned it dies.
+
+    Why: a worker that outlives a killed evaluator (``kill PID`` of a background run) keeps both
+    cores busy on an episode nobody will read, until it finishes and finds the pipe gone. Ctrl-C
+    reaches the whole process group anyway; this covers the rest. Elsewhere it does nothing."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+    import signal
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGTERM), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):  # pragma: no cover - a libc without prctl
+        return
+    if os.getppid() != parent_pid:  # the parent died before the request was made
+        os._exit(1)
+
+
+def _init_spawned(parent_pid: int, flush_denormal: bool, initializer: Callable[..., None] | None,
+                  initargs: tuple) -> None:
+    _die_with_parent(parent_pid)
     if flush_denormal:
         import torch
 
@@ -60,7 +84,7 @@ def spawn_map(fn: Callable[[Any], Any], items: Sequence[Any], workers: int,
     results: list[Any] = [None] * len(items)
     n = min(workers, len(items))
     with ProcessPoolExecutor(n, mp_context=mp.get_context("spawn"), initializer=_init_spawned,
-                             initargs=(flushes_denormals(), initializer, initargs)) as pool, \
+                             initargs=(os.getpid(), flushes_denormals(), initializer, initargs)) as pool, \
             tqdm(total=len(items) if total is None else total, desc=f"{desc} ({n} processes)", unit=unit,
                  leave=False, file=sys.stderr, disable=not progress) as bar:
         futures = {pool.submit(fn, items[i]): i for i in order}  # the executor starts them in this order

@@ -51,3 +51,54 @@ def test_a_dead_worker_raises_instead_of_hanging_and_bad_workers_is_named():
         spawn_map(die_on_empty, [[1], [], [2]], 2, progress=False)
     with pytest.raises(ValueError, match="workers must be >= 1"):
         spawn_map(add_offset, [[1]], 0)
+
+
+def test_workers_end_when_the_process_that_spawned_them_is_killed(tmp_path):
+    """A parent killed with SIGKILL (no clean-up runs) leaves no worker behind on Linux."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("PR_SET_PDEATHSIG is Linux-only")
+    pids = tmp_path / "pids"
+    script = ("import sys; sys.path[:0] = %r\n"
+              "from agents.workers import spawn_map\n"
+              "from tests.agents.test_workers import sleep_after_writing_pid\n"
+              "spawn_map(sleep_after_writing_pid, [%r, %r], 2, progress=False)\n") % (sys.path, str(pids), str(pids))
+    parent = subprocess.Popen([sys.executable, "-c", script], cwd=os.getcwd())
+    deadline = time.monotonic() + 120
+    while (not pids.exists() or len(pids.read_text().split()) < 2) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    workers = [int(p) for p in pids.read_text().split()]
+    assert len(workers) == 2
+    parent.send_signal(signal.SIGKILL)
+    parent.wait()
+    deadline = time.monotonic() + 60
+
+    def alive(pid: int) -> bool:
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                return fh.read().split(")")[-1].split()[0] != "Z"  # a zombie has ended
+        except FileNotFoundError:
+            return False
+
+    try:
+        while any(alive(p) for p in workers) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not any(alive(p) for p in workers)
+    finally:
+        for p in workers:  # on failure, leave no sleeping worker behind
+            if alive(p):
+                os.kill(p, signal.SIGKILL)
+
+
+def sleep_after_writing_pid(path: str) -> None:
+    import os
+    import time
+
+    with open(path, "a") as fh:
+        fh.write(f"{os.getpid()}\n")
+    time.sleep(600)  # far longer than the test waits: only the parent's death can end it in time
