@@ -214,16 +214,14 @@ class MaxForecaster:
         self.name = name
         self.needs_points = any(uses_points(f) for f in self.parts)
 
-    def __call__(self, past: np.ndarray) -> np.ndarray:
+    def __call__(self, past: np.ndarray, points: list | None = None) -> np.ndarray:
+        """Each part routed by ``run_forecast``: given the detections if it reads them and they are here."""
         past = check_past(past, self.t_obs)
-        return np.maximum(*(run_forecast(f, past) for f in self.parts))  # (B, 12, H, W)
-
-    def forecast_with_points(self, past: np.ndarray, points: list) -> np.ndarray:
-        """As ``__call__``, each part also given the detections if it reads them (``run_forecast``)."""
-        past = check_past(past, self.t_obs)
-        if len(points) != past.shape[0]:
+        if points is not None and len(points) != past.shape[0]:
             raise ValueError(f"points for {len(points)} samples, maps for {past.shape[0]}")
         return np.maximum(*(run_forecast(f, past, points) for f in self.parts))  # (B, 12, H, W)
+
+    forecast_with_points = __call__  # the name run_forecast calls when ``needs_points``
 
 
 def _crowdmac(name: str = "crowdmac") -> Forecaster:

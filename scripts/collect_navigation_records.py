@@ -147,19 +147,14 @@ def sources_dropouts_head_retuned_fp32() -> list[Source]:
     """The same head with its own caution (``DROPOUTS_TUNED``), iid misses at 0 (``runs/s27/test``) and
     at 0.3 (the next session, ``runs/s28/test``)."""
     name = "forecast_mpc_crowdmac_tracks_dropouts_retuned"
-    at_0, = _planner_sources((name,), "s27/test/{name}_m{r:g}", rates=(0.0,))
-    at_03, = _planner_sources((name,), "s28/test/{name}_m{r:g}", rates=(0.3,))
-    return [(name, None, True, {**at_0[3], **at_03[3]})]
-
-
-MAX_COAST_RATES = (0.0,)  # the miss rates the fused planner was run at on the test seeds
+    return [(name, None, True, {0.0: _pair(f"s27/test/{name}_m0"), 0.3: _pair(f"s28/test/{name}_m0.3")})]
 
 
 def sources_max_coast_fp32() -> list[Source]:
     """The dropouts head fused with the coasting tracker (``MaxForecaster``), ``MAX_COAST_TUNED``, iid
     misses (``runs/s28/test``)."""
     return _planner_sources(("forecast_mpc_crowdmac_tracks_dropouts_max_coast_tuned",), "s28/test/{name}_m{r:g}",
-                            rates=MAX_COAST_RATES)
+                            rates=(0.0,))
 
 
 SETS = {
