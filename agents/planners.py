@@ -290,6 +290,14 @@ DROPOUTS_TUNED = MPCParams(w_progress=2.0, w_hard=3.0)  # threshold 0.5, discoun
 # past the 0.61 of contact distance, it collided 31-33%. On the test seeds: docs/navigation.md.
 MAX_COAST_TUNED = MPCParams(threshold=0.6, w_progress=2.0, w_hard=3.0)  # discount 0.8, the candidates: as FORECAST_TUNED
 
+# The social-force rollout of the coasting tracks (``forecast_mpc_social_force_tuned``): the trackers'
+# grid and rule (CV_TUNED above), 22 Dec, AMD fp32 machine: agents.tune --planner forecast_mpc_social_force
+# --episodes 200 (seeds 0-199), threshold {0.42, 0.5, 0.6} x w_progress {1, 2, 3} x w_hard {3, 6}, one process
+# per miss rate (0 and 0.3), best mean success: 91.0 / 66.0% success, 4.5 / 27.0% collisions at miss 0 / 0.3
+# (the shared setting 88.5 / 59.5%; CV_TUNED's point 90.5 / 65.5%, one validation episode per rate behind).
+# Threshold 0.6 turned arrivals into collisions (12.5-17% at miss 0); w_hard 6 at 0.42 into timeouts (10-11%).
+# On the test seeds: docs/navigation.md.
+SOCIAL_FORCE_TUNED = MPCParams(threshold=0.42, w_progress=3.0, w_hard=3.0)  # discount 0.8, the candidates: as FORECAST_TUNED
 
 # Planners whose name is not ``forecast_mpc_<forecaster>`` on FORECAST_TUNED: (params, forecaster).
 NAMED_PLANNERS: dict[str, tuple[MPCParams, str | None]] = {
@@ -305,6 +313,7 @@ NAMED_PLANNERS: dict[str, tuple[MPCParams, str | None]] = {
     # the trackers with the same re-tuning, for a comparison with the line above on equal terms
     "forecast_mpc_constant_velocity_tuned": (CV_TUNED, "constant_velocity"),
     "forecast_mpc_constant_velocity_coast_tuned": (CV_TUNED, "constant_velocity_coast"),
+    "forecast_mpc_social_force_tuned": (SOCIAL_FORCE_TUNED, "social_force"),  # the coasting tracks, social force
 }
 
 

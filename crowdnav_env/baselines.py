@@ -14,9 +14,10 @@
   in the last frame(s) is not dropped: their track coasts at its last velocity for up to
   ``coast_frames`` frames, as a tracker's unmatched tracks do. Why: under missed detections most of
   the planner's collisions come from people who vanish (DESIGN §11), and a few frames of memory is
-  the classical repair that a learned completion has to beat.
+  the classical repair that a learned completion has to beat. (Run forward by the social force
+  instead of in straight lines: :mod:`crowdnav_env.social_force_forecast`.)
 
-Both follow the :class:`~crowdnav_env.forecasters.Forecaster` protocol (maps in, maps out).
+All follow the :class:`~crowdnav_env.forecasters.Forecaster` protocol (maps in, maps out).
 """
 
 from __future__ import annotations

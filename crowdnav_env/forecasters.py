@@ -260,6 +260,8 @@ FORECASTERS: dict[str, Callable[[], Forecaster]] = {
     "flow": _lazy("crowdnav_env.baselines", "FlowForecaster"),
     "constant_velocity": _lazy("crowdnav_env.baselines", "ConstantVelocityForecaster"),
     "constant_velocity_coast": _lazy("crowdnav_env.baselines", "CoastingCVForecaster"),
+    # the coasting tracks moved by the simulator's own crowd model (social force), not in a straight line
+    "social_force": _lazy("crowdnav_env.social_force_forecast", "SocialForceForecaster"),
 }
 
 

@@ -132,6 +132,40 @@ def social_force_velocities(
 
 
 @njit(cache=True, fastmath=True)
+def rollout_positions(
+    pos: np.ndarray,  # (N, 2) m, now
+    vel: np.ndarray,  # (N, 2) m/s, now
+    goal: np.ndarray,  # (N, 2) m
+    v_pref: np.ndarray,  # (N,) m/s
+    walls: np.ndarray,  # (M, 4) segments, m
+    radius_m: float,
+    dt_s: float,
+    substeps: int,  # behaviour updates per frame
+    out: np.ndarray,  # (F, N, 2) m, written: positions at the end of each of the next F frames
+) -> None:
+    """The social force run forward from a tracked state, without pymunk's contact solver.
+
+    For forecasting: the same behaviour update as the simulation, integrated like pymunk
+    (velocity first, then position) and with everyone active and the robot invisible. Without
+    contacts two people may overlap slightly where the simulation would push them apart."""
+    n = pos.shape[0]
+    p = pos.copy()
+    v = vel.copy()
+    nv = np.empty_like(v)
+    active = np.ones(n, dtype=np.bool_)
+    robot = np.array([0.0, 0.0, -1.0])
+    for f in range(out.shape[0]):
+        for _ in range(substeps):
+            social_force_velocities(p, v, goal, v_pref, active, walls, radius_m, robot, dt_s, nv)
+            for i in range(n):
+                v[i, 0] = nv[i, 0]
+                v[i, 1] = nv[i, 1]
+                p[i, 0] += v[i, 0] * dt_s
+                p[i, 1] += v[i, 1] * dt_s
+        out[f] = p
+
+
+@njit(cache=True, fastmath=True)
 def robot_gaps(
     robot_path: np.ndarray,  # (S, 2) robot centre at each substep, m
     ped_path: np.ndarray,  # (S, N, 2) pedestrian centres at each substep, m

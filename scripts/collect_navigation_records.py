@@ -30,6 +30,9 @@ with its own caution (``forecast_mpc_crowdmac_tracks_dropouts_retuned``) at miss
 (a third session on 21 Dec, ``agents.evaluate --workers 2``), and at 0.3, ``runs/s28/test`` (a fourth). ``--set max_coast_fp32``: the planner
 on the cell-wise larger of that head's and the coasting tracker's forecast
 (``forecast_mpc_crowdmac_tracks_dropouts_max_coast_tuned``), ``runs/s28/test`` (a fourth session).
+``--set social_force_fp32``: the planners on the social-force rollout of the coasting tracks
+(``forecast_mpc_social_force`` and ``..._tuned``), one shared-forecast run per miss rate, ``runs/s29/test``
+(22 Dec, ``agents.evaluate --workers 2``).
 """
 
 from __future__ import annotations
@@ -157,6 +160,13 @@ def sources_max_coast_fp32() -> list[Source]:
                             rates=(0.0,))
 
 
+
+def sources_social_force_fp32() -> list[Source]:
+    """The social-force forecaster's planners, the shared setting and ``SOCIAL_FORCE_TUNED``, on the same
+    forecasts, iid misses at 0 and 0.3 (``runs/s29/test``)."""
+    return _planner_sources(("forecast_mpc_social_force", "forecast_mpc_social_force_tuned"), "s29/test/{name}_m{r:g}")
+
+
 SETS = {
     "fp32": (sources, "docs/records/navigation_500.json",
              "500-episode test records (seeds 1000-1499, crossing, iid misses), 2-core fp32 machine, 16-17 Dec 2026."),
@@ -194,6 +204,12 @@ SETS = {
                        "EPYC, AVX2), 21 Dec 2026: forecast_mpc_crowdmac_tracks_dropouts_max_coast_tuned (the "
                        "cell-wise larger of the dropouts head's and the coasting tracker's forecasts, "
                        "MAX_COAST_TUNED, tuned on seeds 0-199 at miss 0)."),
+    "social_force_fp32": (sources_social_force_fp32, "docs/records/social_force_fp32.json",
+                          "500-episode test records (seeds 1000-1499, crossing, iid misses at 0 and 0.3), 2-core fp32 "
+                          "machine (AMD EPYC, AVX2), 22 Dec 2026: forecast_mpc_social_force (the coasting tracks run "
+                          "forward by the social force, crowdnav_env.baselines.SocialForceForecaster) with the shared "
+                          "planner setting and with its own (forecast_mpc_social_force_tuned, SOCIAL_FORCE_TUNED), on "
+                          "the same forecasts."),
     "dropouts_head_track_fp32": (sources_dropouts_head_track_fp32, "docs/records/dropouts_head_track_fp32.json",
                                  "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
                                  "(miss_mode track, rate 0.3, mean 5 frames), 2-core fp32 machine (AMD EPYC, AVX2), "

@@ -17,6 +17,7 @@ DROPOUTS_IID = RECORDS.with_name("dropouts_head_fp32.json")
 DROPOUTS_TRACK = RECORDS.with_name("dropouts_head_track_fp32.json")
 DROPOUTS_RETUNED = RECORDS.with_name("dropouts_head_retuned_fp32.json")
 MAX_COAST = RECORDS.with_name("max_coast_fp32.json")
+SOCIAL_FORCE = RECORDS.with_name("social_force_fp32.json")
 KEYS = {"agent", "miss_mode", "miss_rate", "episodes", "success_rate", "collision_rate", "timeout_rate",
         "nav_time_s", "path_length_m", "min_distance_m", "discomfort_freq"}
 
@@ -46,7 +47,7 @@ def discordant(path_a, spec_a: str, path_b, spec_b: str) -> tuple[tuple[int, int
 
 
 @pytest.mark.parametrize("path", [RECORDS, TUNED_BF16, TUNED_FP32, TRACKERS_FP32, TRACK_MISSES, DROPOUTS_IID,
-                                  DROPOUTS_TRACK, DROPOUTS_RETUNED, MAX_COAST], ids=lambda p: p.name)
+                                  DROPOUTS_TRACK, DROPOUTS_RETUNED, MAX_COAST, SOCIAL_FORCE], ids=lambda p: p.name)
 def test_every_record_agrees_with_its_own_episodes(path):
     recs = records(path)
     assert len({(r["agent"], r["training_seed"], r["miss_rate"]) for r in recs}) == len(recs)
@@ -289,6 +290,34 @@ def test_a_one_planner_record_gives_the_quoted_numbers(set_name):
             assert lo < 0.90 < hi < 0.91  # as quoted: below 0.90, an interval that does not exclude it
         for (other, other_path), want in pairs.items():
             assert discordant(path, f"{agent}:{rate}", other_path, f"{other}:{rate}") == want, (rate, other)
+
+
+def test_the_social_force_records_give_the_quoted_numbers():
+    """docs/navigation.md, "A model-based forecast": the two settings, and the tuned one against the
+    trackers, the CrowdMAC heads and the oracle, paired by seed ((successes, collisions) only here / only there)."""
+    path, by_key = records_of_set("social_force_fp32")
+    quoted = {("forecast_mpc_social_force", 0.0): (0.046, 0.902, 0.052), ("forecast_mpc_social_force_tuned", 0.0): (0.052, 0.908, 0.04),
+              ("forecast_mpc_social_force", 0.3): (0.338, 0.564, 0.098), ("forecast_mpc_social_force_tuned", 0.3): (0.338, 0.584, 0.078)}
+    assert set(by_key) == set(quoted)
+    for key, rates in quoted.items():
+        r = by_key[key]
+        assert (r["collision_rate"], r["success_rate"], r["timeout_rate"]) == pytest.approx(rates), key
+    lo, hi = by_key[("forecast_mpc_social_force_tuned", 0.0)]["success_rate_ci"]
+    assert 0.875 < lo < 0.90 < 0.908 < hi < 0.935  # above 0.90, with an interval that does not exclude less
+    tuned = "forecast_mpc_social_force_tuned"
+    pairs = {0.0: {("forecast_mpc_constant_velocity_coast_tuned", TRACKERS_FP32): ((40, 34), (19, 40)),
+                   ("forecast_mpc_constant_velocity_tuned", TRACKERS_FP32): ((41, 35), (21, 40)),
+                   ("forecast_mpc_crowdmac_tracks_tuned", TUNED_FP32): ((50, 35), (20, 39)),
+                   ("forecast_mpc_crowdmac_tracks_dropouts_tuned", DROPOUTS_IID): ((45, 38), (22, 40)),
+                   ("forecast_mpc_social_force", SOCIAL_FORCE): ((31, 28), (19, 16)),
+                   ("forecast_mpc_oracle", RECORDS): ((9, 40), (26, 4))},
+             0.3: {("forecast_mpc_constant_velocity_coast_tuned", TRACKERS_FP32): ((70, 90), (75, 84)),
+                   ("forecast_mpc_crowdmac_tracks_tuned", TUNED_FP32): ((62, 96), (77, 73)),
+                   ("forecast_mpc_constant_velocity_tuned", TRACKERS_FP32): ((167, 54), (46, 197)),
+                   ("forecast_mpc_oracle", RECORDS): ((4, 196), (166, 2))}}
+    for rate, against in pairs.items():
+        for (other, other_path), want in against.items():
+            assert discordant(path, f"{tuned}:{rate}", other_path, f"{other}:{rate}") == want, (rate, other)
 
 
 def test_collector_refuses_a_record_of_another_miss_mode(tmp_path):

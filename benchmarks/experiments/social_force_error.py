@@ -1,0 +1,107 @@
+"""Where a trajectory forecast's error comes from: per-person position error 0.4-4.8 s ahead.
+
+    python benchmarks/experiments/social_force_error.py [--crowds 40]
+
+Simulated ``crossing`` crowds without misses; every 3rd frame from 10 to 44, each person who has
+been in view for the 8 observed frames and keeps their goal for the next 12 (nobody respawns).
+Rows, from the detections only (the forecasters' own tracks) down to the simulator's hidden state:
+
+* ``constant_velocity`` and ``social_force`` on the tracks of ``SocialForceForecaster.tracks``;
+* from the true positions (perfect tracks): constant velocity over the last frame; the social
+  force heading where the person heads now; heading along their 8-frame mean velocity (at the
+  larger of its speed and the current one, as ``social_force`` does); heading for their true goal
+  at their true preferred speed.
+
+Why: it says which unknown is worth estimating better. The numbers quoted in
+``crowdnav_env.baselines.SocialForceForecaster`` come from this script.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from crowdnav_env.baselines import SocialForceForecaster  # noqa: E402
+from crowdnav_env.density import WorldGrid  # noqa: E402
+from crowdnav_env.scenarios import PED_RADIUS_M, SCENARIOS  # noqa: E402
+from crowdnav_env.simulation import FRAME_S, SUBSTEP_S, SUBSTEPS_PER_FRAME, CrowdSimulation  # noqa: E402
+from crowdnav_env.social_force import rollout_positions  # noqa: E402
+
+LEADS = (0, 3, 7, 11)  # future frame indices: 0.4, 1.6, 3.2, 4.8 s
+
+
+def rollout(pos: np.ndarray, vel: np.ndarray, heading: np.ndarray, v_pref: np.ndarray) -> np.ndarray:
+    """Social force from (pos m, vel m/s), walking along unit ``heading`` at ``v_pref``: ``(12, N, 2)`` m."""
+    out = np.empty((12, len(pos), 2))
+    rollout_positions(pos, vel, pos + 100.0 * heading, v_pref, np.zeros((0, 4)), PED_RADIUS_M, SUBSTEP_S,
+                      SUBSTEPS_PER_FRAME, out)
+    return out
+
+
+def unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    speed = np.hypot(v[:, 0], v[:, 1])
+    return v / np.maximum(speed, 1e-9)[:, None], speed
+
+
+def errors(crowds: int) -> dict[str, np.ndarray]:
+    grid, sf = WorldGrid(), SocialForceForecaster()
+    ahead = np.arange(1, 13)[:, None, None]
+    out: dict[str, list[np.ndarray]] = {}
+    for seed in range(crowds):
+        sim = CrowdSimulation(SCENARIOS["crossing"](), 20, np.random.default_rng(seed), np.array([6.5, -6.5]),
+                              np.array([-6.5, 6.5]))
+        pos, goal, act = [], [], []
+        for _ in range(60):
+            sim.step_frame()
+            pos.append(sim.pos.copy()), goal.append(sim.goal.copy()), act.append(sim.active.copy())
+        for t in range(10, 45, 3):
+            who = np.array([i for i in range(sim.n) if all(act[t + f][i] and np.allclose(goal[t + f][i], goal[t][i])
+                                                           for f in range(-7, 13))])
+            truth = np.stack([pos[t + f][who] for f in range(1, 13)])  # (12, n, 2) m
+            frames = [grid.world_to_px(pos[k][act[k]]) for k in range(t - 7, t + 1)]
+            tp, tv, _ = sf.tracks(frames)  # no misses: the first rows are the last frame's people, in order
+            rows = np.searchsorted(np.flatnonzero(act[t]), who)
+            want = sf.desired_velocities(frames, tp, tv)
+            p = pos[t][who]
+            v_last = (pos[t][who] - pos[t - 1][who]) / FRAME_S
+            v_mean = (pos[t][who] - pos[t - 7][who]) / (7 * FRAME_S)
+            h_last, s_last = unit(v_last)
+            h_mean, s_mean = unit(v_mean)
+            h_goal, _ = unit(goal[t][who] - p)
+            preds = {
+                "constant_velocity (tracks)": grid.px_to_world(tp[rows][None] + ahead * tv[rows][None]),
+                "social_force (tracks)": grid.px_to_world(sf.future_positions(tp, tv, want)[:, rows]),
+                "true positions: constant velocity": p[None] + ahead * v_last[None] * FRAME_S,
+                "true positions: social force, heading now": rollout(p, v_last, h_last, np.minimum(s_last, 1.8)),
+                "true positions: social force, 8-frame mean heading": rollout(
+                    p, v_last, h_mean, np.minimum(np.maximum(s_mean, s_last), 1.8)),
+                "true positions: social force, true goal and speed": rollout(p, v_last, h_goal, sim.v_pref[who]),
+            }
+            for name, q in preds.items():
+                out.setdefault(name, []).append(np.hypot(*(q - truth).transpose(2, 0, 1)))  # (12, n)
+    return {name: np.concatenate(e, axis=1) for name, e in out.items()}
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--crowds", type=int, default=40, help="simulated crowds (seeds 0..N-1)")
+    a = ap.parse_args(argv)
+    if a.crowds < 1:
+        ap.error("--crowds must be >= 1")
+    errs = errors(a.crowds)
+    n = next(iter(errs.values())).shape[1]
+    print(f"mean position error (m) of {n} person forecasts, {a.crowds} crowds, no misses")
+    print(f"{'':55s} " + " ".join(f"{0.4 * (f + 1):5.1f} s" for f in LEADS))
+    for name, e in errs.items():
+        print(f"{name:55s} " + " ".join(f"{e[f].mean():7.3f}" for f in LEADS))
+
+
+if __name__ == "__main__":
+    main()

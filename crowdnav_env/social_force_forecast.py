@@ -1,0 +1,133 @@
+"""The social-force forecaster (``social_force``): the coasting tracks run forward by the crowd model.
+
+Each tracked person walks on towards where they were going, at the speed they want, and gives way
+to the others as the simulated pedestrians do (``social_force.rollout_positions``). Why: with every
+person detected, what constant velocity still gets wrong is people avoiding each other and then
+returning to their course. The crowd model here is the simulator's own (``social_force.py``), so
+on CrowdNav-v0 this is the model-based forecast at its best, and its gain over constant velocity
+bounds what learning the interactions could add; on real crowds the same model is only an
+approximation. It reads the detector's points like the trackers in :mod:`crowdnav_env.baselines`,
+whose tracks it starts from.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .baselines import CoastingCVForecaster
+from .density import WorldGrid, rasterize_px
+from .scenarios import PED_RADIUS_M
+from .simulation import FRAME_S, SUBSTEP_S, SUBSTEPS_PER_FRAME
+from .social_force import rollout_positions
+
+
+@njit(cache=True)
+def _follow_back(pos: np.ndarray, pts: np.ndarray, starts: np.ndarray, link_px: float, max_gap: int,
+                 vel: np.ndarray) -> None:
+    """:meth:`SocialForceForecaster.desired_velocities` compiled (a Python loop over tracks and frames
+    doubled the forecaster's time): ``pts`` holds every frame's points, oldest frame first, frame k
+    at ``starts[k]:starts[k + 1]``; ``vel`` ``(N, 2)`` comes in as the tracks' velocities and leaves
+    as their mean velocities."""
+    n_frames = starts.shape[0] - 1
+    for i in range(pos.shape[0]):
+        cx, cy = pos[i, 0], pos[i, 1]
+        vx, vy = vel[i, 0], vel[i, 1]
+        gap = 0
+        oldest = -1
+        ox, oy = 0.0, 0.0
+        for back in range(1, n_frames):
+            gap += 1
+            k = n_frames - 1 - back
+            px, py = cx - gap * vx, cy - gap * vy
+            best, best_d = -1, np.inf
+            for j in range(starts[k], starts[k + 1]):
+                d = np.sqrt((pts[j, 0] - px) ** 2 + (pts[j, 1] - py) ** 2)
+                if d < best_d:
+                    best, best_d = j, d
+            if best >= 0 and best_d <= link_px:
+                vx, vy = (cx - pts[best, 0]) / gap, (cy - pts[best, 1]) / gap
+                cx, cy = pts[best, 0], pts[best, 1]
+                gap, oldest, ox, oy = 0, back, cx, cy
+                continue
+            if gap > max_gap:
+                break
+        if oldest > 0:
+            vel[i, 0] = (pos[i, 0] - ox) / oldest
+            vel[i, 1] = (pos[i, 1] - oy) / oldest
+
+
+class SocialForceForecaster(CoastingCVForecaster):
+    """The coasting tracks moved by the social force (module docstring), then rasterised.
+
+    Each track starts at its constant-velocity fit. Where it is heading, and how fast it wants to
+    walk, come from its whole observed history instead (:meth:`desired_velocities`): people turn
+    aside and slow down for each other, then return to their course, so their velocity of the last
+    1.6 s is a poor guess of where they are going. The goal is far ahead along the mean velocity;
+    the preferred speed is the larger of the mean and the current speed, capped at
+    ``max_speed_mps`` (the simulator's largest); a track slower than ``still_mps`` stands, as in
+    constant velocity. Walls are not known here (the arena's edge is where people leave the map
+    anyway). Pixels become metres at ``metres_per_px`` (the env's grid); the map's v axis points
+    down, a reflection the force law does not notice.
+
+    Measured (``benchmarks/experiments/social_force_error.py``: ``crossing``, no misses, people
+    in view for all 8 frames and not respawning in the next 12; 40 crowds, 4,274 person forecasts):
+    mean position error 3.2 s ahead 0.78 m for constant velocity on the same tracks, 0.56 m for
+    this forecaster. From the true positions: 0.66 m for constant velocity, 0.59 m for the social
+    force heading where the person heads now, 0.46 m heading along their 8-frame mean velocity,
+    and 0.17 m given each person's true goal direction and preferred speed: the unknown goal is
+    most of what remains.
+    """
+
+    name = "social_force"
+
+    def __init__(self, metres_per_px: float = WorldGrid().resolution_m, max_speed_mps: float = 1.8,
+                 still_mps: float = 0.05, link_px: float = 2.0, **tracker: float):
+        super().__init__(**tracker)
+        if not (metres_per_px > 0 and max_speed_mps > 0 and still_mps >= 0 and link_px > 0):
+            raise ValueError(f"need metres_per_px > 0, max_speed_mps > 0, still_mps >= 0, link_px > 0; got "
+                             f"{metres_per_px}, {max_speed_mps}, {still_mps}, {link_px}")
+        self.metres_per_px, self.max_speed_mps, self.still_mps = metres_per_px, max_speed_mps, still_mps
+        self.link_px = link_px
+
+    def desired_velocities(self, frames: list[np.ndarray], pos: np.ndarray, vel: np.ndarray) -> np.ndarray:
+        """Mean velocity (px/frame) of each track ``pos``/``vel`` (now) over its observed history.
+
+        Each track is followed back frame by frame: where its current velocity estimate puts it one
+        frame earlier, the nearest detection within ``link_px`` continues it, and the velocity is
+        re-estimated from the points found; up to ``coast_frames`` frames in a row may be missing
+        (a coasting track starts with such a gap). The mean velocity is the displacement from the
+        oldest point found to now over the frames between; a track with no older point keeps ``vel``."""
+        pts = [np.asarray(f, dtype=np.float64).reshape(-1, 2) for f in frames]
+        starts = np.cumsum([0] + [len(p) for p in pts]).astype(np.int64)  # frame k's points: starts[k]:starts[k+1]
+        out = np.array(vel, dtype=np.float64, copy=True).reshape(-1, 2)
+        _follow_back(np.ascontiguousarray(pos, dtype=np.float64).reshape(-1, 2), np.concatenate(pts), starts,
+                     float(self.link_px), int(self.coast_frames), out)
+        return out
+
+    def future_positions(self, pos_px: np.ndarray, vel_px: np.ndarray,
+                         desired_px: np.ndarray | None = None) -> np.ndarray:
+        """Tracks now (px, px/frame) and their desired velocities (px/frame; default ``vel_px``) ->
+        their positions ``(t_pred, N, 2)`` in px, one per future frame."""
+        res = self.metres_per_px
+        pos = np.ascontiguousarray(pos_px, dtype=np.float64) * res  # (N, 2) m
+        vel = np.ascontiguousarray(vel_px, dtype=np.float64) * (res / FRAME_S)  # (N, 2) m/s
+        want = vel if desired_px is None else np.asarray(desired_px, dtype=np.float64) * (res / FRAME_S)
+        speed_now, speed_want = np.hypot(vel[:, 0], vel[:, 1]), np.hypot(want[:, 0], want[:, 1])  # (N,)
+        moving = speed_want > self.still_mps
+        heading = np.where(moving[:, None], want / np.maximum(speed_want, 1e-9)[:, None], 0.0)
+        goal = pos + 100.0 * heading  # far ahead: nobody arrives within the horizon
+        v_pref = np.where(moving, np.minimum(np.maximum(speed_want, speed_now), self.max_speed_mps), 0.0)
+        out = np.empty((self.t_pred, pos.shape[0], 2))
+        rollout_positions(pos, vel, goal, v_pref, np.zeros((0, 4)), PED_RADIUS_M, SUBSTEP_S, SUBSTEPS_PER_FRAME, out)
+        return out / res
+
+    def from_points(self, frames: list[np.ndarray], height: int, width: int,
+                    masses: list[np.ndarray] | None = None) -> np.ndarray:
+        pos, vel, wts = self.tracks(frames, masses)
+        out = np.zeros((self.t_pred, height, width), dtype=np.float32)
+        if pos.shape[0]:
+            future = self.future_positions(pos, vel, self.desired_velocities(frames, pos, vel))
+            for k, p in enumerate(future):
+                out[k] = rasterize_px(p, height, width, weights=wts)
+        return out
