@@ -13,7 +13,7 @@ Rows, from the detections only (the forecasters' own tracks) down to the simulat
   at their true preferred speed.
 
 Why: it says which unknown is worth estimating better. The numbers quoted in
-``crowdnav_env.baselines.SocialForceForecaster`` come from this script.
+``crowdnav_env.social_force_forecast.SocialForceForecaster`` come from this script.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[2]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from crowdnav_env.baselines import SocialForceForecaster  # noqa: E402
+from crowdnav_env.social_force_forecast import SocialForceForecaster  # noqa: E402
 from crowdnav_env.density import WorldGrid  # noqa: E402
 from crowdnav_env.scenarios import PED_RADIUS_M, SCENARIOS  # noqa: E402
 from crowdnav_env.simulation import FRAME_S, SUBSTEP_S, SUBSTEPS_PER_FRAME, CrowdSimulation  # noqa: E402
