@@ -229,9 +229,14 @@ class ConstantVelocityForecaster:
         pos, vel, wts = self.tracks(frames, masses)
         out = np.zeros((self.t_pred, height, width), dtype=np.float32)
         if pos.shape[0]:
-            for k in range(self.t_pred):
-                out[k] = rasterize_px(pos + (k + 1) * vel, height, width, weights=wts)
+            for k, p in enumerate(self.move(frames, pos, vel)):
+                out[k] = rasterize_px(p, height, width, weights=wts)
         return out
+
+    def move(self, frames: list[np.ndarray], pos: np.ndarray, vel: np.ndarray) -> list[np.ndarray]:
+        """Where the tracks ``pos`` (px) with velocities ``vel`` (px/frame) are in each future
+        frame: here in a straight line (the social-force forecaster overrides it)."""
+        return [pos + (k + 1) * vel for k in range(self.t_pred)]
 
     def __call__(self, past: np.ndarray) -> np.ndarray:
         past = check_past(past, self.t_obs)

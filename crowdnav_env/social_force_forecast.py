@@ -4,10 +4,10 @@ Each tracked person walks on towards where they were going, at the speed they wa
 to the others as the simulated pedestrians do (``social_force.rollout_positions``). Why: with every
 person detected, what constant velocity still gets wrong is people avoiding each other and then
 returning to their course. The crowd model here is the simulator's own (``social_force.py``), so
-on CrowdNav-v0 this is the model-based forecast at its best, and its gain over constant velocity
-bounds what learning the interactions could add; on real crowds the same model is only an
-approximation. It reads the detector's points like the trackers in :mod:`crowdnav_env.baselines`,
-whose tracks it starts from.
+on CrowdNav-v0 its gain over constant velocity shows what modelling the interactions is worth when
+the model is right (each person's goal is still unknown to it, and a learned forecaster could learn
+a scene's goals). On real crowds the same model is only an approximation. It reads the detector's
+points like the trackers in :mod:`crowdnav_env.baselines`, whose tracks it starts from.
 """
 
 from __future__ import annotations
@@ -16,14 +16,14 @@ import numpy as np
 from numba import njit
 
 from .baselines import CoastingCVForecaster
-from .density import WorldGrid, rasterize_px
+from .density import WorldGrid
 from .scenarios import PED_RADIUS_M
 from .simulation import FRAME_S, SUBSTEP_S, SUBSTEPS_PER_FRAME
 from .social_force import rollout_positions
 
 
 @njit(cache=True)
-def _follow_back(pos: np.ndarray, pts: np.ndarray, starts: np.ndarray, link_px: float, max_gap: int,
+def _follow_back(pos: np.ndarray, pts: np.ndarray, starts: np.ndarray, link_px: float, max_missing: int,
                  vel: np.ndarray) -> None:
     """:meth:`SocialForceForecaster.desired_velocities` compiled (a Python loop over tracks and frames
     doubled the forecaster's time): ``pts`` holds every frame's points, oldest frame first, frame k
@@ -50,7 +50,7 @@ def _follow_back(pos: np.ndarray, pts: np.ndarray, starts: np.ndarray, link_px: 
                 cx, cy = pts[best, 0], pts[best, 1]
                 gap, oldest, ox, oy = 0, back, cx, cy
                 continue
-            if gap > max_gap:
+            if gap > max_missing:
                 break
         if oldest > 0:
             vel[i, 0] = (pos[i, 0] - ox) / oldest
@@ -65,9 +65,14 @@ class SocialForceForecaster(CoastingCVForecaster):
     aside and slow down for each other, then return to their course, so their velocity of the last
     1.6 s is a poor guess of where they are going. The goal is far ahead along the mean velocity;
     the preferred speed is the larger of the mean and the current speed, capped at
-    ``max_speed_mps`` (the simulator's largest); a track slower than ``still_mps`` stands, as in
-    constant velocity. Walls are not known here (the arena's edge is where people leave the map
-    anyway). Pixels become metres at ``metres_per_px`` (the env's grid); the map's v axis points
+    ``max_speed_mps`` (the simulator's largest). A track whose mean speed is below ``still_mps``
+    gets no goal and a preferred speed of 0, so the speed cap (1.3 x preferred) stops it within a
+    substep and nobody can push it: it stands, as a track without velocity does in constant
+    velocity (also when it moves now but had stood for the frames before). Walls are not known here:
+    in the open scenarios people meet the arena's edge only where they leave the map, but in
+    ``corridor`` and ``bottleneck`` the forecast walks them through the interior walls. The robot is
+    invisible to the forecast's crowd, as it is to the simulated one by default (``robot_visible``
+    False). Pixels become metres at ``metres_per_px`` (the env's grid); the map's v axis points
     down, a reflection the force law does not notice.
 
     Measured (``benchmarks/experiments/social_force_error.py``: ``crossing``, no misses, people
@@ -82,21 +87,25 @@ class SocialForceForecaster(CoastingCVForecaster):
     name = "social_force"
 
     def __init__(self, metres_per_px: float = WorldGrid().resolution_m, max_speed_mps: float = 1.8,
-                 still_mps: float = 0.05, link_px: float = 2.0, **tracker: float):
+                 still_mps: float = 0.05, link_px: float = 2.0, **tracker):  # tracker: CoastingCVForecaster's
         super().__init__(**tracker)
-        if not (metres_per_px > 0 and max_speed_mps > 0 and still_mps >= 0 and link_px > 0):
-            raise ValueError(f"need metres_per_px > 0, max_speed_mps > 0, still_mps >= 0, link_px > 0; got "
-                             f"{metres_per_px}, {max_speed_mps}, {still_mps}, {link_px}")
+        for name, value, ok in (("metres_per_px", metres_per_px, metres_per_px > 0),
+                                ("max_speed_mps", max_speed_mps, max_speed_mps > 0),
+                                ("still_mps", still_mps, still_mps >= 0), ("link_px", link_px, link_px > 0)):
+            if not ok:
+                raise ValueError(f"SocialForceForecaster: {name} must be {'>= 0' if name == 'still_mps' else '> 0'}, "
+                                 f"got {value!r}")
         self.metres_per_px, self.max_speed_mps, self.still_mps = metres_per_px, max_speed_mps, still_mps
         self.link_px = link_px
 
     def desired_velocities(self, frames: list[np.ndarray], pos: np.ndarray, vel: np.ndarray) -> np.ndarray:
         """Mean velocity (px/frame) of each track ``pos``/``vel`` (now) over its observed history.
 
-        Each track is followed back frame by frame: where its current velocity estimate puts it one
-        frame earlier, the nearest detection within ``link_px`` continues it, and the velocity is
-        re-estimated from the points found; up to ``coast_frames`` frames in a row may be missing
-        (a coasting track starts with such a gap). The mean velocity is the displacement from the
+        Each track is followed back frame by frame: where its velocity puts it one frame earlier
+        (at first its fit, then the last step between two points found), the nearest detection
+        within ``link_px`` continues it; up to ``coast_frames`` frames in a row may be missing (a
+        coasting track starts with such a gap), bridged with that last step, so a person missed
+        right after turning is usually lost there. The mean velocity is the displacement from the
         oldest point found to now over the frames between; a track with no older point keeps ``vel``."""
         pts = [np.asarray(f, dtype=np.float64).reshape(-1, 2) for f in frames]
         starts = np.cumsum([0] + [len(p) for p in pts]).astype(np.int64)  # frame k's points: starts[k]:starts[k+1]
@@ -122,12 +131,7 @@ class SocialForceForecaster(CoastingCVForecaster):
         rollout_positions(pos, vel, goal, v_pref, np.zeros((0, 4)), PED_RADIUS_M, SUBSTEP_S, SUBSTEPS_PER_FRAME, out)
         return out / res
 
-    def from_points(self, frames: list[np.ndarray], height: int, width: int,
-                    masses: list[np.ndarray] | None = None) -> np.ndarray:
-        pos, vel, wts = self.tracks(frames, masses)
-        out = np.zeros((self.t_pred, height, width), dtype=np.float32)
-        if pos.shape[0]:
-            future = self.future_positions(pos, vel, self.desired_velocities(frames, pos, vel))
-            for k, p in enumerate(future):
-                out[k] = rasterize_px(p, height, width, weights=wts)
-        return out
+    def move(self, frames: list[np.ndarray], pos: np.ndarray, vel: np.ndarray) -> np.ndarray:
+        """The tracks' positions in each future frame ``(t_pred, N, 2)`` px: the social force from
+        their current fit, heading along their mean velocity (``from_points`` rasterises them)."""
+        return self.future_positions(pos, vel, self.desired_velocities(frames, pos, vel))

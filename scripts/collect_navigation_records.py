@@ -166,7 +166,6 @@ def sources_social_force_fp32() -> list[Source]:
     forecasts, iid misses at 0 and 0.3 (``runs/s29/test``)."""
     return _planner_sources(("forecast_mpc_social_force", "forecast_mpc_social_force_tuned"), "s29/test/{name}_m{r:g}")
 
-
 SETS = {
     "fp32": (sources, "docs/records/navigation_500.json",
              "500-episode test records (seeds 1000-1499, crossing, iid misses), 2-core fp32 machine, 16-17 Dec 2026."),
@@ -207,7 +206,7 @@ SETS = {
     "social_force_fp32": (sources_social_force_fp32, "docs/records/social_force_fp32.json",
                           "500-episode test records (seeds 1000-1499, crossing, iid misses at 0 and 0.3), 2-core fp32 "
                           "machine (AMD EPYC, AVX2), 22 Dec 2026: forecast_mpc_social_force (the coasting tracks run "
-                          "forward by the social force, crowdnav_env.baselines.SocialForceForecaster) with the shared "
+                          "forward by the social force, crowdnav_env.social_force_forecast.SocialForceForecaster) with the shared "
                           "planner setting and with its own (forecast_mpc_social_force_tuned, SOCIAL_FORCE_TUNED), on "
                           "the same forecasts."),
     "dropouts_head_track_fp32": (sources_dropouts_head_track_fp32, "docs/records/dropouts_head_track_fp32.json",

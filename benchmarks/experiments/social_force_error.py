@@ -46,11 +46,13 @@ def rollout(pos: np.ndarray, vel: np.ndarray, heading: np.ndarray, v_pref: np.nd
 
 
 def unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Velocities ``(N, 2)`` -> their directions ``(N, 2)`` and speeds ``(N,)``."""
     speed = np.hypot(v[:, 0], v[:, 1])
     return v / np.maximum(speed, 1e-9)[:, None], speed
 
 
 def errors(crowds: int) -> dict[str, np.ndarray]:
+    """Per row of the module docstring, the position errors ``(12, people)`` in metres."""
     grid, sf = WorldGrid(), SocialForceForecaster()
     ahead = np.arange(1, 13)[:, None, None]
     out: dict[str, list[np.ndarray]] = {}
@@ -60,10 +62,12 @@ def errors(crowds: int) -> dict[str, np.ndarray]:
         pos, goal, act = [], [], []
         for _ in range(60):
             sim.step_frame()
-            pos.append(sim.pos.copy()), goal.append(sim.goal.copy()), act.append(sim.active.copy())
+            pos.append(sim.pos.copy())
+            goal.append(sim.goal.copy())
+            act.append(sim.active.copy())
         for t in range(10, 45, 3):
             who = np.array([i for i in range(sim.n) if all(act[t + f][i] and np.allclose(goal[t + f][i], goal[t][i])
-                                                           for f in range(-7, 13))])
+                                                           for f in range(-7, 13))], dtype=np.int64)
             truth = np.stack([pos[t + f][who] for f in range(1, 13)])  # (12, n, 2) m
             frames = [grid.world_to_px(pos[k][act[k]]) for k in range(t - 7, t + 1)]
             tp, tv, _ = sf.tracks(frames)  # no misses: the first rows are the last frame's people, in order

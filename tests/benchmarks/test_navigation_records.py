@@ -302,8 +302,8 @@ def test_the_social_force_records_give_the_quoted_numbers():
     for key, rates in quoted.items():
         r = by_key[key]
         assert (r["collision_rate"], r["success_rate"], r["timeout_rate"]) == pytest.approx(rates), key
-    lo, hi = by_key[("forecast_mpc_social_force_tuned", 0.0)]["success_rate_ci"]
-    assert 0.875 < lo < 0.90 < 0.908 < hi < 0.935  # above 0.90, with an interval that does not exclude less
+    # as quoted: 90.8% [87.9, 93.0], above 0.90 with an interval that does not exclude less
+    assert by_key[("forecast_mpc_social_force_tuned", 0.0)]["success_rate_ci"] == pytest.approx([0.879, 0.930], abs=5e-4)
     tuned = "forecast_mpc_social_force_tuned"
     pairs = {0.0: {("forecast_mpc_constant_velocity_coast_tuned", TRACKERS_FP32): ((40, 34), (19, 40)),
                    ("forecast_mpc_constant_velocity_tuned", TRACKERS_FP32): ((41, 35), (21, 40)),
@@ -314,7 +314,15 @@ def test_the_social_force_records_give_the_quoted_numbers():
              0.3: {("forecast_mpc_constant_velocity_coast_tuned", TRACKERS_FP32): ((70, 90), (75, 84)),
                    ("forecast_mpc_crowdmac_tracks_tuned", TUNED_FP32): ((62, 96), (77, 73)),
                    ("forecast_mpc_constant_velocity_tuned", TRACKERS_FP32): ((167, 54), (46, 197)),
+                   ("forecast_mpc_crowdmac_tracks_dropouts_tuned", DROPOUTS_IID): ((72, 96), (83, 86)),
+                   ("forecast_mpc_social_force", SOCIAL_FORCE): ((65, 55), (64, 64)),
                    ("forecast_mpc_oracle", RECORDS): ((4, 196), (166, 2))}}
+    # the same comparison at miss 0 with the shared setting on both sides (no caution tuned for either)
+    shared = {("forecast_mpc_constant_velocity_coast", RECORDS): ((41, 30), (18, 28)),
+              ("forecast_mpc_constant_velocity", RECORDS): ((39, 36), (21, 32)),
+              ("forecast_mpc_crowdmac_tracks", RECORDS): ((76, 37), (22, 30))}
+    for (other, other_path), want in shared.items():
+        assert discordant(path, "forecast_mpc_social_force:0.0", other_path, f"{other}:0.0") == want, other
     for rate, against in pairs.items():
         for (other, other_path), want in against.items():
             assert discordant(path, f"{tuned}:{rate}", other_path, f"{other}:{rate}") == want, (rate, other)

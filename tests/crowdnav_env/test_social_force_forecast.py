@@ -50,7 +50,7 @@ def test_social_force_heads_where_a_person_was_going_not_where_they_step_aside_t
     np.testing.assert_allclose(drift / np.hypot(*drift), heading, atol=0.02)  # back on course, not north-east
     # followed back through missed frames (a coasting track): the same mean velocity
     gappy = [p.copy() for p in pts]
-    gappy[-3] = gappy[-4] = np.zeros((0, 2))
+    gappy[-5] = gappy[-6] = np.zeros((0, 2))  # two frames missed on the straight part
     np.testing.assert_allclose(sf.desired_velocities(gappy, pos, vel), [(walk[-1] - walk[0]) / 7], atol=1e-9)
     # nobody earlier within link_px (someone new): the tracker's velocity stays
     np.testing.assert_allclose(sf.desired_velocities([np.zeros((0, 2))] * 7 + pts[-1:], pos, vel), vel)
@@ -74,10 +74,12 @@ def test_social_force_rollout_is_the_simulators_crowd_model():
         np.testing.assert_allclose(sim.step_frame()[-1], out[k], atol=1e-6)
 
 
-def test_social_force_rejects_bad_settings():
-    with pytest.raises(ValueError, match="metres_per_px"):
-        SocialForceForecaster(metres_per_px=0.0)
-    with pytest.raises(ValueError, match="link_px"):
-        SocialForceForecaster(link_px=0.0)
+@pytest.mark.parametrize("bad", [{"metres_per_px": 0.0}, {"max_speed_mps": 0.0}, {"still_mps": -0.1}, {"link_px": 0.0}])
+def test_social_force_rejects_bad_settings(bad):
+    with pytest.raises(ValueError, match=next(iter(bad))):
+        SocialForceForecaster(**bad)
+
+
+def test_social_force_rejects_bad_tracker_settings():
     with pytest.raises(ValueError, match="coast_frames"):
         SocialForceForecaster(coast_frames=-1)
