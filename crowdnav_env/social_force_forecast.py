@@ -68,7 +68,7 @@ class SocialForceForecaster(CoastingCVForecaster):
     ``max_speed_mps`` (the simulator's largest). A track whose mean speed is below ``still_mps``
     gets no goal and a preferred speed of 0, so the speed cap (1.3 x preferred) stops it within a
     substep and nobody can push it: it stands, as a track without velocity does in constant
-    velocity (also when it moves now but had stood for the frames before). Walls are not known here:
+    velocity (also a track that moves now but whose mean over its history is that slow). Walls are not known here:
     in the open scenarios people meet the arena's edge only where they leave the map, but in
     ``corridor`` and ``bottleneck`` the forecast walks them through the interior walls. The robot is
     invisible to the forecast's crowd, as it is to the simulated one by default (``robot_visible``
@@ -80,7 +80,7 @@ class SocialForceForecaster(CoastingCVForecaster):
     mean position error 3.2 s ahead 0.78 m for constant velocity on the same tracks, 0.56 m for
     this forecaster. From the true positions: 0.66 m for constant velocity, 0.59 m for the social
     force heading where the person heads now, 0.46 m heading along their 8-frame mean velocity,
-    and 0.17 m given each person's true goal direction and preferred speed: the unknown goal is
+    and 0.15 m given each person's true goal and preferred speed: the unknown goal is
     most of what remains.
     """
 
@@ -105,7 +105,7 @@ class SocialForceForecaster(CoastingCVForecaster):
         (at first its fit, then the last step between two points found), the nearest detection
         within ``link_px`` continues it; up to ``coast_frames`` frames in a row may be missing (a
         coasting track starts with such a gap), bridged with that last step, so a person missed
-        right after turning is usually lost there. The mean velocity is the displacement from the
+        right after turning can be lost there. The mean velocity is the displacement from the
         oldest point found to now over the frames between; a track with no older point keeps ``vel``."""
         pts = [np.asarray(f, dtype=np.float64).reshape(-1, 2) for f in frames]
         starts = np.cumsum([0] + [len(p) for p in pts]).astype(np.int64)  # frame k's points: starts[k]:starts[k+1]

@@ -160,11 +160,11 @@ def sources_max_coast_fp32() -> list[Source]:
                             rates=(0.0,))
 
 
-
 def sources_social_force_fp32() -> list[Source]:
     """The social-force forecaster's planners, the shared setting and ``SOCIAL_FORCE_TUNED``, on the same
     forecasts, iid misses at 0 and 0.3 (``runs/s29/test``)."""
     return _planner_sources(("forecast_mpc_social_force", "forecast_mpc_social_force_tuned"), "s29/test/{name}_m{r:g}")
+
 
 SETS = {
     "fp32": (sources, "docs/records/navigation_500.json",

@@ -7,10 +7,10 @@ been in view for the 8 observed frames and keeps their goal for the next 12 (nob
 Rows, from the detections only (the forecasters' own tracks) down to the simulator's hidden state:
 
 * ``constant_velocity`` and ``social_force`` on the tracks of ``SocialForceForecaster.tracks``;
-* from the true positions (perfect tracks): constant velocity over the last frame; the social
-  force heading where the person heads now; heading along their 8-frame mean velocity (at the
-  larger of its speed and the current one, as ``social_force`` does); heading for their true goal
-  at their true preferred speed.
+* from the true positions (perfect tracks): constant velocity over the last frame;
+  ``SocialForceForecaster.future_positions`` heading where the person heads now, and heading along
+  their 8-frame mean velocity; the simulator's update with each person's true goal and preferred
+  speed.
 
 Why: it says which unknown is worth estimating better. The numbers quoted in
 ``crowdnav_env.social_force_forecast.SocialForceForecaster`` come from this script.
@@ -37,18 +37,12 @@ from crowdnav_env.social_force import rollout_positions  # noqa: E402
 LEADS = (0, 3, 7, 11)  # future frame indices: 0.4, 1.6, 3.2, 4.8 s
 
 
-def rollout(pos: np.ndarray, vel: np.ndarray, heading: np.ndarray, v_pref: np.ndarray) -> np.ndarray:
-    """Social force from (pos m, vel m/s), walking along unit ``heading`` at ``v_pref``: ``(12, N, 2)`` m."""
+def true_goal_rollout(pos: np.ndarray, vel: np.ndarray, goal: np.ndarray, v_pref: np.ndarray) -> np.ndarray:
+    """The simulator's own update from (pos m, vel m/s) with everyone's true goal (m) and preferred
+    speed (m/s), without contacts: ``(12, N, 2)`` m."""
     out = np.empty((12, len(pos), 2))
-    rollout_positions(pos, vel, pos + 100.0 * heading, v_pref, np.zeros((0, 4)), PED_RADIUS_M, SUBSTEP_S,
-                      SUBSTEPS_PER_FRAME, out)
+    rollout_positions(pos, vel, goal, v_pref, np.zeros((0, 4)), PED_RADIUS_M, SUBSTEP_S, SUBSTEPS_PER_FRAME, out)
     return out
-
-
-def unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Velocities ``(N, 2)`` -> their directions ``(N, 2)`` and speeds ``(N,)``."""
-    speed = np.hypot(v[:, 0], v[:, 1])
-    return v / np.maximum(speed, 1e-9)[:, None], speed
 
 
 def errors(crowds: int) -> dict[str, np.ndarray]:
@@ -74,19 +68,19 @@ def errors(crowds: int) -> dict[str, np.ndarray]:
             rows = np.searchsorted(np.flatnonzero(act[t]), who)
             want = sf.desired_velocities(frames, tp, tv)
             p = pos[t][who]
-            v_last = (pos[t][who] - pos[t - 1][who]) / FRAME_S
+            v_last = (pos[t][who] - pos[t - 1][who]) / FRAME_S  # m/s
             v_mean = (pos[t][who] - pos[t - 7][who]) / (7 * FRAME_S)
-            h_last, s_last = unit(v_last)
-            h_mean, s_mean = unit(v_mean)
-            h_goal, _ = unit(goal[t][who] - p)
+            p_px = grid.world_to_px(p)
+            last_px, mean_px = (v * np.array([1.0, -1.0]) * FRAME_S / grid.resolution_m for v in (v_last, v_mean))
             preds = {
                 "constant_velocity (tracks)": grid.px_to_world(tp[rows][None] + ahead * tv[rows][None]),
                 "social_force (tracks)": grid.px_to_world(sf.future_positions(tp, tv, want)[:, rows]),
                 "true positions: constant velocity": p[None] + ahead * v_last[None] * FRAME_S,
-                "true positions: social force, heading now": rollout(p, v_last, h_last, np.minimum(s_last, 1.8)),
-                "true positions: social force, 8-frame mean heading": rollout(
-                    p, v_last, h_mean, np.minimum(np.maximum(s_mean, s_last), 1.8)),
-                "true positions: social force, true goal and speed": rollout(p, v_last, h_goal, sim.v_pref[who]),
+                "true positions: social force, heading now": grid.px_to_world(sf.future_positions(p_px, last_px)),
+                "true positions: social force, 8-frame mean heading": grid.px_to_world(
+                    sf.future_positions(p_px, last_px, mean_px)),
+                "true positions: social force, true goal and speed": true_goal_rollout(p, v_last, goal[t][who],
+                                                                                        sim.v_pref[who]),
             }
             for name, q in preds.items():
                 out.setdefault(name, []).append(np.hypot(*(q - truth).transpose(2, 0, 1)))  # (12, n)

@@ -46,6 +46,14 @@ def discordant(path_a, spec_a: str, path_b, spec_b: str) -> tuple[tuple[int, int
     return tuple((res[k]["a_only"], res[k]["b_only"]) for k in ("successes", "collisions"))
 
 
+def assert_pairs(path, spec: str, pairs: dict) -> None:
+    """Record ``spec`` ("AGENT:RATE") of ``path`` against each ``(other, other_path)`` at the same rate:
+    the quoted ((successes), (collisions)) only here / only there."""
+    rate = spec.rsplit(":", 1)[1]
+    for (other, other_path), want in pairs.items():
+        assert discordant(path, spec, other_path, f"{other}:{rate}") == want, (spec, other)
+
+
 @pytest.mark.parametrize("path", [RECORDS, TUNED_BF16, TUNED_FP32, TRACKERS_FP32, TRACK_MISSES, DROPOUTS_IID,
                                   DROPOUTS_TRACK, DROPOUTS_RETUNED, MAX_COAST, SOCIAL_FORCE], ids=lambda p: p.name)
 def test_every_record_agrees_with_its_own_episodes(path):
@@ -288,8 +296,7 @@ def test_a_one_planner_record_gives_the_quoted_numbers(set_name):
         if rate == 0.0:
             lo, hi = r["success_rate_ci"]
             assert lo < 0.90 < hi < 0.91  # as quoted: below 0.90, an interval that does not exclude it
-        for (other, other_path), want in pairs.items():
-            assert discordant(path, f"{agent}:{rate}", other_path, f"{other}:{rate}") == want, (rate, other)
+        assert_pairs(path, f"{agent}:{rate}", pairs)
 
 
 def test_the_social_force_records_give_the_quoted_numbers():
@@ -321,11 +328,9 @@ def test_the_social_force_records_give_the_quoted_numbers():
     shared = {("forecast_mpc_constant_velocity_coast", RECORDS): ((41, 30), (18, 28)),
               ("forecast_mpc_constant_velocity", RECORDS): ((39, 36), (21, 32)),
               ("forecast_mpc_crowdmac_tracks", RECORDS): ((76, 37), (22, 30))}
-    for (other, other_path), want in shared.items():
-        assert discordant(path, "forecast_mpc_social_force:0.0", other_path, f"{other}:0.0") == want, other
+    assert_pairs(path, "forecast_mpc_social_force:0.0", shared)
     for rate, against in pairs.items():
-        for (other, other_path), want in against.items():
-            assert discordant(path, f"{tuned}:{rate}", other_path, f"{other}:{rate}") == want, (rate, other)
+        assert_pairs(path, f"{tuned}:{rate}", against)
 
 
 def test_collector_refuses_a_record_of_another_miss_mode(tmp_path):
