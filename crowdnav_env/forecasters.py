@@ -262,6 +262,8 @@ FORECASTERS: dict[str, Callable[[], Forecaster]] = {
     "constant_velocity_coast": _lazy("crowdnav_env.baselines", "CoastingCVForecaster"),
     # the coasting tracks moved by the simulator's own crowd model (social force), not in a straight line
     "social_force": _lazy("crowdnav_env.social_force_forecast", "SocialForceForecaster"),
+    # the same, each person's desired velocity solved from the update instead of their mean velocity
+    "social_force_fit": _lazy("crowdnav_env.social_force_fit", "SocialForceFitForecaster"),
 }
 
 

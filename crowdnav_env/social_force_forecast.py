@@ -24,14 +24,19 @@ from .social_force import rollout_positions
 
 @njit(cache=True)
 def _follow_back(pos: np.ndarray, pts: np.ndarray, starts: np.ndarray, link_px: float, max_missing: int,
-                 vel: np.ndarray) -> None:
-    """:meth:`SocialForceForecaster.desired_velocities` compiled (a Python loop over tracks and frames
+                 vel: np.ndarray, found: np.ndarray) -> None:
+    """:meth:`SocialForceForecaster.follow_back` compiled (a Python loop over tracks and frames
     doubled the forecaster's time): ``pts`` holds every frame's points, oldest frame first, frame k
     at ``starts[k]:starts[k + 1]``; ``vel`` ``(N, 2)`` comes in as the tracks' velocities and leaves
-    as their mean velocities."""
+    as their mean velocities; ``found`` ``(N, frames)``, all -1 on entry, gets the index into ``pts``
+    of each track's point in each frame (the last frame's: a point exactly at the track)."""
     n_frames = starts.shape[0] - 1
     for i in range(pos.shape[0]):
         cx, cy = pos[i, 0], pos[i, 1]
+        for j in range(starts[n_frames - 1], starts[n_frames]):
+            if pts[j, 0] == cx and pts[j, 1] == cy:
+                found[i, n_frames - 1] = j
+                break
         vx, vy = vel[i, 0], vel[i, 1]
         gap = 0
         oldest = -1
@@ -46,6 +51,7 @@ def _follow_back(pos: np.ndarray, pts: np.ndarray, starts: np.ndarray, link_px: 
                 if d < best_d:
                     best, best_d = j, d
             if best >= 0 and best_d <= link_px:
+                found[i, k] = best
                 vx, vy = (cx - pts[best, 0]) / gap, (cy - pts[best, 1]) / gap
                 cx, cy = pts[best, 0], pts[best, 1]
                 gap, oldest, ox, oy = 0, back, cx, cy
@@ -101,23 +107,36 @@ class SocialForceForecaster(CoastingCVForecaster):
     def desired_velocities(self, frames: list[np.ndarray], pos: np.ndarray, vel: np.ndarray) -> np.ndarray:
         """Mean velocity (px/frame) of each track ``pos``/``vel`` (now) over its observed history.
 
-        Each track is followed back frame by frame: where its velocity puts it one frame earlier
-        (at first its fit, then the last step between two points found), the nearest detection
-        within ``link_px`` continues it; up to ``coast_frames`` frames in a row may be missing (a
-        coasting track starts with such a gap), bridged with that last step, so a person missed
-        right after turning can be lost there. The mean velocity is the displacement from the
-        oldest point found to now over the frames between; a track with no older point keeps ``vel``."""
+        Each track is followed back frame by frame (:meth:`follow_back`). The mean velocity is the
+        displacement from the oldest point found to now over the frames between; a track with no
+        older point keeps ``vel``."""
+        return self.follow_back(frames, pos, vel)[0]
+
+    def follow_back(self, frames: list[np.ndarray], pos: np.ndarray, vel: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Each track's observed history: mean velocities ``(N, 2)`` px/frame, the index of its point
+        in each frame ``(N, frames)`` (-1: none), and every frame's points ``(P, 2)`` with the start
+        of each frame's run in them ``(frames + 1,)``.
+
+        Where a track's velocity puts it one frame earlier (at first its fit, then the last step
+        between two points found), the nearest detection within ``link_px`` continues it; up to
+        ``coast_frames`` frames in a row may be missing (a coasting track starts with such a gap),
+        bridged with that last step, so a person missed right after turning can be lost there."""
         pts = [np.asarray(f, dtype=np.float64).reshape(-1, 2) for f in frames]
         starts = np.cumsum([0] + [len(p) for p in pts]).astype(np.int64)  # frame k's points: starts[k]:starts[k+1]
-        out = np.array(vel, dtype=np.float64, copy=True).reshape(-1, 2)
-        _follow_back(np.ascontiguousarray(pos, dtype=np.float64).reshape(-1, 2), np.concatenate(pts), starts,
-                     float(self.link_px), int(self.coast_frames), out)
-        return out
+        mean = np.array(vel, dtype=np.float64, copy=True).reshape(-1, 2)
+        found = np.full((len(mean), len(pts)), -1, dtype=np.int64)
+        all_pts = np.concatenate(pts)
+        _follow_back(np.ascontiguousarray(pos, dtype=np.float64).reshape(-1, 2), all_pts, starts,
+                     float(self.link_px), int(self.coast_frames), mean, found)
+        return mean, found, all_pts, starts
 
-    def future_positions(self, pos_px: np.ndarray, vel_px: np.ndarray,
-                         desired_px: np.ndarray | None = None) -> np.ndarray:
+    def future_positions(self, pos_px: np.ndarray, vel_px: np.ndarray, desired_px: np.ndarray | None = None,
+                         exact_speed: np.ndarray | bool = False) -> np.ndarray:
         """Tracks now (px, px/frame) and their desired velocities (px/frame; default ``vel_px``) ->
-        their positions ``(t_pred, N, 2)`` in px, one per future frame."""
+        their positions ``(t_pred, N, 2)`` in px, one per future frame. The preferred speed is the
+        desired one where ``exact_speed`` (bool, or ``(N,)`` bools) holds, else the larger of the
+        desired and the current speed (the class docstring); both capped at ``max_speed_mps``."""
         res = self.metres_per_px
         pos = np.ascontiguousarray(pos_px, dtype=np.float64) * res  # (N, 2) m
         vel = np.ascontiguousarray(vel_px, dtype=np.float64) * (res / FRAME_S)  # (N, 2) m/s
@@ -126,7 +145,8 @@ class SocialForceForecaster(CoastingCVForecaster):
         moving = speed_want > self.still_mps
         heading = np.where(moving[:, None], want / np.maximum(speed_want, 1e-9)[:, None], 0.0)
         goal = pos + 100.0 * heading  # far ahead: nobody arrives within the horizon
-        v_pref = np.where(moving, np.minimum(np.maximum(speed_want, speed_now), self.max_speed_mps), 0.0)
+        speed = np.where(exact_speed, speed_want, np.maximum(speed_want, speed_now))
+        v_pref = np.where(moving, np.minimum(speed, self.max_speed_mps), 0.0)
         out = np.empty((self.t_pred, pos.shape[0], 2))
         rollout_positions(pos, vel, goal, v_pref, np.zeros((0, 4)), PED_RADIUS_M, SUBSTEP_S, SUBSTEPS_PER_FRAME, out)
         return out / res

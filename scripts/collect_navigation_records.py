@@ -32,7 +32,9 @@ on the cell-wise larger of that head's and the coasting tracker's forecast
 (``forecast_mpc_crowdmac_tracks_dropouts_max_coast_tuned``), ``runs/s28/test`` (a fourth session).
 ``--set social_force_fp32``: the planners on the social-force rollout of the coasting tracks
 (``forecast_mpc_social_force`` and ``..._tuned``), one shared-forecast run per miss rate, ``runs/s29/test``
-(22 Dec, ``agents.evaluate --workers 2``).
+(22 Dec, ``agents.evaluate --workers 2``). ``--set social_force_fit_fp32``: the same with each person's
+desired velocity solved from the crowd model (``forecast_mpc_social_force_fit`` and ``..._tuned``),
+``runs/s30/test`` (a second session on 22 Dec, the same command).
 """
 
 from __future__ import annotations
@@ -166,6 +168,13 @@ def sources_social_force_fp32() -> list[Source]:
     return _planner_sources(("forecast_mpc_social_force", "forecast_mpc_social_force_tuned"), "s29/test/{name}_m{r:g}")
 
 
+def sources_social_force_fit_fp32() -> list[Source]:
+    """The social force with desired velocities solved from the update (``social_force_fit``), the shared
+    setting and ``SOCIAL_FORCE_FIT_TUNED``, on the same forecasts, iid misses at 0 and 0.3 (``runs/s30/test``)."""
+    return _planner_sources(("forecast_mpc_social_force_fit", "forecast_mpc_social_force_fit_tuned"),
+                            "s30/test/{name}_m{r:g}")
+
+
 SETS = {
     "fp32": (sources, "docs/records/navigation_500.json",
              "500-episode test records (seeds 1000-1499, crossing, iid misses), 2-core fp32 machine, 16-17 Dec 2026."),
@@ -209,6 +218,12 @@ SETS = {
                           "forward by the social force, crowdnav_env.social_force_forecast.SocialForceForecaster) with the shared "
                           "planner setting and with its own (forecast_mpc_social_force_tuned, SOCIAL_FORCE_TUNED), on "
                           "the same forecasts."),
+    "social_force_fit_fp32": (sources_social_force_fit_fp32, "docs/records/social_force_fit_fp32.json",
+                              "500-episode test records (seeds 1000-1499, crossing, iid misses at 0 and 0.3), 2-core "
+                              "fp32 machine (AMD EPYC, AVX2), 22 Dec 2026: forecast_mpc_social_force_fit (the social "
+                              "force on the coasting tracks, each person's desired velocity solved from the crowd "
+                              "model, crowdnav_env.social_force_fit) with the shared planner setting and with its own "
+                              "(forecast_mpc_social_force_fit_tuned, SOCIAL_FORCE_FIT_TUNED), on the same forecasts."),
     "dropouts_head_track_fp32": (sources_dropouts_head_track_fp32, "docs/records/dropouts_head_track_fp32.json",
                                  "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
                                  "(miss_mode track, rate 0.3, mean 5 frames), 2-core fp32 machine (AMD EPYC, AVX2), "

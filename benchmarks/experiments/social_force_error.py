@@ -6,14 +6,16 @@ Simulated ``crossing`` crowds without misses; every 3rd frame from 10 to 44, eac
 been in view for the 8 observed frames and keeps their goal for the next 12 (nobody respawns).
 Rows, from the detections only (the forecasters' own tracks) down to the simulator's hidden state:
 
-* ``constant_velocity`` and ``social_force`` on the tracks of ``SocialForceForecaster.tracks``;
+* ``constant_velocity``, ``social_force`` and ``social_force_fit`` (desired velocities solved from
+  the update, ``crowdnav_env.social_force_fit``) on the tracks of ``SocialForceForecaster.tracks``;
 * from the true positions (perfect tracks): constant velocity over the last frame;
   ``SocialForceForecaster.future_positions`` heading where the person heads now, and heading along
   their 8-frame mean velocity; the simulator's update with each person's true goal and preferred
   speed.
 
 Why: it says which unknown is worth estimating better. The numbers quoted in
-``crowdnav_env.social_force_forecast.SocialForceForecaster`` come from this script.
+``crowdnav_env.social_force_forecast.SocialForceForecaster`` and ``crowdnav_env.social_force_fit``
+come from this script.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ ROOT = Path(__file__).resolve().parents[2]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from crowdnav_env.social_force_fit import SocialForceFitForecaster  # noqa: E402
 from crowdnav_env.social_force_forecast import SocialForceForecaster  # noqa: E402
 from crowdnav_env.density import WorldGrid  # noqa: E402
 from crowdnav_env.scenarios import PED_RADIUS_M, SCENARIOS  # noqa: E402
@@ -47,7 +50,7 @@ def true_goal_rollout(pos: np.ndarray, vel: np.ndarray, goal: np.ndarray, v_pref
 
 def errors(crowds: int) -> dict[str, np.ndarray]:
     """Per row of the module docstring, the position errors ``(12, people)`` in metres."""
-    grid, sf = WorldGrid(), SocialForceForecaster()
+    grid, sf, fit = WorldGrid(), SocialForceForecaster(), SocialForceFitForecaster()
     ahead = np.arange(1, 13)[:, None, None]
     out: dict[str, list[np.ndarray]] = {}
     for seed in range(crowds):
@@ -75,6 +78,7 @@ def errors(crowds: int) -> dict[str, np.ndarray]:
             preds = {
                 "constant_velocity (tracks)": grid.px_to_world(tp[rows][None] + ahead * tv[rows][None]),
                 "social_force (tracks)": grid.px_to_world(sf.future_positions(tp, tv, want)[:, rows]),
+                "social_force_fit (tracks)": grid.px_to_world(fit.move(frames, tp, tv)[:, rows]),
                 "true positions: constant velocity": p[None] + ahead * v_last[None] * FRAME_S,
                 "true positions: social force, heading now": grid.px_to_world(sf.future_positions(p_px, last_px)),
                 "true positions: social force, 8-frame mean heading": grid.px_to_world(

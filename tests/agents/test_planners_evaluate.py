@@ -86,14 +86,15 @@ def test_tuned_planners_are_the_exceptions():
         assert no_crowdmac.index(f"forecast_mpc_{fc}_tuned") == no_crowdmac.index(f"forecast_mpc_{fc}") + 1
 
 
-def test_social_force_planners_are_in_the_default_run_with_their_own_caution():
-    from agents.planners import FORECAST_TUNED, SOCIAL_FORCE_TUNED
+@pytest.mark.parametrize("fc, tuned", [("social_force", "SOCIAL_FORCE_TUNED"), ("social_force_fit", "SOCIAL_FORCE_FIT_TUNED")])
+def test_social_force_planners_are_in_the_default_run_with_their_own_caution(fc, tuned):
+    from agents import planners
 
     names = agents.available(crowdmac=False)  # no CrowdMAC needed: a tracker and the crowd model
-    assert names.index("forecast_mpc_social_force_tuned") == names.index("forecast_mpc_social_force") + 1
-    assert make_planner("forecast_mpc_social_force").params == FORECAST_TUNED
-    p = make_planner("forecast_mpc_social_force_tuned")
-    assert p.params == SOCIAL_FORCE_TUNED != FORECAST_TUNED and p.forecaster == "social_force"
+    assert names.index(f"forecast_mpc_{fc}_tuned") == names.index(f"forecast_mpc_{fc}") + 1
+    assert make_planner(f"forecast_mpc_{fc}").params == planners.FORECAST_TUNED
+    p = make_planner(f"forecast_mpc_{fc}_tuned")
+    assert p.params == getattr(planners, tuned) != planners.FORECAST_TUNED and p.forecaster == fc
 
 
 def test_dropouts_head_has_its_own_caution_beside_the_borrowed_one():

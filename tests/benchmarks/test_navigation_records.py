@@ -18,6 +18,7 @@ DROPOUTS_TRACK = RECORDS.with_name("dropouts_head_track_fp32.json")
 DROPOUTS_RETUNED = RECORDS.with_name("dropouts_head_retuned_fp32.json")
 MAX_COAST = RECORDS.with_name("max_coast_fp32.json")
 SOCIAL_FORCE = RECORDS.with_name("social_force_fp32.json")
+SOCIAL_FORCE_FIT = RECORDS.with_name("social_force_fit_fp32.json")
 KEYS = {"agent", "miss_mode", "miss_rate", "episodes", "success_rate", "collision_rate", "timeout_rate",
         "nav_time_s", "path_length_m", "min_distance_m", "discomfort_freq"}
 
@@ -55,7 +56,8 @@ def assert_pairs(path, spec: str, pairs: dict) -> None:
 
 
 @pytest.mark.parametrize("path", [RECORDS, TUNED_BF16, TUNED_FP32, TRACKERS_FP32, TRACK_MISSES, DROPOUTS_IID,
-                                  DROPOUTS_TRACK, DROPOUTS_RETUNED, MAX_COAST, SOCIAL_FORCE], ids=lambda p: p.name)
+                                  DROPOUTS_TRACK, DROPOUTS_RETUNED, MAX_COAST, SOCIAL_FORCE,
+                                  SOCIAL_FORCE_FIT], ids=lambda p: p.name)
 def test_every_record_agrees_with_its_own_episodes(path):
     recs = records(path)
     assert len({(r["agent"], r["training_seed"], r["miss_rate"]) for r in recs}) == len(recs)
@@ -331,6 +333,42 @@ def test_the_social_force_records_give_the_quoted_numbers():
     assert_pairs(path, "forecast_mpc_social_force:0.0", shared)
     for rate, against in pairs.items():
         assert_pairs(path, f"{tuned}:{rate}", against)
+
+
+def test_the_social_force_fit_records_give_the_quoted_numbers():
+    """docs/navigation.md, "Solving for the desired velocity": both settings, each against the planners of
+    its kind ((successes, collisions) only here / only there, paired by seed)."""
+    path, by_key = records_of_set("social_force_fit_fp32")
+    fit, tuned = "forecast_mpc_social_force_fit", "forecast_mpc_social_force_fit_tuned"
+    quoted = {(fit, 0.0): (0.034, 0.932, 0.034), (tuned, 0.0): (0.038, 0.944, 0.018),
+              (fit, 0.3): (0.288, 0.596, 0.116), (tuned, 0.3): (0.304, 0.62, 0.076)}
+    assert set(by_key) == set(quoted)
+    for key, rates in quoted.items():
+        r = by_key[key]
+        assert (r["collision_rate"], r["success_rate"], r["timeout_rate"]) == pytest.approx(rates), key
+    # as quoted: both intervals at miss 0 lie above 0.90
+    assert by_key[(tuned, 0.0)]["success_rate_ci"] == pytest.approx([0.920, 0.961], abs=5e-4)
+    assert by_key[(fit, 0.0)]["success_rate_ci"] == pytest.approx([0.906, 0.951], abs=5e-4)
+    tuned_pairs = {0.0: {("forecast_mpc_social_force_tuned", SOCIAL_FORCE): ((32, 14), (12, 19)),
+                         ("forecast_mpc_constant_velocity_coast_tuned", TRACKERS_FP32): ((42, 18), (12, 40)),
+                         ("forecast_mpc_constant_velocity_tuned", TRACKERS_FP32): ((42, 18), (14, 40)),
+                         ("forecast_mpc_crowdmac_tracks_tuned", TUNED_FP32): ((55, 22), (16, 42)),
+                         ("forecast_mpc_crowdmac_tracks_dropouts_tuned", DROPOUTS_IID): ((44, 19), (13, 38)),
+                         ("forecast_mpc_oracle", RECORDS): ((11, 24), (19, 4))},
+                   0.3: {("forecast_mpc_social_force_tuned", SOCIAL_FORCE): ((82, 64), (59, 76)),
+                         ("forecast_mpc_constant_velocity_coast_tuned", TRACKERS_FP32): ((84, 86), (70, 96)),
+                         ("forecast_mpc_crowdmac_tracks_tuned", TUNED_FP32): ((79, 95), (80, 93)),
+                         ("forecast_mpc_oracle", RECORDS): ((8, 182), (151, 4))}}
+    shared_pairs = {0.0: {("forecast_mpc_social_force", SOCIAL_FORCE): ((37, 22), (14, 20)),
+                          ("forecast_mpc_constant_velocity_coast", RECORDS): ((48, 22), (12, 28)),
+                          ("forecast_mpc_constant_velocity", RECORDS): ((40, 22), (11, 28)),
+                          ("forecast_mpc_crowdmac_tracks", RECORDS): ((77, 23), (16, 30))},
+                    0.3: {("forecast_mpc_social_force", SOCIAL_FORCE): ((73, 57), (54, 79)),
+                          ("forecast_mpc_constant_velocity_coast", RECORDS): ((91, 63), (50, 96)),
+                          ("forecast_mpc_crowdmac_tracks", RECORDS): ((108, 106), (88, 101))}}
+    for name, pairs in ((tuned, tuned_pairs), (fit, shared_pairs)):
+        for rate, against in pairs.items():
+            assert_pairs(path, f"{name}:{rate}", against)
 
 
 def test_collector_refuses_a_record_of_another_miss_mode(tmp_path):

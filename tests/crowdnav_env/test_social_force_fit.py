@@ -1,0 +1,100 @@
+import numpy as np
+import pytest
+
+from crowdnav_env.density import WorldGrid
+from crowdnav_env.env import CrowdNavEnv
+from crowdnav_env.forecasters import resolve_forecaster
+from crowdnav_env.scenarios import PED_RADIUS_M, SCENARIOS
+from crowdnav_env.simulation import CrowdSimulation
+from crowdnav_env.social_force import ANISOTROPY, PED_REPULSION_MPS2, PED_REPULSION_RANGE_M
+from crowdnav_env.social_force_fit import SocialForceFitForecaster, social_accelerations
+from crowdnav_env.social_force_forecast import SocialForceForecaster
+
+
+def test_social_accelerations_are_the_repulsion_law():
+    alone = social_accelerations(np.array([[0.0, 0.0], [5.0, 0.0]]), np.array([[1.0, 0.0], [0.0, 0.0]]))
+    np.testing.assert_allclose(alone, 0.0, atol=1e-9)  # 5 m apart: past the 3 m cut-off
+    d = 0.9
+    acc = social_accelerations(np.array([[0.0, 0.0], [d, 0.0]]), np.array([[1.0, 0.0], [1.0, 0.0]]))
+    mag = PED_REPULSION_MPS2 * np.exp((2 * PED_RADIUS_M - d) / PED_REPULSION_RANGE_M)
+    # the first walks towards the second (full weight), the second has the first behind it (ANISOTROPY)
+    np.testing.assert_allclose(acc, [[-mag, 0.0], [ANISOTROPY * mag, 0.0]], rtol=1e-9, atol=1e-9)
+
+
+def _crowd_frames(seed: int, frames: int = 30):
+    sim = CrowdSimulation(SCENARIOS["crossing"](), 20, np.random.default_rng(seed), np.array([6.5, -6.5]),
+                          np.array([-6.5, 6.5]))
+    pos, goal, act = [], [], []
+    for _ in range(frames):
+        sim.step_frame()
+        pos.append(sim.pos.copy())
+        goal.append(sim.goal.copy())
+        act.append(sim.active.copy())
+    return sim, pos, goal, act
+
+
+def test_inferred_desired_velocity_recovers_the_simulators_goal_and_speed():
+    grid, fit = WorldGrid(), SocialForceFitForecaster()
+    angle_fit, angle_mean, speed_fit, speed_mean = [], [], [], []
+    for seed in range(3):
+        sim, pos, goal, act = _crowd_frames(seed)
+        t = 20
+        frames = [grid.world_to_px(pos[k][act[k]]) for k in range(t - 7, t + 1)]
+        tp, tv, _ = fit.tracks(frames)
+        w_px, has = fit.inferred_desired(frames, tp, tv)
+        mean_px = fit.desired_velocities(frames, tp, tv)
+        ids = np.flatnonzero(act[t])  # the first tracks are the last frame's people, in order
+        keep = [r for r, i in enumerate(ids) if all(act[k][i] for k in range(t - 7, t + 1))
+                and np.allclose(goal[t - 7][i], goal[t][i]) and np.hypot(*(goal[t][i] - pos[t][i])) > 1.0]
+        assert has[keep].all()  # seen in all 8 frames: every triple is there
+        to_goal = goal[t][ids[keep]] - pos[t][ids[keep]]
+        want = sim.v_pref[ids[keep]]
+        for est, angles, speeds in ((w_px, angle_fit, speed_fit), (mean_px, angle_mean, speed_mean)):
+            w = grid.px_to_world(est[keep]) - grid.px_to_world(np.zeros((1, 2)))  # px/frame -> m/frame, v flipped
+            w = w / 0.4  # m/s
+            angles.append(np.abs(np.angle(np.exp(1j * (np.arctan2(w[:, 1], w[:, 0])
+                                                       - np.arctan2(to_goal[:, 1], to_goal[:, 0]))))))
+            speeds.append(np.abs(np.hypot(*w.T) - want))
+    angle_fit, angle_mean = np.degrees(np.concatenate(angle_fit)), np.degrees(np.concatenate(angle_mean))
+    speed_fit, speed_mean = np.concatenate(speed_fit), np.concatenate(speed_mean)
+    assert len(angle_fit) > 20
+    assert angle_fit.mean() < 3.0 and speed_fit.mean() < 0.05  # degrees, m/s
+    assert angle_fit.mean() < 0.5 * angle_mean.mean() and speed_fit.mean() < 0.5 * speed_mean.mean()
+
+
+def test_a_track_without_three_detections_in_a_row_keeps_the_mean_velocity():
+    walk = [np.array([[10.0 + t, 40.0]]) for t in range(8)]
+    gappy = [walk[k] if k in (0, 2, 4, 6, 7) else np.zeros((0, 2)) for k in range(8)]  # no triple
+    fit = SocialForceFitForecaster()
+    pos, vel = walk[-1].astype(float), np.array([[1.0, 0.0]])
+    w, has = fit.inferred_desired(gappy, pos, vel)
+    assert not has.any()
+    np.testing.assert_allclose(w, fit.desired_velocities(gappy, pos, vel))
+    w, has = fit.inferred_desired(walk, pos, vel)  # a steady walk: the desired velocity is the walk's
+    assert has.all()
+    np.testing.assert_allclose(w, [[1.0, 0.0]], atol=1e-9)
+    # with the inferred speed the preferred speed, a steady walker forecast is constant velocity
+    np.testing.assert_allclose(fit.move(walk, pos, vel), SocialForceForecaster().move(walk, pos, vel), atol=1e-9)
+
+
+def test_social_force_fit_in_the_env_is_deterministic_and_named():
+    assert resolve_forecaster("social_force_fit").name == "social_force_fit"
+    runs = []
+    for _ in range(2):
+        env = CrowdNavEnv(forecaster="social_force_fit", miss_rate=0.3)
+        obs, _ = env.reset(seed=3)
+        for _ in range(9):
+            obs, *_ = env.step(np.zeros(2, np.float32))
+        runs.append(obs["forecast"])
+        env.close()
+    assert runs[0].shape == (12, 80, 80) and np.isfinite(runs[0]).all() and runs[0].sum() > 1.0
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def test_exact_speed_takes_the_desired_speed():
+    sf = SocialForceForecaster()
+    pos, vel, want = np.array([[10.0, 40.0]]), np.array([[2.0, 0.0]]), np.array([[1.0, 0.0]])  # px/frame
+    slow = sf.future_positions(pos, vel, want, exact_speed=True)
+    fast = sf.future_positions(pos, vel, want)  # the larger of desired and current
+    assert np.diff(slow[:, 0, 0])[-1] == pytest.approx(1.0, rel=0.02)
+    assert np.diff(fast[:, 0, 0])[-1] == pytest.approx(2.0, rel=0.02)
