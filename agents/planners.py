@@ -302,7 +302,7 @@ SOCIAL_FORCE_TUNED = MPCParams(threshold=0.42, w_progress=3.0, w_hard=3.0)  # di
 # ``forecast_mpc_social_force_fit_tuned``): the same grid, rule and seeds, 22 Dec, AMD fp32 machine
 # (runs/s30/tune_fit_*.jsonl), best mean success: 94.0 / 69.5% success, 2.5 / 24.5% collisions at miss
 # 0 / 0.3 (the shared setting 91.0 / 66.5%; SOCIAL_FORCE_TUNED's point 92.0 / 64.0%; 0.5, 3, 6 was 0.25
-# points of mean success behind, 95.0 / 68.0%). Threshold 0.6 turned arrivals into collisions (7-10% at
+# points of mean success behind, 95.0 / 68.0%). Threshold 0.6 turned arrivals into collisions (7-12.5% at
 # miss 0); 0.42 gave 87.5-92.0% success there. On the test seeds: docs/navigation.md.
 SOCIAL_FORCE_FIT_TUNED = MPCParams(w_progress=1.0, w_hard=3.0)  # threshold 0.5, discount 0.8, the candidates: as FORECAST_TUNED
 

@@ -12,11 +12,16 @@ with ``v`` and ``dv/dt`` finite differences of the detections (0.4 s apart) and 
 repulsion of the people detected in the middle frame. Averaged over every such triple in the
 observed history. A track with no triple (a short or gappy track) falls back to the mean velocity.
 
+What the inversion does not see ends up in ``w``: neighbours missed in the middle frame, walls, a
+visible robot, pymunk's contacts and the speed cap. Each triple counts equally, so one wrong link
+(the track jumping to somebody else) biases the mean; a median would resist it (not tried).
+
 Measured (``benchmarks/experiments/social_force_error.py``: ``crossing``, no misses, 40 crowds,
 4,274 person forecasts), mean position error on the tracker's tracks 1.6 / 3.2 / 4.8 s ahead:
 0.13 / 0.29 / 0.50 m, against 0.24 / 0.56 / 0.91 m with the mean velocity (``social_force``) and
-0.07 / 0.15 / 0.23 m from the true positions with each person's true goal and preferred speed.
-Like ``social_force`` it knows the simulator's crowd model and its parameters
+0.07 / 0.15 / 0.23 m from the true positions with each person's true goal and preferred speed;
+the direction is 3.0 degrees off the true goal's on average (mean velocity: 6.9), the speed 0.024
+m/s (0.111). Like ``social_force`` it knows the simulator's crowd model and its parameters
 (``social_force.py``), though not the goals; on real crowds the inversion is only as good as the
 model. Under misses fewer tracks have three detections in a row, and more fall back.
 """
@@ -47,7 +52,8 @@ def social_accelerations(pos_m: np.ndarray, heading_mps: np.ndarray) -> np.ndarr
     speed = np.hypot(vel[:, 0], vel[:, 1])
     unit = np.where(speed[:, None] > 1e-9, vel / np.maximum(speed, 1e-9)[:, None], np.array([1.0, 0.0]))
     new_vel = np.empty((n, 2))
-    social_force_velocities(pos, vel, pos + 1000.0 * unit, np.full(n, _PROBE_SPEED_MPS), np.ones(n, dtype=np.bool_),
+    goal = pos + 1000.0 * unit  # m: far enough that the arrival slow-down (within 0.5 m) never applies
+    social_force_velocities(pos, vel, goal, np.full(n, _PROBE_SPEED_MPS), np.ones(n, dtype=np.bool_),
                             np.zeros((0, 4)), PED_RADIUS_M, np.array([0.0, 0.0, -1.0]), SUBSTEP_S, new_vel)
     return (new_vel - vel) / SUBSTEP_S - (_PROBE_SPEED_MPS * unit - vel) / RELAXATION_TIME_S
 
@@ -74,8 +80,8 @@ class SocialForceFitForecaster(SocialForceForecaster):
             v_in, v_out = (mid - before) / FRAME_S, (after - mid) / FRAME_S  # m/s over each interval
             v_mid = 0.5 * (v_in + v_out)
             crowd = pts[starts[k]:starts[k + 1]] * res  # everyone detected in frame k, m
-            heading = np.zeros_like(crowd)
-            heading[found[ok, k] - starts[k]] = v_mid
+            heading = np.zeros_like(crowd)  # facing of those not in a triple: unused
+            heading[found[ok, k] - starts[k]] = v_mid  # two tracks on one point: the last one's
             force = social_accelerations(crowd, heading)[found[ok, k] - starts[k]]
             total[ok] += v_mid + RELAXATION_TIME_S * ((v_out - v_in) / FRAME_S - force)
             count[ok] += 1

@@ -116,7 +116,8 @@ class SocialForceForecaster(CoastingCVForecaster):
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Each track's observed history: mean velocities ``(N, 2)`` px/frame, the index of its point
         in each frame ``(N, frames)`` (-1: none), and every frame's points ``(P, 2)`` with the start
-        of each frame's run in them ``(frames + 1,)``.
+        of each frame's run in them ``(frames + 1,)``. In the last frame a track has a point only if
+        it sits exactly on one (a coasting track's position now is a prediction, not a detection).
 
         Where a track's velocity puts it one frame earlier (at first its fit, then the last step
         between two points found), the nearest detection within ``link_px`` continues it; up to

@@ -13,6 +13,10 @@ Rows, from the detections only (the forecasters' own tracks) down to the simulat
   their 8-frame mean velocity; the simulator's update with each person's true goal and preferred
   speed.
 
+Then, for the people on the tracks, how far each estimate of where they are going (their mean
+velocity; the one solved from the crowd model) is from the direction to their true goal and from
+their true preferred speed.
+
 Why: it says which unknown is worth estimating better. The numbers quoted in
 ``crowdnav_env.social_force_forecast.SocialForceForecaster`` and ``crowdnav_env.social_force_fit``
 come from this script.
@@ -50,9 +54,26 @@ def true_goal_rollout(pos: np.ndarray, vel: np.ndarray, goal: np.ndarray, v_pref
 
 def errors(crowds: int) -> dict[str, np.ndarray]:
     """Per row of the module docstring, the position errors ``(12, people)`` in metres."""
+    return measure(crowds)[0]
+
+
+def _desired_error(desired_px: np.ndarray, to_goal_m: np.ndarray, v_pref_mps: np.ndarray,
+                   grid: WorldGrid) -> np.ndarray:
+    """``(2, people)``: the angle (degrees) between a desired velocity (px/frame) and the direction to
+    the true goal (m), and its speed's error (m/s) against the true preferred speed."""
+    w = desired_px * np.array([1.0, -1.0]) * grid.resolution_m / FRAME_S  # m/s, the v axis points down
+    angle = np.angle(np.exp(1j * (np.arctan2(w[:, 1], w[:, 0]) - np.arctan2(to_goal_m[:, 1], to_goal_m[:, 0]))))
+    return np.stack([np.degrees(np.abs(angle)), np.abs(np.hypot(w[:, 0], w[:, 1]) - v_pref_mps)])
+
+
+def measure(crowds: int) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """:func:`errors`, and for the two estimates of where each tracked person is going (their mean
+    velocity, ``social_force``; solved from the crowd model, ``social_force_fit``) the direction and
+    speed errors ``(2, people)`` of :func:`_desired_error`."""
     grid, sf, fit = WorldGrid(), SocialForceForecaster(), SocialForceFitForecaster()
     ahead = np.arange(1, 13)[:, None, None]
     out: dict[str, list[np.ndarray]] = {}
+    desired: dict[str, list[np.ndarray]] = {}
     for seed in range(crowds):
         sim = CrowdSimulation(SCENARIOS["crossing"](), 20, np.random.default_rng(seed), np.array([6.5, -6.5]),
                               np.array([-6.5, 6.5]))
@@ -88,7 +109,11 @@ def errors(crowds: int) -> dict[str, np.ndarray]:
             }
             for name, q in preds.items():
                 out.setdefault(name, []).append(np.hypot(*(q - truth).transpose(2, 0, 1)))  # (12, n)
-    return {name: np.concatenate(e, axis=1) for name, e in out.items()}
+            for name, w in (("mean velocity (social_force)", want[rows]),
+                            ("solved from the model (social_force_fit)", fit.inferred_desired(frames, tp, tv)[0][rows])):
+                desired.setdefault(name, []).append(_desired_error(w, goal[t][who] - p, sim.v_pref[who], grid))
+    return ({name: np.concatenate(e, axis=1) for name, e in out.items()},
+            {name: np.concatenate(e, axis=1) for name, e in desired.items()})
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -97,12 +122,15 @@ def main(argv: list[str] | None = None) -> None:
     a = ap.parse_args(argv)
     if a.crowds < 1:
         ap.error("--crowds must be >= 1")
-    errs = errors(a.crowds)
+    errs, desired = measure(a.crowds)
     n = next(iter(errs.values())).shape[1]
     print(f"mean position error (m) of {n} person forecasts, {a.crowds} crowds, no misses")
     print(f"{'':55s} " + " ".join(f"{0.4 * (f + 1):5.1f} s" for f in LEADS))
     for name, e in errs.items():
         print(f"{name:55s} " + " ".join(f"{e[f].mean():7.3f}" for f in LEADS))
+    print("where the tracked people are going, against their true goal and preferred speed (mean error)")
+    for name, e in desired.items():
+        print(f"{name:55s} direction {e[0].mean():5.2f} deg, speed {e[1].mean():.3f} m/s")
 
 
 if __name__ == "__main__":

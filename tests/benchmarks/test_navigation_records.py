@@ -55,6 +55,14 @@ def assert_pairs(path, spec: str, pairs: dict) -> None:
         assert discordant(path, spec, other_path, f"{other}:{rate}") == want, (spec, other)
 
 
+def assert_rates(by_key: dict, quoted: dict) -> None:
+    """The records are exactly those quoted, each with its quoted (collision, success, timeout) rates."""
+    assert set(by_key) == set(quoted)
+    for key, rates in quoted.items():
+        r = by_key[key]
+        assert (r["collision_rate"], r["success_rate"], r["timeout_rate"]) == pytest.approx(rates), key
+
+
 @pytest.mark.parametrize("path", [RECORDS, TUNED_BF16, TUNED_FP32, TRACKERS_FP32, TRACK_MISSES, DROPOUTS_IID,
                                   DROPOUTS_TRACK, DROPOUTS_RETUNED, MAX_COAST, SOCIAL_FORCE,
                                   SOCIAL_FORCE_FIT], ids=lambda p: p.name)
@@ -307,10 +315,7 @@ def test_the_social_force_records_give_the_quoted_numbers():
     path, by_key = records_of_set("social_force_fp32")
     quoted = {("forecast_mpc_social_force", 0.0): (0.046, 0.902, 0.052), ("forecast_mpc_social_force_tuned", 0.0): (0.052, 0.908, 0.04),
               ("forecast_mpc_social_force", 0.3): (0.338, 0.564, 0.098), ("forecast_mpc_social_force_tuned", 0.3): (0.338, 0.584, 0.078)}
-    assert set(by_key) == set(quoted)
-    for key, rates in quoted.items():
-        r = by_key[key]
-        assert (r["collision_rate"], r["success_rate"], r["timeout_rate"]) == pytest.approx(rates), key
+    assert_rates(by_key, quoted)
     # as quoted: 90.8% [87.9, 93.0], above 0.90 with an interval that does not exclude less
     assert by_key[("forecast_mpc_social_force_tuned", 0.0)]["success_rate_ci"] == pytest.approx([0.879, 0.930], abs=5e-4)
     tuned = "forecast_mpc_social_force_tuned"
@@ -342,10 +347,7 @@ def test_the_social_force_fit_records_give_the_quoted_numbers():
     fit, tuned = "forecast_mpc_social_force_fit", "forecast_mpc_social_force_fit_tuned"
     quoted = {(fit, 0.0): (0.034, 0.932, 0.034), (tuned, 0.0): (0.038, 0.944, 0.018),
               (fit, 0.3): (0.288, 0.596, 0.116), (tuned, 0.3): (0.304, 0.62, 0.076)}
-    assert set(by_key) == set(quoted)
-    for key, rates in quoted.items():
-        r = by_key[key]
-        assert (r["collision_rate"], r["success_rate"], r["timeout_rate"]) == pytest.approx(rates), key
+    assert_rates(by_key, quoted)
     # as quoted: both intervals at miss 0 lie above 0.90
     assert by_key[(tuned, 0.0)]["success_rate_ci"] == pytest.approx([0.920, 0.961], abs=5e-4)
     assert by_key[(fit, 0.0)]["success_rate_ci"] == pytest.approx([0.906, 0.951], abs=5e-4)
@@ -357,7 +359,9 @@ def test_the_social_force_fit_records_give_the_quoted_numbers():
                          ("forecast_mpc_oracle", RECORDS): ((11, 24), (19, 4))},
                    0.3: {("forecast_mpc_social_force_tuned", SOCIAL_FORCE): ((82, 64), (59, 76)),
                          ("forecast_mpc_constant_velocity_coast_tuned", TRACKERS_FP32): ((84, 86), (70, 96)),
+                         ("forecast_mpc_constant_velocity_tuned", TRACKERS_FP32): ((189, 58), (47, 215)),
                          ("forecast_mpc_crowdmac_tracks_tuned", TUNED_FP32): ((79, 95), (80, 93)),
+                         ("forecast_mpc_crowdmac_tracks_dropouts_tuned", DROPOUTS_IID): ((90, 96), (80, 100)),
                          ("forecast_mpc_oracle", RECORDS): ((8, 182), (151, 4))}}
     shared_pairs = {0.0: {("forecast_mpc_social_force", SOCIAL_FORCE): ((37, 22), (14, 20)),
                           ("forecast_mpc_constant_velocity_coast", RECORDS): ((48, 22), (12, 28)),
@@ -365,6 +369,7 @@ def test_the_social_force_fit_records_give_the_quoted_numbers():
                           ("forecast_mpc_crowdmac_tracks", RECORDS): ((77, 23), (16, 30))},
                     0.3: {("forecast_mpc_social_force", SOCIAL_FORCE): ((73, 57), (54, 79)),
                           ("forecast_mpc_constant_velocity_coast", RECORDS): ((91, 63), (50, 96)),
+                          ("forecast_mpc_constant_velocity", RECORDS): ((174, 63), (44, 213)),
                           ("forecast_mpc_crowdmac_tracks", RECORDS): ((108, 106), (88, 101))}}
     for name, pairs in ((tuned, tuned_pairs), (fit, shared_pairs)):
         for rate, against in pairs.items():

@@ -58,8 +58,9 @@ def test_inferred_desired_velocity_recovers_the_simulators_goal_and_speed():
     angle_fit, angle_mean = np.degrees(np.concatenate(angle_fit)), np.degrees(np.concatenate(angle_mean))
     speed_fit, speed_mean = np.concatenate(speed_fit), np.concatenate(speed_mean)
     assert len(angle_fit) > 20
-    assert angle_fit.mean() < 3.0 and speed_fit.mean() < 0.05  # degrees, m/s
-    assert angle_fit.mean() < 0.5 * angle_mean.mean() and speed_fit.mean() < 0.5 * speed_mean.mean()
+    # measured 0.9 deg and 0.011 m/s, against 4.7 deg and 0.083 m/s for the mean velocity
+    assert angle_fit.mean() < 1.5 and speed_fit.mean() < 0.02  # degrees, m/s
+    assert angle_fit.mean() < 0.3 * angle_mean.mean() and speed_fit.mean() < 0.3 * speed_mean.mean()
 
 
 def test_a_track_without_three_detections_in_a_row_keeps_the_mean_velocity():
