@@ -57,8 +57,22 @@ def errors(crowds: int) -> dict[str, np.ndarray]:
     return measure(crowds)[0]
 
 
-def _desired_error(desired_px: np.ndarray, to_goal_m: np.ndarray, v_pref_mps: np.ndarray,
-                   grid: WorldGrid) -> np.ndarray:
+def record_crossing(seed: int, frames: int = 60) -> tuple[CrowdSimulation, list, list, list]:
+    """A simulated ``crossing`` crowd of 20 (``seed``) run for ``frames`` frames: the simulation and,
+    per frame, everyone's positions (m), goals (m) and whether they are in the arena."""
+    sim = CrowdSimulation(SCENARIOS["crossing"](), 20, np.random.default_rng(seed), np.array([6.5, -6.5]),
+                          np.array([-6.5, 6.5]))
+    pos, goal, act = [], [], []
+    for _ in range(frames):
+        sim.step_frame()
+        pos.append(sim.pos.copy())
+        goal.append(sim.goal.copy())
+        act.append(sim.active.copy())
+    return sim, pos, goal, act
+
+
+def desired_error(desired_px: np.ndarray, to_goal_m: np.ndarray, v_pref_mps: np.ndarray,
+                  grid: WorldGrid) -> np.ndarray:
     """``(2, people)``: the angle (degrees) between a desired velocity (px/frame) and the direction to
     the true goal (m), and its speed's error (m/s) against the true preferred speed."""
     w = desired_px * np.array([1.0, -1.0]) * grid.resolution_m / FRAME_S  # m/s, the v axis points down
@@ -69,20 +83,13 @@ def _desired_error(desired_px: np.ndarray, to_goal_m: np.ndarray, v_pref_mps: np
 def measure(crowds: int) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """:func:`errors`, and for the two estimates of where each tracked person is going (their mean
     velocity, ``social_force``; solved from the crowd model, ``social_force_fit``) the direction and
-    speed errors ``(2, people)`` of :func:`_desired_error`."""
+    speed errors ``(2, people)`` of :func:`desired_error`."""
     grid, sf, fit = WorldGrid(), SocialForceForecaster(), SocialForceFitForecaster()
     ahead = np.arange(1, 13)[:, None, None]
     out: dict[str, list[np.ndarray]] = {}
     desired: dict[str, list[np.ndarray]] = {}
     for seed in range(crowds):
-        sim = CrowdSimulation(SCENARIOS["crossing"](), 20, np.random.default_rng(seed), np.array([6.5, -6.5]),
-                              np.array([-6.5, 6.5]))
-        pos, goal, act = [], [], []
-        for _ in range(60):
-            sim.step_frame()
-            pos.append(sim.pos.copy())
-            goal.append(sim.goal.copy())
-            act.append(sim.active.copy())
+        sim, pos, goal, act = record_crossing(seed)
         for t in range(10, 45, 3):
             who = np.array([i for i in range(sim.n) if all(act[t + f][i] and np.allclose(goal[t + f][i], goal[t][i])
                                                            for f in range(-7, 13))], dtype=np.int64)
@@ -111,7 +118,7 @@ def measure(crowds: int) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
                 out.setdefault(name, []).append(np.hypot(*(q - truth).transpose(2, 0, 1)))  # (12, n)
             for name, w in (("mean velocity (social_force)", want[rows]),
                             ("solved from the model (social_force_fit)", fit.inferred_desired(frames, tp, tv)[0][rows])):
-                desired.setdefault(name, []).append(_desired_error(w, goal[t][who] - p, sim.v_pref[who], grid))
+                desired.setdefault(name, []).append(desired_error(w, goal[t][who] - p, sim.v_pref[who], grid))
     return ({name: np.concatenate(e, axis=1) for name, e in out.items()},
             {name: np.concatenate(e, axis=1) for name, e in desired.items()})
 

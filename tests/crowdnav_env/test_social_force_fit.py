@@ -1,11 +1,11 @@
 import numpy as np
 import pytest
 
+from benchmarks.experiments.social_force_error import desired_error, record_crossing
 from crowdnav_env.density import WorldGrid
 from crowdnav_env.env import CrowdNavEnv
 from crowdnav_env.forecasters import resolve_forecaster
-from crowdnav_env.scenarios import PED_RADIUS_M, SCENARIOS
-from crowdnav_env.simulation import CrowdSimulation
+from crowdnav_env.scenarios import PED_RADIUS_M
 from crowdnav_env.social_force import ANISOTROPY, PED_REPULSION_MPS2, PED_REPULSION_RANGE_M
 from crowdnav_env.social_force_fit import SocialForceFitForecaster, social_accelerations
 from crowdnav_env.social_force_forecast import SocialForceForecaster
@@ -21,23 +21,11 @@ def test_social_accelerations_are_the_repulsion_law():
     np.testing.assert_allclose(acc, [[-mag, 0.0], [ANISOTROPY * mag, 0.0]], rtol=1e-9, atol=1e-9)
 
 
-def _crowd_frames(seed: int, frames: int = 30):
-    sim = CrowdSimulation(SCENARIOS["crossing"](), 20, np.random.default_rng(seed), np.array([6.5, -6.5]),
-                          np.array([-6.5, 6.5]))
-    pos, goal, act = [], [], []
-    for _ in range(frames):
-        sim.step_frame()
-        pos.append(sim.pos.copy())
-        goal.append(sim.goal.copy())
-        act.append(sim.active.copy())
-    return sim, pos, goal, act
-
-
 def test_inferred_desired_velocity_recovers_the_simulators_goal_and_speed():
     grid, fit = WorldGrid(), SocialForceFitForecaster()
     angle_fit, angle_mean, speed_fit, speed_mean = [], [], [], []
     for seed in range(3):
-        sim, pos, goal, act = _crowd_frames(seed)
+        sim, pos, goal, act = record_crossing(seed, frames=30)
         t = 20
         frames = [grid.world_to_px(pos[k][act[k]]) for k in range(t - 7, t + 1)]
         tp, tv, _ = fit.tracks(frames)
@@ -50,12 +38,10 @@ def test_inferred_desired_velocity_recovers_the_simulators_goal_and_speed():
         to_goal = goal[t][ids[keep]] - pos[t][ids[keep]]
         want = sim.v_pref[ids[keep]]
         for est, angles, speeds in ((w_px, angle_fit, speed_fit), (mean_px, angle_mean, speed_mean)):
-            w = grid.px_to_world(est[keep]) - grid.px_to_world(np.zeros((1, 2)))  # px/frame -> m/frame, v flipped
-            w = w / 0.4  # m/s
-            angles.append(np.abs(np.angle(np.exp(1j * (np.arctan2(w[:, 1], w[:, 0])
-                                                       - np.arctan2(to_goal[:, 1], to_goal[:, 0]))))))
-            speeds.append(np.abs(np.hypot(*w.T) - want))
-    angle_fit, angle_mean = np.degrees(np.concatenate(angle_fit)), np.degrees(np.concatenate(angle_mean))
+            angle_deg, speed_err = desired_error(est[keep], to_goal, want, grid)
+            angles.append(angle_deg)
+            speeds.append(speed_err)
+    angle_fit, angle_mean = np.concatenate(angle_fit), np.concatenate(angle_mean)
     speed_fit, speed_mean = np.concatenate(speed_fit), np.concatenate(speed_mean)
     assert len(angle_fit) > 20
     # measured 0.9 deg and 0.011 m/s, against 4.7 deg and 0.083 m/s for the mean velocity
