@@ -30,16 +30,28 @@ def meta_path(zip_path: str | Path) -> Path:
 class PolicyAgent:
     """SB3 model + obs config. ``predict`` takes the env's raw obs and returns a deterministic action."""
 
-    def __init__(self, model: Any, cfg: ObsConfig, forecaster: str | None, name: str = "policy"):
+    def __init__(self, model: Any, cfg: ObsConfig, forecaster: str | None, name: str = "policy", plans: bool = False):
         self.model, self.cfg, self.name = model, cfg, name
+        self.plans = None  # the plan policy's feature geometry (agents/plan_policy.py), when it is one
+        if plans:
+            from .plan_policy import PlanFeatures
+
+            self.plans = PlanFeatures(cfg)
         self.forecaster = forecaster if cfg.mode == "forecast" else None
 
     def reset(self) -> None:
         """The policies are feed-forward: nothing to reset."""
 
     def predict(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        action, _ = self.model.predict(adapt_single(obs, self.cfg), deterministic=True)
-        return np.asarray(action, dtype=np.float32)
+        adapted = adapt_single(obs, self.cfg)
+        if self.plans is None:
+            action, _ = self.model.predict(adapted, deterministic=True)
+            return np.asarray(action, dtype=np.float32)
+        from .plan_policy import plan_obs, plan_velocities
+
+        batched = plan_obs({k: v[None] for k, v in adapted.items()}, self.plans)
+        index, _ = self.model.predict(batched, deterministic=True)
+        return plan_velocities(adapted["robot"][None], np.asarray(index).reshape(1))[0]
 
     @classmethod
     def load(cls, path: str | Path, name: str | None = None) -> "PolicyAgent":
@@ -54,9 +66,13 @@ class PolicyAgent:
         algo = meta.get("algo", "ppo")
         if algo not in ALGOS:
             raise ValueError(f"{mp}: unknown algo {algo!r}; valid: {list(ALGOS)}")
+        policy = meta.get("policy", "cnn")
+        if policy not in ("cnn", "plans"):
+            raise ValueError(f"{mp}: unknown policy {policy!r}; valid: ['cnn', 'plans']")
         import torch
         from stable_baselines3 import PPO, SAC
 
         torch.set_num_threads(1)  # batch-1 inference: threads only add overhead
         model = (PPO if algo == "ppo" else SAC).load(str(path), device="cpu")
-        return cls(model, ObsConfig.from_dict(meta["obs"]), meta.get("forecaster"), name or path.stem)
+        return cls(model, ObsConfig.from_dict(meta["obs"]), meta.get("forecaster"), name or path.stem,
+                   plans=policy == "plans")

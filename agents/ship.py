@@ -25,7 +25,16 @@ SHIPPED = {
     "ppo_oracle": ("forecast", "oracle"),
     "ppo_persistence": ("forecast", "persistence"),
     "ppo_state": ("state", "persistence"),
+    # the plan policy (agents/plan_policy.py): PPO scores the MPC's candidate plans from the same crops
+    "ppo_plan_past": ("past", "persistence"),  # the current map held still
+    "ppo_plan_crowdmac_tracks": ("forecast", "crowdmac_tracks"),
+    "ppo_plan_oracle": ("forecast", "oracle"),
 }
+
+
+def policy_of(name: str) -> str:
+    """The --policy of a shipped agent: ``plans`` for the ``ppo_plan_*`` agents, else ``cnn``."""
+    return "plans" if name.startswith("ppo_plan_") else "cnn"
 
 
 def slim_copy(src: Path, dst: Path) -> None:
@@ -66,7 +75,7 @@ def main(argv: list[str] | None = None) -> None:
                             str(a.timesteps), "--n-envs", str(a.n_envs), "--seed", str(seed), "--out", str(out),
                             "--eval-freq", str(a.eval_freq), "--eval-episodes", str(a.eval_episodes),
                             "--checkpoint-freq", str(a.checkpoint_freq), "--crowd-pool", str(a.crowd_pool),
-                            "--no-progress"])
+                            "--policy", policy_of(name), "--no-progress"])
             src = out / "best.zip" if (out / "best.zip").exists() else out / "final.zip"
             TRAINED_DIR.mkdir(parents=True, exist_ok=True)
             dst = TRAINED_DIR / f"{name}_s{seed}.zip"

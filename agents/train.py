@@ -57,6 +57,9 @@ class Args:
     """output folder; rerunning with the same folder resumes from its checkpoint"""
     algo: str = "ppo"
     """ppo | sac"""
+    policy: str = "cnn"
+    """cnn (a CNN on the crops, velocity actions) | plans (scores the MPC's candidate plans from the same crops; PPO only,
+    agents/plan_policy.py)"""
     n_steps: int = 256
     """PPO rollout length per env"""
     batch_size: int = 256
@@ -110,6 +113,10 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
         raise SystemExit(f"--obs {args.obs!r}; valid: state, past, forecast")
     if args.algo not in ("ppo", "sac"):
         raise SystemExit(f"--algo {args.algo!r}; valid: ppo, sac")
+    if args.policy not in ("cnn", "plans"):
+        raise SystemExit(f"--policy {args.policy!r}; valid: cnn, plans")
+    if args.policy == "plans" and (args.algo != "ppo" or args.obs == "state" or args.dagger_rounds):
+        raise SystemExit("--policy plans needs --algo ppo, --obs past or forecast, and no --dagger-rounds")
     if not 0 <= args.crowd_pool <= 1000:
         raise SystemExit(f"--crowd-pool {args.crowd_pool}: need 0..1000 (a seed's training crowds are 1000 seeds wide)")
     return args
@@ -255,7 +262,7 @@ def make_callbacks(args: Args, cfg: Any, fc: Any, meta: dict[str, Any], out: Pat
 
     def validate(model: Any, timesteps: int, best: tuple[float, float], logger: Any = None) -> tuple[float, float]:
         """Validation episodes -> evaluations.jsonl; keeps best.zip. Returns the new best."""
-        agent = PolicyAgent(model, cfg, fc, name="validation")
+        agent = PolicyAgent(model, cfg, fc, name="validation", plans=args.policy == "plans")
         rec = evaluate(agent, args.eval_episodes, args.miss_rate, args.miss_mode, args.scenario,
                        seeds=range(args.eval_episodes), progress=False, threads=args.threads)
         if logger is not None:
@@ -296,6 +303,7 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
 
     from crowdnav_env.forecasters import MemoForecaster
 
+    from .plan_policy import PlanPolicy, PlanVecWrapper
     from .policies import CrowdCNN
 
     torch.set_num_threads(args.threads)
@@ -303,8 +311,10 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     venv, cfg, fc = build(args, forecaster_obj)
     filled = prefill(args, venv)  # its time counts in env_steps_per_s: it is part of training
+    if args.policy == "plans":
+        venv = PlanVecWrapper(venv, cfg)
     cmd = command_line(args)
-    meta = {"algo": args.algo, "obs": cfg.to_dict(), "forecaster": args.forecaster if args.obs == "forecast" else None,
+    meta = {"algo": args.algo, "policy": args.policy, "obs": cfg.to_dict(), "forecaster": args.forecaster if args.obs == "forecast" else None,
             "miss_rate": args.miss_rate, "miss_mode": args.miss_mode, "scenario": args.scenario, "seed": args.seed,
             "timesteps": args.timesteps, "command": cmd}
     algo = PPO if args.algo == "ppo" else SAC
@@ -316,11 +326,14 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
     else:
         policy_kwargs = dict(features_extractor_class=CrowdCNN, net_arch=dict(pi=[128], vf=[128]) if
                              args.algo == "ppo" else [256, 256])
+        policy: Any = "MultiInputPolicy"
+        if args.policy == "plans":
+            policy, policy_kwargs = PlanPolicy, {}
         common = dict(learning_rate=args.learning_rate, gamma=args.gamma, batch_size=args.batch_size,
                       policy_kwargs=policy_kwargs, tensorboard_log=str(out / "tb"), seed=args.seed,
                       device="cpu", verbose=0)
         if args.algo == "ppo":
-            model = PPO("MultiInputPolicy", venv, n_steps=args.n_steps, n_epochs=args.n_epochs,
+            model = PPO(policy, venv, n_steps=args.n_steps, n_epochs=args.n_epochs,
                         ent_coef=args.ent_coef, **common)
         else:
             model = SAC("MultiInputPolicy", venv, buffer_size=100_000, learning_starts=1000, **common)

@@ -23,10 +23,15 @@ FORECAST_POLICIES = ("ppo_crowdmac", "ppo_crowdmac_tracks")  # each compared wit
 # in the same crops, trained on the same crowd pool, so it differs from them only in what the
 # forecast knows about the future (agents/README.md).
 LAYOUT_CONTROL = "ppo_persistence"
-# (policy, baseline) pairs of ppo_comparison, each seed for seed, with ppo_oracle for the gap
-PPO_COMPARISONS = (*((name, "ppo_past") for name in FORECAST_POLICIES), (LAYOUT_CONTROL, "ppo_past"),
-                   *((name, LAYOUT_CONTROL) for name in FORECAST_POLICIES))
-POLICY_SEEDS_COMPARED = ("ppo_past", *FORECAST_POLICIES, LAYOUT_CONTROL, "ppo_oracle")  # every shipped seed is evaluated
+# The plan policy (agents/plan_policy.py): PPO scoring the MPC's candidate plans; its forecast agent
+# against its past-only agent (the current map held still), with its own oracle agent for the gap.
+PLAN_COMPARISON = ("ppo_plan_crowdmac_tracks", "ppo_plan_past", "ppo_plan_oracle")
+# (policy, baseline, oracle) triples of ppo_comparison, each seed for seed
+PPO_COMPARISONS = (*((name, "ppo_past", "ppo_oracle") for name in FORECAST_POLICIES),
+                   (LAYOUT_CONTROL, "ppo_past", "ppo_oracle"),
+                   *((name, LAYOUT_CONTROL, "ppo_oracle") for name in FORECAST_POLICIES), PLAN_COMPARISON)
+# every shipped seed of these is evaluated
+POLICY_SEEDS_COMPARED = ("ppo_past", *FORECAST_POLICIES, LAYOUT_CONTROL, "ppo_oracle", *PLAN_COMPARISON)
 DEFAULT_EPISODES = 4  # per (agent, miss rate) in the default run, sized to fit 5 minutes on the slowest 2-core
 # machine measured (docs/speed.md); docs/results: 20; --episodes 500 for the protocol
 
@@ -194,8 +199,9 @@ def navigation_table(records: list[dict], tests=()) -> str:
 def ppo_comparison(per_episode: dict, rates) -> str:
     """Issue 5's check, seed for seed (k-th shipped seed of each): does a forecast policy
     (:data:`FORECAST_POLICIES`) collide less than ``ppo_past``, and than :data:`LAYOUT_CONTROL`,
-    which sees the same crops without any knowledge of the future? McNemar on the paired episodes,
-    the relative reduction, and the share of the gap to ``ppo_oracle`` that is closed:
+    which sees the same crops without any knowledge of the future? And the plan policy's forecast
+    agent than its past-only one (:data:`PLAN_COMPARISON`, with its own oracle agent)? McNemar on the
+    paired episodes, the relative reduction, and the share of the gap to the oracle agent that is closed:
     (baseline - policy) / (baseline - oracle) (:func:`agents.compare.compare`). Absolute rates stand
     beside both. Where a pair has several seeds, a last row per rate pools them
     (:func:`agents.compare.pooled`). Pairs whose agents are not all shipped are left out."""
@@ -203,9 +209,9 @@ def ppo_comparison(per_episode: dict, rates) -> str:
     from agents.compare import compare, pooled
 
     lines = []
-    for name, baseline in PPO_COMPARISONS:
+    for name, baseline, oracle in PPO_COMPARISONS:
         by_rate: dict[float, list[dict]] = {r: [] for r in rates}
-        for pol, base, orc in zip(seeds_of(name), seeds_of(baseline), seeds_of("ppo_oracle")):
+        for pol, base, orc in zip(seeds_of(name), seeds_of(baseline), seeds_of(oracle)):
             for r in rates:
                 if not all((stem, r) in per_episode for stem in (pol, base, orc)):
                     continue
@@ -218,7 +224,8 @@ def ppo_comparison(per_episode: dict, rates) -> str:
     if not lines:
         return ""
     return ("\nForecasts in a learned policy (issue 5): each policy against a baseline of the same training "
-            f"seed (`ppo_past`, and `{LAYOUT_CONTROL}`: the same forecast crops and crowd pool, copy-last forecasts), "
+            f"seed (`ppo_past`, and `{LAYOUT_CONTROL}`: the same forecast crops and crowd pool, copy-last forecasts; "
+            "the plan policy against its own past-only agent), "
             "paired episodes; reduction = (baseline - policy) / baseline, gap closed = (baseline - policy) / "
             "(baseline - oracle); pooled rows sum the seeds' discordant episodes under one exact test:\n\n"
             "| policy / baseline / oracle | miss rate | collision policy | baseline | oracle | discordant (policy only / "

@@ -34,7 +34,10 @@ on the cell-wise larger of that head's and the coasting tracker's forecast
 (``forecast_mpc_social_force`` and ``..._tuned``), one shared-forecast run per miss rate, ``runs/s29/test``
 (22 Dec, ``agents.evaluate --workers 2``). ``--set social_force_fit_fp32``: the same with each person's
 desired velocity solved from the crowd model (``forecast_mpc_social_force_fit`` and ``..._tuned``),
-``runs/s30/test`` (a second session on 22 Dec, the same command).
+``runs/s30/test`` (a second session on 22 Dec, the same command). ``--set plan_policy_fp32``: the PPO
+agents of the plan policy (``ppo_plan_past``, ``ppo_plan_crowdmac_tracks``, ``ppo_plan_oracle``, two
+training seeds each; ``agents/plan_policy.py``), ``runs/s31/eval`` (a third session on 22 Dec; the
+CrowdMAC agent's seeds in one shared-forecast run per miss rate).
 """
 
 from __future__ import annotations
@@ -175,6 +178,15 @@ def sources_social_force_fit_fp32() -> list[Source]:
                             "s30/test/{name}_m{r:g}")
 
 
+PLAN_AGENTS = ("ppo_plan_past", "ppo_plan_crowdmac_tracks", "ppo_plan_oracle")
+
+
+def sources_plan_policy_fp32() -> list[Source]:
+    """The plan policy's PPO agents, seeds 0 and 1, iid misses at 0 and 0.3 (``runs/s31/eval``)."""
+    return [(name, seed, True, {r: _pair(f"s31/eval/{name}_s{seed}_m{r:g}") for r in (0.0, 0.3)})
+            for name in PLAN_AGENTS for seed in (0, 1)]
+
+
 SETS = {
     "fp32": (sources, "docs/records/navigation_500.json",
              "500-episode test records (seeds 1000-1499, crossing, iid misses), 2-core fp32 machine, 16-17 Dec 2026."),
@@ -224,6 +236,13 @@ SETS = {
                               "force on the coasting tracks, each person's desired velocity solved from the crowd "
                               "model, crowdnav_env.social_force_fit) with the shared planner setting and with its own "
                               "(forecast_mpc_social_force_fit_tuned, SOCIAL_FORCE_FIT_TUNED), on the same forecasts."),
+    "plan_policy_fp32": (sources_plan_policy_fp32, "docs/records/plan_policy_fp32.json",
+                         "500-episode test records (seeds 1000-1499, crossing, iid misses at 0 and 0.3), 2-core fp32 "
+                         "machine (AMD EPYC, AVX2), 22 Dec 2026: the PPO agents of the plan policy "
+                         "(agents/plan_policy.py: PPO chooses one of the sampling MPC's 217 candidate plans, "
+                         "scored by one MLP from the density along each plan), on past maps (ppo_plan_past), "
+                         "crowdmac_tracks forecasts (ppo_plan_crowdmac_tracks) and the true future "
+                         "(ppo_plan_oracle), training seeds 0 and 1 each."),
     "dropouts_head_track_fp32": (sources_dropouts_head_track_fp32, "docs/records/dropouts_head_track_fp32.json",
                                  "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
                                  "(miss_mode track, rate 0.3, mean 5 frames), 2-core fp32 machine (AMD EPYC, AVX2), "

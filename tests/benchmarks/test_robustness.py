@@ -202,3 +202,23 @@ def test_the_table_says_which_windows_and_which_command(quick_run):
     head = (out / "forecast.md").read_text().splitlines()
     assert "the first 6 of each sim setting, 8 evenly spaced of each ETH-UCY scene" in head[0]
     assert head[2] == f"Command: `python benchmarks/robustness.py {' '.join(argv)}`"
+
+
+def test_ppo_comparison_pairs_the_plan_agents_with_their_own_oracle():
+    pytest.importorskip("stable_baselines3")
+    from agents import seeds_of
+    from benchmarks.robustness_navigation import PLAN_COMPARISON, ppo_comparison
+
+    stems = {n: seeds_of(n) for n in PLAN_COMPARISON}
+    if not all(stems.values()):
+        pytest.skip(f"needs shipped {PLAN_COMPARISON}")
+    policy, past, oracle = PLAN_COMPARISON
+    collided = {policy: range(0, 3), past: range(0, 9), oracle: range(0, 1)}  # of 10 seeds
+    per_episode = {(s, 0.0): [{"seed": i, "outcome": "collision" if i in collided[n] else "success", "steps": 40}
+                              for i in range(10)]
+                   for n, ss in stems.items() for s in ss}
+    table = ppo_comparison(per_episode, [0.0])
+    row = [line for line in table.splitlines()
+           if line.startswith(f"| {stems[policy][0]} / {stems[past][0]} / {stems[oracle][0]} | 0.0 ")]
+    # 0.3 against 0.9 with an oracle at 0.1: two thirds fewer, 75% of the gap closed
+    assert row and "| 0.300 | 0.900 | 0.100 | 0 / 6 |" in row[0] and "+66.7%" in row[0] and "+75.0%" in row[0]
