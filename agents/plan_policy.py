@@ -20,13 +20,14 @@ candidates and the reading of the maps, and learns the scoring by RL instead:
 
 So a ``past`` policy scores plans against the current map held still (what the ``reactive``
 planner sees), a ``forecast`` one against the forecast crops, and an ``oracle`` one against the
-true future: the same network and training, only the maps differ, and how much a forecast helps
-is the collision difference. This is a strong prior that the CNN policies lack; its results are
+true future, with the same network and PPO settings (where the training crowds differ, e.g. a
+crowd pool for a learned forecaster, a past agent on the same pool is the control). This is a strong prior that the CNN policies lack; its results are
 not those of the CNN agents and are reported under their own names (``ppo_plan_*``).
 """
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Any
 
 import gymnasium as gym
@@ -45,8 +46,9 @@ from .planners import FORECAST_TUNED, FRAME_S, PEAK, WALL_M, SamplingMPC
 N_SCALARS = 7  # end / mean goal distance, speed, change of velocity, cos / sin of heading, walls
 
 
+@lru_cache(maxsize=1)
 def _candidates() -> SamplingMPC:
-    """The MPC whose candidate plans the policy chooses among (FORECAST_TUNED's geometry)."""
+    """The MPC whose candidate plans the policy chooses among (FORECAST_TUNED's geometry; read only)."""
     return SamplingMPC(FORECAST_TUNED, forecaster=None)
 
 
@@ -94,6 +96,9 @@ class PlanFeatures(nn.Module):
             raise ValueError("the plan policy reads maps: obs mode 'past' or 'forecast'")
         if 7 not in cfg.past_frames:
             raise ValueError(f"the plan policy needs the current map (past frame 7); past_frames={cfg.past_frames}")
+        if cfg.v_max_mps != 1.0 or (cfg.grid.center_x_m, cfg.grid.center_y_m) != (0.0, 0.0):
+            raise ValueError("the plan policy's geometry assumes v_max 1 m/s and the arena centred on the origin; "
+                             f"got v_max_mps={cfg.v_max_mps}, centre=({cfg.grid.center_x_m}, {cfg.grid.center_y_m})")
         mpc = _candidates()
         self.n_plans, self.n_times = len(mpc._ang), len(mpc._t)
         self.n_features = self.n_times + N_SCALARS
@@ -129,7 +134,10 @@ class PlanFeatures(nn.Module):
         unit = to_goal / dist.clamp_min(1e-6)
         run = torch.minimum((t - t_sw).clamp_min(0.0)[..., 0], dist)  # (B, K, J)
         plans = seg1 + unit[:, :, None] * run[..., None]  # (B, K, J, 2) relative to the robot, m
-        # crop pixel coordinates: crop column c holds map column floor(u_robot) - S/2 + c (crop_maps)
+        # crop pixel coordinates: crop column c holds map column floor(u_robot) - S/2 + c (crop_maps). The
+        # crops were cut at the float64 position, this floors the float32 one of the robot features: within
+        # ~1e-6 px of a pixel edge the two can differ and every read shifts by one pixel (0.2 m); measured
+        # (review, 2M random positions) 1.5e-6 / 3e-6 of the steps in u / v.
         u_r = (pos[:, 0] + self.half_extent_m) / self.res_m  # (B,)
         v_r = (self.half_extent_m - pos[:, 1]) / self.res_m
         col = (u_r - torch.floor(u_r) + self.crop_px // 2)[:, None, None] + plans[..., 0] / self.res_m

@@ -35,9 +35,9 @@ on the cell-wise larger of that head's and the coasting tracker's forecast
 (22 Dec, ``agents.evaluate --workers 2``). ``--set social_force_fit_fp32``: the same with each person's
 desired velocity solved from the crowd model (``forecast_mpc_social_force_fit`` and ``..._tuned``),
 ``runs/s30/test`` (a second session on 22 Dec, the same command). ``--set plan_policy_fp32``: the PPO
-agents of the plan policy (``ppo_plan_past``, ``ppo_plan_crowdmac_tracks``, ``ppo_plan_oracle``, two
-training seeds each; ``agents/plan_policy.py``), ``runs/s31/eval`` (a third session on 22 Dec; the
-CrowdMAC agent's seeds in one shared-forecast run per miss rate).
+agents of the plan policy (``ppo_plan_past``, ``ppo_plan_crowdmac_tracks``, ``ppo_plan_oracle``; two
+training seeds of the first and last, one of the CrowdMAC one; ``agents/plan_policy.py``),
+``runs/s31/eval`` (a third session on 22 Dec; ``agents.evaluate``, the CrowdMAC agent with ``--workers 2``).
 """
 
 from __future__ import annotations
@@ -182,9 +182,11 @@ PLAN_AGENTS = ("ppo_plan_past", "ppo_plan_crowdmac_tracks", "ppo_plan_oracle")
 
 
 def sources_plan_policy_fp32() -> list[Source]:
-    """The plan policy's PPO agents, seeds 0 and 1, iid misses at 0 and 0.3 (``runs/s31/eval``)."""
+    """The plan policy's PPO agents, iid misses at 0 and 0.3 (``runs/s31/eval``): seeds 0 and 1 of the
+    past and oracle agents, seed 0 of the CrowdMAC one (the session's time ran out for its second)."""
+    seeds = {"ppo_plan_crowdmac_tracks": (0,)}
     return [(name, seed, True, {r: _pair(f"s31/eval/{name}_s{seed}_m{r:g}") for r in (0.0, 0.3)})
-            for name in PLAN_AGENTS for seed in (0, 1)]
+            for name in PLAN_AGENTS for seed in seeds.get(name, (0, 1))]
 
 
 SETS = {
@@ -242,7 +244,8 @@ SETS = {
                          "(agents/plan_policy.py: PPO chooses one of the sampling MPC's 217 candidate plans, "
                          "scored by one MLP from the density along each plan), on past maps (ppo_plan_past), "
                          "crowdmac_tracks forecasts (ppo_plan_crowdmac_tracks) and the true future "
-                         "(ppo_plan_oracle), training seeds 0 and 1 each."),
+                         "(ppo_plan_oracle); training seeds 0 and 1 of the past and oracle agents, seed 0 of the "
+                         "CrowdMAC one."),
     "dropouts_head_track_fp32": (sources_dropouts_head_track_fp32, "docs/records/dropouts_head_track_fp32.json",
                                  "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
                                  "(miss_mode track, rate 0.3, mean 5 frames), 2-core fp32 machine (AMD EPYC, AVX2), "

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 import agents
-from agents.observation import ObsConfig, adapt_single
+from agents.observation import ObsConfig, adapt_single, robot_features
 from agents.plan_policy import PlanFeatures, channel_times_s, n_plans, plan_obs, plan_velocities
 from agents.planners import make_planner
 from agents.train import main as train_main
@@ -52,6 +52,49 @@ def test_features_read_the_maps_as_the_planner_does_inside_the_crop():
                                                  np.hypot(*robot[:2]) / 0.4, 1.0)[:, None], atol=1e-5)
     assert compared > 1000
     assert np.max(f[:, :24]) > 0.05  # someone was in view: the comparison was not of zeros
+
+
+def test_with_every_forecast_frame_all_24_samples_equal_the_planners():
+    """Between the frames the policy sees, a sample reads the larger of the maps before and after it,
+    as the planner does: with all 12 forecast frames every sample time is the planner's."""
+    cfg = ObsConfig(mode="forecast", forecast_frames=tuple(range(12)))
+    features = PlanFeatures(cfg)
+    states, mpc = _episode_states(6)
+    for obs in states:
+        po = adapt_single(obs, cfg)
+        f = features(torch.as_tensor(po["maps"][None]), torch.as_tensor(po["robot"][None]))[0].numpy()
+        robot = obs["robot"].astype(np.float64)
+        pos, goal = robot[4:6], robot[4:6] + robot[:2]
+        plans, v1 = mpc._plans(pos, goal)
+        rho = mpc._sample(np.concatenate([obs["density"][-1][None], obs["forecast"]]), plans)
+        inside = (np.abs(plans - pos).max(axis=2) < 2.8) & (np.abs(plans).max(axis=2) < 7.8)
+        np.testing.assert_allclose(f[:, :24][inside], rho[inside], atol=1e-4)
+        gap = np.hypot(plans[..., 0] - goal[0], plans[..., 1] - goal[1])
+        np.testing.assert_allclose(f[:, 25], gap.mean(axis=1) / 10.0, atol=1e-4)  # mean goal distance
+        np.testing.assert_allclose(f[:, 27], np.hypot(*(v1 - robot[2:4]).T), atol=1e-4)  # change of velocity
+
+
+def test_a_chosen_plan_is_driven_as_the_planner_drives_it_near_the_goal_too():
+    mpc = make_planner("forecast_mpc_oracle")
+    rng = np.random.default_rng(0)
+    for near in (False, True):
+        goal_rel = rng.normal(size=2)
+        goal_rel *= (0.25 if near else 5.0) / np.hypot(*goal_rel)
+        robot_raw = np.concatenate([goal_rel, [0.3, -0.2], [1.0, 2.0], [0.0, 0.0]])
+        feat = robot_features(robot_raw[None])
+        for k in (0, 100, 114, 216):  # a turn, a slower heading, straight at the goal at full speed, stop
+            cost = np.zeros(n_plans())
+            cost[k] = -1.0  # the planner's argmin forced to plan k
+            mpc.reset()
+            mpc.costs = lambda obs, c=cost: (c, mpc._plans(robot_raw[4:6], robot_raw[4:6] + robot_raw[:2])[1])
+            want = mpc.predict({"robot": robot_raw})
+            np.testing.assert_allclose(plan_velocities(feat, np.array([k]))[0], want, atol=1e-5)
+    assert mpc._ang[114] == 0.0 and mpc._speed[114] == 1.0  # the plan the near-goal case slows down
+
+
+def test_the_geometry_refuses_what_it_does_not_model():
+    with pytest.raises(ValueError, match="v_max 1 m/s"):
+        PlanFeatures(ObsConfig(mode="past", v_max_mps=1.5))
 
 
 def test_past_policy_holds_the_current_map_still():
@@ -114,3 +157,8 @@ def test_shipped_plan_agents_train_with_the_plan_policy():
     from benchmarks.robustness_navigation import PLAN_COMPARISON, POLICY_SEEDS_COMPARED
 
     assert set(PLAN_COMPARISON) == set(plan_agents) and set(plan_agents) <= set(POLICY_SEEDS_COMPARED)
+    for stem in agents.shipped():  # PolicyAgent.load reads the policy kind from the sidecar
+        if stem.startswith("ppo_plan_"):
+            meta = json.loads((agents.TRAINED_DIR / f"{stem}.json").read_text())
+            assert meta["policy"] == "plans" and "--policy plans" in meta["command"]
+            assert agents.load(stem).plans is not None
