@@ -183,9 +183,11 @@ PLAN_AGENTS = ("ppo_plan_past", "ppo_plan_crowdmac_tracks", "ppo_plan_oracle")
 
 def sources_plan_policy_fp32() -> list[Source]:
     """The plan policy's PPO agents, iid misses at 0 and 0.3 (``runs/s31/eval``): seeds 0 and 1 of the
-    past and oracle agents, seed 0 of the CrowdMAC one (the session's time ran out for its second)."""
+    past and oracle agents, seed 0 of the CrowdMAC one at 0.3 (the session's time ran out for its second
+    seed and its miss-0 run)."""
     seeds = {"ppo_plan_crowdmac_tracks": (0,)}
-    return [(name, seed, True, {r: _pair(f"s31/eval/{name}_s{seed}_m{r:g}") for r in (0.0, 0.3)})
+    rates = {"ppo_plan_crowdmac_tracks": (0.3,)}  # its miss-0 run did not finish in the session
+    return [(name, seed, True, {r: _pair(f"s31/eval/{name}_s{seed}_m{r:g}") for r in rates.get(name, (0.0, 0.3))})
             for name in PLAN_AGENTS for seed in seeds.get(name, (0, 1))]
 
 
@@ -245,7 +247,7 @@ SETS = {
                          "scored by one MLP from the density along each plan), on past maps (ppo_plan_past), "
                          "crowdmac_tracks forecasts (ppo_plan_crowdmac_tracks) and the true future "
                          "(ppo_plan_oracle); training seeds 0 and 1 of the past and oracle agents, seed 0 of the "
-                         "CrowdMAC one."),
+                         "CrowdMAC one (at miss 0.3 only)."),
     "dropouts_head_track_fp32": (sources_dropouts_head_track_fp32, "docs/records/dropouts_head_track_fp32.json",
                                  "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
                                  "(miss_mode track, rate 0.3, mean 5 frames), 2-core fp32 machine (AMD EPYC, AVX2), "

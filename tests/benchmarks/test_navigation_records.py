@@ -19,6 +19,7 @@ DROPOUTS_RETUNED = RECORDS.with_name("dropouts_head_retuned_fp32.json")
 MAX_COAST = RECORDS.with_name("max_coast_fp32.json")
 SOCIAL_FORCE = RECORDS.with_name("social_force_fp32.json")
 SOCIAL_FORCE_FIT = RECORDS.with_name("social_force_fit_fp32.json")
+PLAN_POLICY = RECORDS.with_name("plan_policy_fp32.json")
 KEYS = {"agent", "miss_mode", "miss_rate", "episodes", "success_rate", "collision_rate", "timeout_rate",
         "nav_time_s", "path_length_m", "min_distance_m", "discomfort_freq"}
 
@@ -65,7 +66,7 @@ def assert_rates(by_key: dict, quoted: dict) -> None:
 
 @pytest.mark.parametrize("path", [RECORDS, TUNED_BF16, TUNED_FP32, TRACKERS_FP32, TRACK_MISSES, DROPOUTS_IID,
                                   DROPOUTS_TRACK, DROPOUTS_RETUNED, MAX_COAST, SOCIAL_FORCE,
-                                  SOCIAL_FORCE_FIT], ids=lambda p: p.name)
+                                  SOCIAL_FORCE_FIT, PLAN_POLICY], ids=lambda p: p.name)
 def test_every_record_agrees_with_its_own_episodes(path):
     recs = records(path)
     assert len({(r["agent"], r["training_seed"], r["miss_rate"]) for r in recs}) == len(recs)
@@ -374,6 +375,38 @@ def test_the_social_force_fit_records_give_the_quoted_numbers():
     for name, pairs in ((tuned, tuned_pairs), (fit, shared_pairs)):
         for rate, against in pairs.items():
             assert_pairs(path, f"{name}:{rate}", against)
+
+
+def test_the_plan_policy_records_give_the_quoted_numbers():
+    """docs/navigation.md, "PPO over the planner's candidate plans": the agents' rates and the paired
+    tests quoted there ((successes, collisions) only here / only there, paired by seed)."""
+    from agents.compare import record_key
+    from scripts.collect_navigation_records import ROOT, SETS
+
+    list_sources, out, _ = SETS["plan_policy_fp32"]
+    by_key = {record_key(r): r for r in records(ROOT / out)}
+    assert {k: r["source"] for k, r in by_key.items()} == {
+        f"{agent}_s{seed}:{rate:g}": f"runs/{files[0]}" for agent, seed, _, by_rate in list_sources()
+        for rate, files in by_rate.items()}
+    quoted = {"ppo_plan_past_s0:0.3": (0.970, 0.030, 0.0), "ppo_plan_past_s1:0.3": (0.972, 0.028, 0.0),
+              "ppo_plan_crowdmac_tracks_s0:0.3": (0.420, 0.368, 0.212),
+              "ppo_plan_oracle_s0:0": (0.174, 0.790, 0.036), "ppo_plan_oracle_s0:0.3": (0.186, 0.784, 0.030),
+              "ppo_plan_oracle_s1:0": (0.192, 0.764, 0.044), "ppo_plan_oracle_s1:0.3": (0.196, 0.754, 0.050),
+              "ppo_plan_past_s0:0": (0.942, 0.058, 0.0), "ppo_plan_past_s1:0": (0.968, 0.032, 0.0)}
+    assert_rates(by_key, quoted)
+    fc = "ppo_plan_crowdmac_tracks_s0"
+    pairs = {0.3: {("ppo_plan_past_s0", PLAN_POLICY): ((177, 8), (6, 281)),
+                   ("ppo_plan_past_s1", PLAN_POLICY): ((180, 10), (6, 282)),
+                   ("ppo_past_s0", RECORDS): ((173, 5), (24, 227)),
+                   ("ppo_crowdmac_tracks_s0", RECORDS): ((138, 61), (61, 199)),
+                   ("reactive", RECORDS): ((166, 34), (24, 259)),
+                   ("forecast_mpc_crowdmac_tracks", RECORDS): ((54, 166), (134, 81)),
+                   ("forecast_mpc_constant_velocity_coast", RECORDS): ((64, 150), (120, 100))}}
+    for rate, against in pairs.items():
+        assert_pairs(PLAN_POLICY, f"{fc}:{rate:g}", against)
+    res = compare(episodes_from_records(PLAN_POLICY, f"{fc}:0.3"), episodes_from_records(PLAN_POLICY, "ppo_plan_past_s0:0.3"),
+                  episodes_from_records(PLAN_POLICY, "ppo_plan_oracle_s0:0.3"))
+    assert res["collision_reduction"] == pytest.approx(0.567, abs=5e-4) and res["gap_closed"] == pytest.approx(0.702, abs=5e-4)
 
 
 def test_collector_refuses_a_record_of_another_miss_mode(tmp_path):
