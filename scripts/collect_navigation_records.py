@@ -37,8 +37,9 @@ desired velocity solved from the crowd model (``forecast_mpc_social_force_fit`` 
 ``runs/s30/test`` (a second session on 22 Dec, the same command). ``--set plan_policy_fp32``: the PPO
 agents of the plan policy (``ppo_plan_past``, ``ppo_plan_crowdmac_tracks``, ``ppo_plan_oracle``; two
 training seeds of the first and last, one of the CrowdMAC one; ``agents/plan_policy.py``),
-``runs/s31/eval`` (a third session on 22 Dec; ``agents.evaluate``, the CrowdMAC agent with ``--workers 2``).
-"""
+``runs/s31/eval`` (a third session on 22 Dec; ``agents.evaluate``, the CrowdMAC agent with ``--workers 2``)
+and ``runs/s32/eval`` (a fourth: the CrowdMAC agent at miss 0, the same command); ``--keep-recorded``
+keeps the records of the first, whose folder was lost with its machine."""
 
 from __future__ import annotations
 
@@ -182,12 +183,14 @@ PLAN_AGENTS = ("ppo_plan_past", "ppo_plan_crowdmac_tracks", "ppo_plan_oracle")
 
 
 def sources_plan_policy_fp32() -> list[Source]:
-    """The plan policy's PPO agents, iid misses at 0 and 0.3 (``runs/s31/eval``): seeds 0 and 1 of the
-    past and oracle agents, seed 0 of the CrowdMAC one at 0.3 (the session's time ran out for its second
-    seed and its miss-0 run)."""
+    """The plan policy's PPO agents, iid misses at 0 and 0.3: seeds 0 and 1 of the past and oracle agents
+    and the CrowdMAC one at 0.3 (``runs/s31/eval``), the CrowdMAC one at 0 (``runs/s32/eval``, the next
+    session; the first ran out of time). ``runs/s31`` did not survive that session's machine: collect
+    with ``--keep-recorded``."""
     seeds = {"ppo_plan_crowdmac_tracks": (0,)}
-    rates = {"ppo_plan_crowdmac_tracks": (0.3,)}  # its miss-0 run did not finish in the session
-    return [(name, seed, True, {r: _pair(f"s31/eval/{name}_s{seed}_m{r:g}") for r in rates.get(name, (0.0, 0.3))})
+    later = {("ppo_plan_crowdmac_tracks", 0, 0.0): "s32"}  # (agent, seed, rate) -> session folder, else s31
+    return [(name, seed, True, {r: _pair(f"{later.get((name, seed, r), 's31')}/eval/{name}_s{seed}_m{r:g}")
+                                for r in (0.0, 0.3)})
             for name in PLAN_AGENTS for seed in seeds.get(name, (0, 1))]
 
 
@@ -247,7 +250,7 @@ SETS = {
                          "scored by one MLP from the density along each plan), on past maps (ppo_plan_past), "
                          "crowdmac_tracks forecasts (ppo_plan_crowdmac_tracks) and the true future "
                          "(ppo_plan_oracle); training seeds 0 and 1 of the past and oracle agents, seed 0 of the "
-                         "CrowdMAC one (at miss 0.3 only)."),
+                         "CrowdMAC one."),
     "dropouts_head_track_fp32": (sources_dropouts_head_track_fp32, "docs/records/dropouts_head_track_fp32.json",
                                  "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
                                  "(miss_mode track, rate 0.3, mean 5 frames), 2-core fp32 machine (AMD EPYC, AVX2), "
@@ -280,15 +283,27 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--set", choices=sorted(SETS), default="fp32", help="which records file to gather")
     ap.add_argument("--out", default=None, help="default: the set's file under docs/records/")
+    ap.add_argument("--keep-recorded", action="store_true",
+                    help="take a record whose run files are gone (runs/ is not committed) from the set's "
+                         "existing records file, matched by its source, instead of refusing")
     a = ap.parse_args(argv)
     list_sources, default_out, about = SETS[a.set]
-    records = []
+    out = Path(a.out or ROOT / default_out)
+    recorded = {}
+    if a.keep_recorded and out.exists():
+        recorded = {r["source"]: r for r in json.loads(out.read_text())["records"]}
+    records, kept = [], []
     for agent, seed, shipped, files in list_sources():
         for rate, (rec_file, eps_file) in sorted(files.items()):
             rec_path, eps_path = ROOT / "runs" / rec_file, ROOT / "runs" / eps_file
+            if not (rec_path.exists() and eps_path.exists()) and f"runs/{rec_file}" in recorded:
+                records.append(recorded[f"runs/{rec_file}"])
+                kept.append(rec_file)
+                continue
             for p in (rec_path, eps_path):
                 if not p.exists():
-                    raise SystemExit(f"missing {p}: this script runs only where the evaluations ran")
+                    raise SystemExit(f"missing {p}: this script runs only where the evaluations ran"
+                                     + ("" if a.keep_recorded else " (--keep-recorded keeps what the records file holds)"))
             rec = load_record(rec_path, eps_path, rate, MISS_MODE.get(a.set, "iid"))
             evaluated_as = rec["agent"]  # what agents.evaluate called it: a name, a seed's name or a path
             if seed is None:  # a planner: its exact name (forecast_mpc_crowdmac_tracks is inside ..._tuned)
@@ -300,14 +315,14 @@ def main(argv: list[str] | None = None) -> None:
             rec.update(agent=agent, training_seed=seed, shipped=shipped, first_seed=1000, evaluated_as=evaluated_as,
                        source=f"runs/{rec_file}")
             records.append(rec)
-    out = Path(a.out or ROOT / default_out)
     out.parent.mkdir(parents=True, exist_ok=True)
     doc = {"about": about + ABOUT_CODES, "records": records}
     tmp = out.with_suffix(".tmp")
     lines = [json.dumps(r, separators=(",", ":")) for r in records]  # one record per line: readable diffs
     tmp.write_text('{"about": ' + json.dumps(doc["about"]) + ',\n"records": [\n' + ",\n".join(lines) + "\n]}\n")
     tmp.replace(out)
-    print(f"wrote {out}: {len(records)} records ({out.stat().st_size // 1024} KiB)")
+    print(f"wrote {out}: {len(records)} records ({out.stat().st_size // 1024} KiB)"
+          + (f", {len(kept)} kept as recorded (run files gone): {', '.join(kept)}" if kept else ""))
 
 
 if __name__ == "__main__":

@@ -389,13 +389,21 @@ def test_the_plan_policy_records_give_the_quoted_numbers():
         f"{agent}_s{seed}:{rate:g}": f"runs/{files[0]}" for agent, seed, _, by_rate in list_sources()
         for rate, files in by_rate.items()}
     quoted = {"ppo_plan_past_s0:0.3": (0.970, 0.030, 0.0), "ppo_plan_past_s1:0.3": (0.972, 0.028, 0.0),
+              "ppo_plan_crowdmac_tracks_s0:0": (0.240, 0.524, 0.236),
               "ppo_plan_crowdmac_tracks_s0:0.3": (0.420, 0.368, 0.212),
               "ppo_plan_oracle_s0:0": (0.174, 0.790, 0.036), "ppo_plan_oracle_s0:0.3": (0.186, 0.784, 0.030),
               "ppo_plan_oracle_s1:0": (0.192, 0.764, 0.044), "ppo_plan_oracle_s1:0.3": (0.196, 0.754, 0.050),
               "ppo_plan_past_s0:0": (0.942, 0.058, 0.0), "ppo_plan_past_s1:0": (0.968, 0.032, 0.0)}
     assert_rates(by_key, quoted)
     fc = "ppo_plan_crowdmac_tracks_s0"
-    pairs = {0.3: {("ppo_plan_past_s0", PLAN_POLICY): ((177, 8), (6, 281)),
+    pairs = {0.0: {("ppo_plan_past_s0", PLAN_POLICY): ((241, 8), (6, 357)),
+                   ("ppo_plan_past_s1", PLAN_POLICY): ((251, 5), (2, 366)),
+                   ("ppo_past_s0", RECORDS): ((248, 6), (20, 268)),
+                   ("ppo_crowdmac_tracks_s0", RECORDS): ((189, 45), (32, 238)),
+                   ("reactive", RECORDS): ((187, 62), (33, 248)),
+                   ("forecast_mpc_crowdmac_tracks", RECORDS): ((27, 177), (100, 11)),
+                   ("forecast_mpc_constant_velocity_coast", RECORDS): ((22, 200), (112, 25))},
+             0.3: {("ppo_plan_past_s0", PLAN_POLICY): ((177, 8), (6, 281)),
                    ("ppo_plan_past_s1", PLAN_POLICY): ((180, 10), (6, 282)),
                    ("ppo_past_s0", RECORDS): ((173, 5), (24, 227)),
                    ("ppo_crowdmac_tracks_s0", RECORDS): ((138, 61), (61, 199)),
@@ -404,9 +412,12 @@ def test_the_plan_policy_records_give_the_quoted_numbers():
                    ("forecast_mpc_constant_velocity_coast", RECORDS): ((64, 150), (120, 100))}}
     for rate, against in pairs.items():
         assert_pairs(PLAN_POLICY, f"{fc}:{rate:g}", against)
-    res = compare(episodes_from_records(PLAN_POLICY, f"{fc}:0.3"), episodes_from_records(PLAN_POLICY, "ppo_plan_past_s0:0.3"),
-                  episodes_from_records(PLAN_POLICY, "ppo_plan_oracle_s0:0.3"))
-    assert res["collision_reduction"] == pytest.approx(0.567, abs=5e-4) and res["gap_closed"] == pytest.approx(0.702, abs=5e-4)
+    for rate, reduction, gap in (("0", 0.745, 0.914), ("0.3", 0.567, 0.702)):
+        res = compare(episodes_from_records(PLAN_POLICY, f"{fc}:{rate}"),
+                      episodes_from_records(PLAN_POLICY, f"ppo_plan_past_s0:{rate}"),
+                      episodes_from_records(PLAN_POLICY, f"ppo_plan_oracle_s0:{rate}"))
+        assert res["collision_reduction"] == pytest.approx(reduction, abs=5e-4)
+        assert res["gap_closed"] == pytest.approx(gap, abs=5e-4)
 
 
 def test_collector_refuses_a_record_of_another_miss_mode(tmp_path):
@@ -418,6 +429,33 @@ def test_collector_refuses_a_record_of_another_miss_mode(tmp_path):
     assert load_record(rec, eps, 0.3, "track")["outcomes"] == "S" * 500
     with pytest.raises(SystemExit, match="expected 0.3 / 500 / iid"):
         load_record(rec, eps, 0.3)
+
+
+def test_collector_keeps_a_recorded_record_only_when_asked(tmp_path, monkeypatch, capsys):
+    import scripts.collect_navigation_records as collect
+
+    runs = tmp_path / "runs"
+    (runs / "a").mkdir(parents=True)
+    eps = [{"seed": 1000 + i, "outcome": "collision" if i % 4 == 0 else "success", "steps": 20} for i in range(500)]
+    for name in ("x", "y"):
+        (runs / f"a/{name}.json").write_text(json.dumps({"agent": name, "miss_rate": 0.3, "episodes": 500,
+                                                         "miss_mode": "iid", "collision_rate": 0.25}))
+        (runs / f"a/{name}.episodes.json").write_text(json.dumps(eps))
+    sources = [(n, None, True, {0.3: (f"a/{n}.json", f"a/{n}.episodes.json")}) for n in ("x", "y")]
+    monkeypatch.setattr(collect, "ROOT", tmp_path)
+    monkeypatch.setitem(collect.SETS, "t", (lambda: sources, "out.json", "test set."))
+    collect.main(["--set", "t"])
+    first = json.loads((tmp_path / "out.json").read_text())["records"]
+    (runs / "a/x.episodes.json").unlink()  # a run folder lost
+    with pytest.raises(SystemExit, match="missing .*x.episodes.json.*--keep-recorded"):
+        collect.main(["--set", "t"])
+    collect.main(["--set", "t", "--keep-recorded"])
+    assert "1 kept as recorded (run files gone): a/x.json" in capsys.readouterr().out
+    assert json.loads((tmp_path / "out.json").read_text())["records"] == first
+    (runs / "a/y.json").unlink()  # a record never collected is still refused
+    monkeypatch.setitem(collect.SETS, "t", (lambda: sources, "other.json", "test set."))
+    with pytest.raises(SystemExit, match="missing .*x.episodes.json"):
+        collect.main(["--set", "t", "--keep-recorded"])
 
 
 def test_records_file_errors_name_what_is_wrong(tmp_path):
