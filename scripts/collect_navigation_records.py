@@ -184,11 +184,12 @@ PLAN_AGENTS = ("ppo_plan_past", "ppo_plan_crowdmac_tracks", "ppo_plan_oracle")
 
 def sources_plan_policy_fp32() -> list[Source]:
     """The plan policy's PPO agents, iid misses at 0 and 0.3: seeds 0 and 1 of the past and oracle agents
-    and the CrowdMAC one at 0.3 (``runs/s31/eval``), the CrowdMAC one at 0 (``runs/s32/eval``, the next
-    session; the first ran out of time). ``runs/s31`` did not survive that session's machine: collect
-    with ``--keep-recorded``."""
-    seeds = {"ppo_plan_crowdmac_tracks": (0,)}
-    later = {("ppo_plan_crowdmac_tracks", 0, 0.0): "s32"}  # (agent, seed, rate) -> session folder, else s31
+    and seed 0 of the CrowdMAC one at 0.3 (``runs/s31/eval``); that seed at 0 and the CrowdMAC one's
+    other seeds (``runs/s32/eval``, the next session). ``runs/s31`` did not survive its session's
+    machine: collect with ``--keep-recorded``."""
+    seeds = {"ppo_plan_crowdmac_tracks": (0, 1)}
+    later = {("ppo_plan_crowdmac_tracks", 0, 0.0): "s32", **{("ppo_plan_crowdmac_tracks", s, r): "s32"
+                                                            for s in (1,) for r in (0.0, 0.3)}}  # else s31
     return [(name, seed, True, {r: _pair(f"{later.get((name, seed, r), 's31')}/eval/{name}_s{seed}_m{r:g}")
                                 for r in (0.0, 0.3)})
             for name in PLAN_AGENTS for seed in seeds.get(name, (0, 1))]

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from agents.compare import compare, episodes_from_records, main as compare_main
+from agents.compare import compare, episodes_from_records, main as compare_main, pooled
 from crowdnav_env.simulation import FRAME_S
 
 RECORDS = Path(__file__).resolve().parents[2] / "docs/records/navigation_500.json"
@@ -391,6 +391,8 @@ def test_the_plan_policy_records_give_the_quoted_numbers():
     quoted = {"ppo_plan_past_s0:0.3": (0.970, 0.030, 0.0), "ppo_plan_past_s1:0.3": (0.972, 0.028, 0.0),
               "ppo_plan_crowdmac_tracks_s0:0": (0.240, 0.524, 0.236),
               "ppo_plan_crowdmac_tracks_s0:0.3": (0.420, 0.368, 0.212),
+              "ppo_plan_crowdmac_tracks_s1:0": (0.256, 0.650, 0.094),
+              "ppo_plan_crowdmac_tracks_s1:0.3": (0.446, 0.474, 0.080),
               "ppo_plan_oracle_s0:0": (0.174, 0.790, 0.036), "ppo_plan_oracle_s0:0.3": (0.186, 0.784, 0.030),
               "ppo_plan_oracle_s1:0": (0.192, 0.764, 0.044), "ppo_plan_oracle_s1:0.3": (0.196, 0.754, 0.050),
               "ppo_plan_past_s0:0": (0.942, 0.058, 0.0), "ppo_plan_past_s1:0": (0.968, 0.032, 0.0)}
@@ -412,12 +414,23 @@ def test_the_plan_policy_records_give_the_quoted_numbers():
                    ("forecast_mpc_constant_velocity_coast", RECORDS): ((64, 150), (120, 100))}}
     for rate, against in pairs.items():
         assert_pairs(PLAN_POLICY, f"{fc}:{rate:g}", against)
-    for rate, reduction, gap in (("0", 0.745, 0.914), ("0.3", 0.567, 0.702)):
-        res = compare(episodes_from_records(PLAN_POLICY, f"{fc}:{rate}"),
-                      episodes_from_records(PLAN_POLICY, f"ppo_plan_past_s0:{rate}"),
-                      episodes_from_records(PLAN_POLICY, f"ppo_plan_oracle_s0:{rate}"))
-        assert res["collision_reduction"] == pytest.approx(reduction, abs=5e-4)
-        assert res["gap_closed"] == pytest.approx(gap, abs=5e-4)
+    assert_pairs(PLAN_POLICY, "ppo_plan_crowdmac_tracks_s1:0", {("ppo_plan_past_s1", PLAN_POLICY): ((313, 4), (3, 359))})
+    assert_pairs(PLAN_POLICY, "ppo_plan_crowdmac_tracks_s1:0.3", {("ppo_plan_past_s1", PLAN_POLICY): ((227, 4), (4, 267))})
+
+    def seed_for_seed(seed: int, rate: str) -> dict:
+        return compare(*(episodes_from_records(PLAN_POLICY, f"{agent}_s{seed}:{rate}")
+                         for agent in ("ppo_plan_crowdmac_tracks", "ppo_plan_past", "ppo_plan_oracle")))
+
+    # (seed or "pooled", rate) -> (collision reduction, gap closed, pooled discordant collisions)
+    quoted_gain = {(0, "0"): (0.745, 0.914), (0, "0.3"): (0.567, 0.702),
+                   (1, "0"): (0.736, 0.918), (1, "0.3"): (0.541, 0.678),
+                   ("pooled", "0"): (0.740, 0.916, (9, 716)), ("pooled", "0.3"): (0.554, 0.690, (10, 548))}
+    for (seed, rate), want in quoted_gain.items():
+        res = pooled([seed_for_seed(s, rate) for s in (0, 1)]) if seed == "pooled" else seed_for_seed(seed, rate)
+        assert res["collision_reduction"] == pytest.approx(want[0], abs=5e-4)
+        assert res["gap_closed"] == pytest.approx(want[1], abs=5e-4)
+        if seed == "pooled":
+            assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want[2]
 
 
 def test_collector_refuses_a_record_of_another_miss_mode(tmp_path):
