@@ -188,10 +188,12 @@ def sources_plan_policy_fp32() -> list[Source]:
     other seeds (``runs/s32/eval``, the next session). ``runs/s31`` did not survive its session's
     machine: collect with ``--keep-recorded``."""
     seeds = {"ppo_plan_crowdmac_tracks": (0, 1)}
-    later = {("ppo_plan_crowdmac_tracks", 0, 0.0): "s32", **{("ppo_plan_crowdmac_tracks", s, r): "s32"
-                                                            for s in (1,) for r in (0.0, 0.3)}}  # else s31
-    return [(name, seed, True, {r: _pair(f"{later.get((name, seed, r), 's31')}/eval/{name}_s{seed}_m{r:g}")
-                                for r in (0.0, 0.3)})
+
+    def session(name: str, seed: int, rate: float) -> str:
+        first = name != "ppo_plan_crowdmac_tracks" or (seed, rate) == (0, 0.3)
+        return "s31" if first else "s32"
+
+    return [(name, seed, True, {r: _pair(f"{session(name, seed, r)}/eval/{name}_s{seed}_m{r:g}") for r in (0.0, 0.3)})
             for name in PLAN_AGENTS for seed in seeds.get(name, (0, 1))]
 
 
