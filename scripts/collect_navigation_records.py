@@ -36,10 +36,10 @@ on the cell-wise larger of that head's and the coasting tracker's forecast
 desired velocity solved from the crowd model (``forecast_mpc_social_force_fit`` and ``..._tuned``),
 ``runs/s30/test`` (a second session on 22 Dec, the same command). ``--set plan_policy_fp32``: the PPO
 agents of the plan policy (``ppo_plan_past``, ``ppo_plan_crowdmac_tracks``, ``ppo_plan_oracle``; two
-training seeds of the first and last, one of the CrowdMAC one; ``agents/plan_policy.py``),
+training seeds of the first and last, three of the CrowdMAC one; ``agents/plan_policy.py``),
 ``runs/s31/eval`` (a third session on 22 Dec; ``agents.evaluate``, the CrowdMAC agent with ``--workers 2``)
-and ``runs/s32/eval`` (a fourth: the CrowdMAC agent at miss 0, the same command); ``--keep-recorded``
-keeps the records of the first, whose folder was lost with its machine."""
+and ``runs/s32/eval`` (the next sessions, the same command: the CrowdMAC agent's seed 0 at miss 0 and
+its seeds 1 and 2); ``--keep-recorded`` keeps the records whose folder was lost with its machine."""
 
 from __future__ import annotations
 
@@ -185,9 +185,9 @@ PLAN_AGENTS = ("ppo_plan_past", "ppo_plan_crowdmac_tracks", "ppo_plan_oracle")
 def sources_plan_policy_fp32() -> list[Source]:
     """The plan policy's PPO agents, iid misses at 0 and 0.3: seeds 0 and 1 of the past and oracle agents
     and seed 0 of the CrowdMAC one at 0.3 (``runs/s31/eval``); that seed at 0 and the CrowdMAC one's
-    other seeds (``runs/s32/eval``, the next session). ``runs/s31`` did not survive its session's
+    seeds 1 and 2 (``runs/s32/eval``, the next sessions). Neither folder survived its session's
     machine: collect with ``--keep-recorded``."""
-    seeds = {"ppo_plan_crowdmac_tracks": (0, 1)}
+    seeds = {"ppo_plan_crowdmac_tracks": (0, 1, 2)}
 
     def session(name: str, seed: int, rate: float) -> str:
         first = name != "ppo_plan_crowdmac_tracks" or (seed, rate) == (0, 0.3)
@@ -252,8 +252,8 @@ SETS = {
                          "(agents/plan_policy.py: PPO chooses one of the sampling MPC's 217 candidate plans, "
                          "scored by one MLP from the density along each plan), on past maps (ppo_plan_past), "
                          "crowdmac_tracks forecasts (ppo_plan_crowdmac_tracks) and the true future "
-                         "(ppo_plan_oracle); training seeds 0 and 1 of the past and oracle agents, seed 0 of the "
-                         "CrowdMAC one."),
+                         "(ppo_plan_oracle); training seeds 0 and 1 of the past and oracle agents, seeds 0-2 of "
+                         "the CrowdMAC one."),
     "dropouts_head_track_fp32": (sources_dropouts_head_track_fp32, "docs/records/dropouts_head_track_fp32.json",
                                  "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
                                  "(miss_mode track, rate 0.3, mean 5 frames), 2-core fp32 machine (AMD EPYC, AVX2), "

@@ -393,6 +393,8 @@ def test_the_plan_policy_records_give_the_quoted_numbers():
               "ppo_plan_crowdmac_tracks_s0:0.3": (0.420, 0.368, 0.212),
               "ppo_plan_crowdmac_tracks_s1:0": (0.256, 0.650, 0.094),
               "ppo_plan_crowdmac_tracks_s1:0.3": (0.446, 0.474, 0.080),
+              "ppo_plan_crowdmac_tracks_s2:0": (0.290, 0.558, 0.152),
+              "ppo_plan_crowdmac_tracks_s2:0.3": (0.404, 0.458, 0.138),
               "ppo_plan_oracle_s0:0": (0.174, 0.790, 0.036), "ppo_plan_oracle_s0:0.3": (0.186, 0.784, 0.030),
               "ppo_plan_oracle_s1:0": (0.192, 0.764, 0.044), "ppo_plan_oracle_s1:0.3": (0.196, 0.754, 0.050),
               "ppo_plan_past_s0:0": (0.942, 0.058, 0.0), "ppo_plan_past_s1:0": (0.968, 0.032, 0.0)}
