@@ -35,11 +35,12 @@ on the cell-wise larger of that head's and the coasting tracker's forecast
 (22 Dec, ``agents.evaluate --workers 2``). ``--set social_force_fit_fp32``: the same with each person's
 desired velocity solved from the crowd model (``forecast_mpc_social_force_fit`` and ``..._tuned``),
 ``runs/s30/test`` (a second session on 22 Dec, the same command). ``--set plan_policy_fp32``: the PPO
-agents of the plan policy (``ppo_plan_past``, ``ppo_plan_crowdmac_tracks``, ``ppo_plan_oracle``; two
-training seeds of the first and last, three of the CrowdMAC one; ``agents/plan_policy.py``),
+agents of the plan policy (``ppo_plan_past``, ``ppo_plan_crowdmac_tracks``, ``ppo_plan_oracle``; three
+training seeds each; ``agents/plan_policy.py``),
 ``runs/s31/eval`` (a third session on 22 Dec; ``agents.evaluate``, the CrowdMAC agent with ``--workers 2``)
-and ``runs/s32/eval`` (the next sessions, the same command: the CrowdMAC agent's seed 0 at miss 0 and
-its seeds 1 and 2); ``--keep-recorded`` keeps the records whose folder was lost with its machine."""
+and ``runs/s32/eval`` (the next sessions, the same command: the CrowdMAC agent's seed 0 at miss 0,
+and every agent's seed 2, the CrowdMAC one's seed 1 too); ``--keep-recorded`` keeps the records whose
+folder was lost with its machine."""
 
 from __future__ import annotations
 
@@ -183,18 +184,16 @@ PLAN_AGENTS = ("ppo_plan_past", "ppo_plan_crowdmac_tracks", "ppo_plan_oracle")
 
 
 def sources_plan_policy_fp32() -> list[Source]:
-    """The plan policy's PPO agents, iid misses at 0 and 0.3: seeds 0 and 1 of the past and oracle agents
-    and seed 0 of the CrowdMAC one at 0.3 (``runs/s31/eval``); that seed at 0 and the CrowdMAC one's
-    seeds 1 and 2 (``runs/s32/eval``, the next sessions). Neither folder survived its session's
-    machine: collect with ``--keep-recorded``."""
-    seeds = {"ppo_plan_crowdmac_tracks": (0, 1, 2)}
-
+    """The plan policy's PPO agents, iid misses at 0 and 0.3, training seeds 0-2: seeds 0 and 1 of the
+    past and oracle agents and seed 0 of the CrowdMAC one at 0.3 (``runs/s31/eval``), the rest
+    (``runs/s32/eval``, the next sessions). A folder that did not survive its session's machine is
+    collected with ``--keep-recorded``."""
     def session(name: str, seed: int, rate: float) -> str:
-        first = name != "ppo_plan_crowdmac_tracks" or (seed, rate) == (0, 0.3)
+        first = (seed, rate) == (0, 0.3) if name == "ppo_plan_crowdmac_tracks" else seed < 2
         return "s31" if first else "s32"
 
     return [(name, seed, True, {r: _pair(f"{session(name, seed, r)}/eval/{name}_s{seed}_m{r:g}") for r in (0.0, 0.3)})
-            for name in PLAN_AGENTS for seed in seeds.get(name, (0, 1))]
+            for name in PLAN_AGENTS for seed in (0, 1, 2)]
 
 
 SETS = {
@@ -252,8 +251,7 @@ SETS = {
                          "(agents/plan_policy.py: PPO chooses one of the sampling MPC's 217 candidate plans, "
                          "scored by one MLP from the density along each plan), on past maps (ppo_plan_past), "
                          "crowdmac_tracks forecasts (ppo_plan_crowdmac_tracks) and the true future "
-                         "(ppo_plan_oracle); training seeds 0 and 1 of the past and oracle agents, seeds 0-2 of "
-                         "the CrowdMAC one."),
+                         "(ppo_plan_oracle); training seeds 0-2 of each."),
     "dropouts_head_track_fp32": (sources_dropouts_head_track_fp32, "docs/records/dropouts_head_track_fp32.json",
                                  "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
                                  "(miss_mode track, rate 0.3, mean 5 frames), 2-core fp32 machine (AMD EPYC, AVX2), "

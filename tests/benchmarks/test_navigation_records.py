@@ -397,7 +397,9 @@ def test_the_plan_policy_records_give_the_quoted_numbers():
               "ppo_plan_crowdmac_tracks_s2:0.3": (0.404, 0.458, 0.138),
               "ppo_plan_oracle_s0:0": (0.174, 0.790, 0.036), "ppo_plan_oracle_s0:0.3": (0.186, 0.784, 0.030),
               "ppo_plan_oracle_s1:0": (0.192, 0.764, 0.044), "ppo_plan_oracle_s1:0.3": (0.196, 0.754, 0.050),
-              "ppo_plan_past_s0:0": (0.942, 0.058, 0.0), "ppo_plan_past_s1:0": (0.968, 0.032, 0.0)}
+              "ppo_plan_oracle_s2:0": (0.112, 0.784, 0.104), "ppo_plan_oracle_s2:0.3": (0.118, 0.776, 0.106),
+              "ppo_plan_past_s0:0": (0.942, 0.058, 0.0), "ppo_plan_past_s1:0": (0.968, 0.032, 0.0),
+              "ppo_plan_past_s2:0": (0.922, 0.078, 0.0), "ppo_plan_past_s2:0.3": (0.952, 0.048, 0.0)}
     assert_rates(by_key, quoted)
     fc = "ppo_plan_crowdmac_tracks_s0"
     pairs = {0.0: {("ppo_plan_past_s0", PLAN_POLICY): ((241, 8), (6, 357)),
@@ -418,6 +420,8 @@ def test_the_plan_policy_records_give_the_quoted_numbers():
         assert_pairs(PLAN_POLICY, f"{fc}:{rate:g}", against)
     assert_pairs(PLAN_POLICY, "ppo_plan_crowdmac_tracks_s1:0", {("ppo_plan_past_s1", PLAN_POLICY): ((313, 4), (3, 359))})
     assert_pairs(PLAN_POLICY, "ppo_plan_crowdmac_tracks_s1:0.3", {("ppo_plan_past_s1", PLAN_POLICY): ((227, 4), (4, 267))})
+    assert_pairs(PLAN_POLICY, "ppo_plan_crowdmac_tracks_s2:0", {("ppo_plan_past_s2", PLAN_POLICY): ((251, 11), (8, 324))})
+    assert_pairs(PLAN_POLICY, "ppo_plan_crowdmac_tracks_s2:0.3", {("ppo_plan_past_s2", PLAN_POLICY): ((213, 8), (4, 278))})
 
     def seed_for_seed(seed: int, rate: str) -> dict:
         return compare(*(episodes_from_records(PLAN_POLICY, f"{agent}_s{seed}:{rate}")
@@ -426,9 +430,10 @@ def test_the_plan_policy_records_give_the_quoted_numbers():
     # (seed or "pooled", rate) -> (collision reduction, gap closed, pooled discordant collisions)
     quoted_gain = {(0, "0"): (0.745, 0.914), (0, "0.3"): (0.567, 0.702),
                    (1, "0"): (0.736, 0.918), (1, "0.3"): (0.541, 0.678),
-                   ("pooled", "0"): (0.740, 0.916, (9, 716)), ("pooled", "0.3"): (0.554, 0.690, (10, 548))}
+                   (2, "0"): (0.685, 0.780), (2, "0.3"): (0.576, 0.657),
+                   ("pooled", "0"): (0.722, 0.869, (17, 1040)), ("pooled", "0.3"): (0.561, 0.678, (14, 826))}
     for (seed, rate), want in quoted_gain.items():
-        res = pooled([seed_for_seed(s, rate) for s in (0, 1)]) if seed == "pooled" else seed_for_seed(seed, rate)
+        res = pooled([seed_for_seed(s, rate) for s in (0, 1, 2)]) if seed == "pooled" else seed_for_seed(seed, rate)
         assert res["collision_reduction"] == pytest.approx(want[0], abs=5e-4)
         assert res["gap_closed"] == pytest.approx(want[1], abs=5e-4)
         if seed == "pooled":
