@@ -36,11 +36,12 @@ on the cell-wise larger of that head's and the coasting tracker's forecast
 desired velocity solved from the crowd model (``forecast_mpc_social_force_fit`` and ``..._tuned``),
 ``runs/s30/test`` (a second session on 22 Dec, the same command). ``--set plan_policy_fp32``: the PPO
 agents of the plan policy (``ppo_plan_past``, ``ppo_plan_crowdmac_tracks``, ``ppo_plan_oracle``; three
-training seeds each; ``agents/plan_policy.py``),
+training seeds each, and the past agent on the CrowdMAC agents' crowd pool, ``ppo_plan_past_pool``, not
+shipped; ``agents/plan_policy.py``),
 ``runs/s31/eval`` (a third session on 22 Dec; ``agents.evaluate``, the CrowdMAC agent with ``--workers 2``)
 and ``runs/s32/eval`` (the next sessions, the same command: the CrowdMAC agent's seed 0 at miss 0,
-and every agent's seed 2, the CrowdMAC one's seed 1 too); ``--keep-recorded`` keeps the records whose
-folder was lost with its machine."""
+every agent's seed 2, the CrowdMAC one's seed 1 and the control); ``--keep-recorded`` keeps the
+records whose folder was lost with its machine."""
 
 from __future__ import annotations
 
@@ -186,14 +187,17 @@ PLAN_AGENTS = ("ppo_plan_past", "ppo_plan_crowdmac_tracks", "ppo_plan_oracle")
 def sources_plan_policy_fp32() -> list[Source]:
     """The plan policy's PPO agents, iid misses at 0 and 0.3, training seeds 0-2: seeds 0 and 1 of the
     past and oracle agents and seed 0 of the CrowdMAC one at 0.3 (``runs/s31/eval``), the rest
-    (``runs/s32/eval``, the next sessions). A folder that did not survive its session's machine is
-    collected with ``--keep-recorded``."""
+    (``runs/s32/eval``, the next sessions), and the control ``ppo_plan_past_pool`` (seed 0, not shipped:
+    the past agent trained on the CrowdMAC agents' pool of 40 crowds). A folder that did not survive its
+    session's machine is collected with ``--keep-recorded``."""
     def session(name: str, seed: int, rate: float) -> str:
         first = (seed, rate) == (0, 0.3) if name == "ppo_plan_crowdmac_tracks" else seed < 2
         return "s31" if first else "s32"
 
-    return [(name, seed, True, {r: _pair(f"{session(name, seed, r)}/eval/{name}_s{seed}_m{r:g}") for r in (0.0, 0.3)})
-            for name in PLAN_AGENTS for seed in (0, 1, 2)]
+    shipped = [(name, seed, True, {r: _pair(f"{session(name, seed, r)}/eval/{name}_s{seed}_m{r:g}") for r in (0.0, 0.3)})
+               for name in PLAN_AGENTS for seed in (0, 1, 2)]
+    control = ("ppo_plan_past_pool", 0, False, {r: _pair(f"s32/eval/ppo_plan_past_pool_s0_m{r:g}") for r in (0.0, 0.3)})
+    return [*shipped, control]
 
 
 SETS = {
@@ -251,7 +255,8 @@ SETS = {
                          "(agents/plan_policy.py: PPO chooses one of the sampling MPC's 217 candidate plans, "
                          "scored by one MLP from the density along each plan), on past maps (ppo_plan_past), "
                          "crowdmac_tracks forecasts (ppo_plan_crowdmac_tracks) and the true future "
-                         "(ppo_plan_oracle); training seeds 0-2 of each."),
+                         "(ppo_plan_oracle); training seeds 0-2 of each; and ppo_plan_past_pool (seed 0, not "
+                         "shipped), the past agent trained on the CrowdMAC agents' pool of 40 crowds."),
     "dropouts_head_track_fp32": (sources_dropouts_head_track_fp32, "docs/records/dropouts_head_track_fp32.json",
                                  "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
                                  "(miss_mode track, rate 0.3, mean 5 frames), 2-core fp32 machine (AMD EPYC, AVX2), "

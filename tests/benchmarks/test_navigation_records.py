@@ -399,10 +399,12 @@ def test_the_plan_policy_records_give_the_quoted_numbers():
               "ppo_plan_oracle_s1:0": (0.192, 0.764, 0.044), "ppo_plan_oracle_s1:0.3": (0.196, 0.754, 0.050),
               "ppo_plan_oracle_s2:0": (0.112, 0.784, 0.104), "ppo_plan_oracle_s2:0.3": (0.118, 0.776, 0.106),
               "ppo_plan_past_s0:0": (0.942, 0.058, 0.0), "ppo_plan_past_s1:0": (0.968, 0.032, 0.0),
-              "ppo_plan_past_s2:0": (0.922, 0.078, 0.0), "ppo_plan_past_s2:0.3": (0.952, 0.048, 0.0)}
+              "ppo_plan_past_s2:0": (0.922, 0.078, 0.0), "ppo_plan_past_s2:0.3": (0.952, 0.048, 0.0),
+              "ppo_plan_past_pool_s0:0": (0.926, 0.074, 0.0), "ppo_plan_past_pool_s0:0.3": (0.940, 0.060, 0.0)}
     assert_rates(by_key, quoted)
     fc = "ppo_plan_crowdmac_tracks_s0"
     pairs = {0.0: {("ppo_plan_past_s0", PLAN_POLICY): ((241, 8), (6, 357)),
+                   ("ppo_plan_past_pool_s0", PLAN_POLICY): ((242, 17), (10, 353)),
                    ("ppo_plan_past_s1", PLAN_POLICY): ((251, 5), (2, 366)),
                    ("ppo_past_s0", RECORDS): ((248, 6), (20, 268)),
                    ("ppo_crowdmac_tracks_s0", RECORDS): ((189, 45), (32, 238)),
@@ -410,6 +412,7 @@ def test_the_plan_policy_records_give_the_quoted_numbers():
                    ("forecast_mpc_crowdmac_tracks", RECORDS): ((27, 177), (100, 11)),
                    ("forecast_mpc_constant_velocity_coast", RECORDS): ((22, 200), (112, 25))},
              0.3: {("ppo_plan_past_s0", PLAN_POLICY): ((177, 8), (6, 281)),
+                   ("ppo_plan_past_pool_s0", PLAN_POLICY): ((171, 17), (9, 269)),
                    ("ppo_plan_past_s1", PLAN_POLICY): ((180, 10), (6, 282)),
                    ("ppo_past_s0", RECORDS): ((173, 5), (24, 227)),
                    ("ppo_crowdmac_tracks_s0", RECORDS): ((138, 61), (61, 199)),
@@ -420,6 +423,9 @@ def test_the_plan_policy_records_give_the_quoted_numbers():
         assert_pairs(PLAN_POLICY, f"{fc}:{rate:g}", against)
     assert_pairs(PLAN_POLICY, "ppo_plan_crowdmac_tracks_s1:0", {("ppo_plan_past_s1", PLAN_POLICY): ((313, 4), (3, 359))})
     assert_pairs(PLAN_POLICY, "ppo_plan_crowdmac_tracks_s1:0.3", {("ppo_plan_past_s1", PLAN_POLICY): ((227, 4), (4, 267))})
+    # the control: the past agent on the same pool of 40 crowds against the one on new crowds
+    assert_pairs(PLAN_POLICY, "ppo_plan_past_pool_s0:0", {("ppo_plan_past_s0", PLAN_POLICY): ((25, 17), (17, 25))})
+    assert_pairs(PLAN_POLICY, "ppo_plan_past_pool_s0:0.3", {("ppo_plan_past_s0", PLAN_POLICY): ((26, 11), (11, 26))})
     assert_pairs(PLAN_POLICY, "ppo_plan_crowdmac_tracks_s2:0", {("ppo_plan_past_s2", PLAN_POLICY): ((251, 11), (8, 324))})
     assert_pairs(PLAN_POLICY, "ppo_plan_crowdmac_tracks_s2:0.3", {("ppo_plan_past_s2", PLAN_POLICY): ((213, 8), (4, 278))})
 
