@@ -36,12 +36,13 @@ on the cell-wise larger of that head's and the coasting tracker's forecast
 desired velocity solved from the crowd model (``forecast_mpc_social_force_fit`` and ``..._tuned``),
 ``runs/s30/test`` (a second session on 22 Dec, the same command). ``--set plan_policy_fp32``: the PPO
 agents of the plan policy (``ppo_plan_past``, ``ppo_plan_crowdmac_tracks``, ``ppo_plan_oracle``; three
-training seeds each, and the past agent on the CrowdMAC agents' crowd pool, ``ppo_plan_past_pool``, not
-shipped; ``agents/plan_policy.py``),
+training seeds each; not shipped, the past and oracle agents on the CrowdMAC agents' crowd pool,
+``ppo_plan_past_pool`` and ``ppo_plan_oracle_pool``, and two shipped seeds continued to 200k steps,
+``*_200k``; ``agents/plan_policy.py``),
 ``runs/s31/eval`` (a third session on 22 Dec; ``agents.evaluate``, the CrowdMAC agent with ``--workers 2``)
 and ``runs/s32/eval`` (the next sessions, the same command: the CrowdMAC agent's seed 0 at miss 0,
-every agent's seed 2, the CrowdMAC one's seed 1 and the control); ``--keep-recorded`` keeps the
-records whose folder was lost with its machine."""
+every agent's seed 2, the CrowdMAC one's seed 1, the controls and the longer runs);
+``--keep-recorded`` keeps the records whose folder was lost with its machine."""
 
 from __future__ import annotations
 
@@ -187,17 +188,23 @@ PLAN_AGENTS = ("ppo_plan_past", "ppo_plan_crowdmac_tracks", "ppo_plan_oracle")
 def sources_plan_policy_fp32() -> list[Source]:
     """The plan policy's PPO agents, iid misses at 0 and 0.3, training seeds 0-2: seeds 0 and 1 of the
     past and oracle agents and seed 0 of the CrowdMAC one at 0.3 (``runs/s31/eval``), the rest
-    (``runs/s32/eval``, the next sessions), and the control ``ppo_plan_past_pool`` (seed 0, not shipped:
-    the past agent trained on the CrowdMAC agents' pool of 40 crowds). A folder that did not survive its
-    session's machine is collected with ``--keep-recorded``."""
+    (``runs/s32/eval``, the next sessions); not shipped: the controls ``ppo_plan_past_pool`` and
+    ``ppo_plan_oracle_pool`` (seed 0: the past and oracle agents trained on the CrowdMAC agents' pool of
+    40 crowds), and CrowdMAC seed 2 (miss 0 only) and oracle seed 0 continued from their shipped 40k
+    point to 200k steps (``*_200k``). A folder that did not survive its session's machine is collected
+    with ``--keep-recorded``."""
     def session(name: str, seed: int, rate: float) -> str:
         first = (seed, rate) == (0, 0.3) if name == "ppo_plan_crowdmac_tracks" else seed < 2
         return "s31" if first else "s32"
 
     shipped = [(name, seed, True, {r: _pair(f"{session(name, seed, r)}/eval/{name}_s{seed}_m{r:g}") for r in (0.0, 0.3)})
                for name in PLAN_AGENTS for seed in (0, 1, 2)]
-    control = ("ppo_plan_past_pool", 0, False, {r: _pair(f"s32/eval/ppo_plan_past_pool_s0_m{r:g}") for r in (0.0, 0.3)})
-    return [*shipped, control]
+    controls = [(name, 0, False, {r: _pair(f"s32/eval/{name}_s0_m{r:g}") for r in (0.0, 0.3)})
+                for name in ("ppo_plan_past_pool", "ppo_plan_oracle_pool")]
+    # shipped seeds continued to 200k steps (their folders are named <agent>_s<seed>_200k)
+    longer = [("ppo_plan_crowdmac_tracks_200k", 2, False, {0.0: _pair("s32/eval/ppo_plan_crowdmac_tracks_s2_200k_m0")}),
+              ("ppo_plan_oracle_200k", 0, False, {r: _pair(f"s32/eval/ppo_plan_oracle_s0_200k_m{r:g}") for r in (0.0, 0.3)})]
+    return [*shipped, *controls, *longer]
 
 
 SETS = {
@@ -255,8 +262,10 @@ SETS = {
                          "(agents/plan_policy.py: PPO chooses one of the sampling MPC's 217 candidate plans, "
                          "scored by one MLP from the density along each plan), on past maps (ppo_plan_past), "
                          "crowdmac_tracks forecasts (ppo_plan_crowdmac_tracks) and the true future "
-                         "(ppo_plan_oracle); training seeds 0-2 of each; and ppo_plan_past_pool (seed 0, not "
-                         "shipped), the past agent trained on the CrowdMAC agents' pool of 40 crowds."),
+                         "(ppo_plan_oracle); training seeds 0-2 of each; not shipped: ppo_plan_past_pool and "
+                         "ppo_plan_oracle_pool (seed 0), the past and oracle agents trained on the CrowdMAC "
+                         "agents' pool of 40 crowds, and ppo_plan_crowdmac_tracks_200k (seed 2, miss 0) and "
+                         "ppo_plan_oracle_200k (seed 0), shipped seeds continued from 40k to 200k steps."),
     "dropouts_head_track_fp32": (sources_dropouts_head_track_fp32, "docs/records/dropouts_head_track_fp32.json",
                                  "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
                                  "(miss_mode track, rate 0.3, mean 5 frames), 2-core fp32 machine (AMD EPYC, AVX2), "
@@ -314,8 +323,11 @@ def main(argv: list[str] | None = None) -> None:
             evaluated_as = rec["agent"]  # what agents.evaluate called it: a name, a seed's name or a path
             if seed is None:  # a planner: its exact name (forecast_mpc_crowdmac_tracks is inside ..._tuned)
                 name_ok = evaluated_as == agent
-            else:  # a seed's name, a path to its file, or the base name for the lowest seed
-                name_ok = agent in evaluated_as and (f"_s{seed}" in evaluated_as or (seed == 0 and evaluated_as == agent))
+            else:  # a seed's name, a path to its file (the seed tag may sit inside the name: ..._s2_200k/),
+                # or the base name for the lowest seed
+                tag = f"_s{seed}"
+                named = agent in evaluated_as or agent in evaluated_as.replace(tag, "", 1)
+                name_ok = (tag in evaluated_as and named) or (seed == 0 and evaluated_as == agent)
             if not name_ok:
                 raise SystemExit(f"{rec_path}: evaluated as {evaluated_as!r}, listed here as {agent!r} seed {seed}")
             rec.update(agent=agent, training_seed=seed, shipped=shipped, first_seed=1000, evaluated_as=evaluated_as,

@@ -400,7 +400,10 @@ def test_the_plan_policy_records_give_the_quoted_numbers():
               "ppo_plan_oracle_s2:0": (0.112, 0.784, 0.104), "ppo_plan_oracle_s2:0.3": (0.118, 0.776, 0.106),
               "ppo_plan_past_s0:0": (0.942, 0.058, 0.0), "ppo_plan_past_s1:0": (0.968, 0.032, 0.0),
               "ppo_plan_past_s2:0": (0.922, 0.078, 0.0), "ppo_plan_past_s2:0.3": (0.952, 0.048, 0.0),
-              "ppo_plan_past_pool_s0:0": (0.926, 0.074, 0.0), "ppo_plan_past_pool_s0:0.3": (0.940, 0.060, 0.0)}
+              "ppo_plan_past_pool_s0:0": (0.926, 0.074, 0.0), "ppo_plan_past_pool_s0:0.3": (0.940, 0.060, 0.0),
+              "ppo_plan_oracle_pool_s0:0": (0.068, 0.830, 0.102), "ppo_plan_oracle_pool_s0:0.3": (0.074, 0.844, 0.082),
+              "ppo_plan_crowdmac_tracks_200k_s2:0": (0.308, 0.610, 0.082),
+              "ppo_plan_oracle_200k_s0:0": (0.116, 0.856, 0.028), "ppo_plan_oracle_200k_s0:0.3": (0.112, 0.856, 0.032)}
     assert_rates(by_key, quoted)
     fc = "ppo_plan_crowdmac_tracks_s0"
     pairs = {0.0: {("ppo_plan_past_s0", PLAN_POLICY): ((241, 8), (6, 357)),
@@ -426,6 +429,13 @@ def test_the_plan_policy_records_give_the_quoted_numbers():
     # the control: the past agent on the same pool of 40 crowds against the one on new crowds
     assert_pairs(PLAN_POLICY, "ppo_plan_past_pool_s0:0", {("ppo_plan_past_s0", PLAN_POLICY): ((25, 17), (17, 25))})
     assert_pairs(PLAN_POLICY, "ppo_plan_past_pool_s0:0.3", {("ppo_plan_past_s0", PLAN_POLICY): ((26, 11), (11, 26))})
+    # the oracle agent on that pool, and two shipped seeds continued from 40k to 200k steps
+    for rate, want in (("0", ((62, 42), (13, 66))), ("0.3", ((67, 37), (15, 71)))):
+        assert_pairs(PLAN_POLICY, f"ppo_plan_oracle_pool_s0:{rate}", {("ppo_plan_oracle_s0", PLAN_POLICY): want})
+    for rate, want in (("0", ((56, 23), (20, 49))), ("0.3", ((58, 22), (19, 56)))):
+        assert_pairs(PLAN_POLICY, f"ppo_plan_oracle_200k_s0:{rate}", {("ppo_plan_oracle_s0", PLAN_POLICY): want})
+    assert_pairs(PLAN_POLICY, "ppo_plan_crowdmac_tracks_200k_s2:0",
+                 {("ppo_plan_crowdmac_tracks_s2", PLAN_POLICY): ((104, 78), (89, 80))})
     assert_pairs(PLAN_POLICY, "ppo_plan_crowdmac_tracks_s2:0", {("ppo_plan_past_s2", PLAN_POLICY): ((251, 11), (8, 324))})
     assert_pairs(PLAN_POLICY, "ppo_plan_crowdmac_tracks_s2:0.3", {("ppo_plan_past_s2", PLAN_POLICY): ((213, 8), (4, 278))})
 
@@ -438,6 +448,10 @@ def test_the_plan_policy_records_give_the_quoted_numbers():
                    (1, "0"): (0.736, 0.918), (1, "0.3"): (0.541, 0.678),
                    (2, "0"): (0.685, 0.780), (2, "0.3"): (0.576, 0.657),
                    ("pooled", "0"): (0.722, 0.869, (17, 1040)), ("pooled", "0.3"): (0.561, 0.678, (14, 826))}
+    for rate, want in (("0", (0.741, 0.800)), ("0.3", (0.553, 0.600))):  # all three trained on the pool of 40
+        res = compare(*(episodes_from_records(PLAN_POLICY, f"{agent}_s0:{rate}")
+                        for agent in ("ppo_plan_crowdmac_tracks", "ppo_plan_past_pool", "ppo_plan_oracle_pool")))
+        assert (res["collision_reduction"], res["gap_closed"]) == pytest.approx(want, abs=5e-4)
     for (seed, rate), want in quoted_gain.items():
         res = pooled([seed_for_seed(s, rate) for s in (0, 1, 2)]) if seed == "pooled" else seed_for_seed(seed, rate)
         assert res["collision_reduction"] == pytest.approx(want[0], abs=5e-4)
@@ -482,6 +496,29 @@ def test_collector_keeps_a_recorded_record_only_when_asked(tmp_path, monkeypatch
     monkeypatch.setitem(collect.SETS, "t", (lambda: sources, "other.json", "test set."))
     with pytest.raises(SystemExit, match="missing .*x.episodes.json"):
         collect.main(["--set", "t", "--keep-recorded"])
+
+
+def test_collector_matches_a_seed_tag_inside_a_run_folder_name(tmp_path, monkeypatch):
+    """A continued run's folder (``ppo_a_s2_200k/best.zip``) is listed as agent ``ppo_a_200k`` seed 2;
+    another agent or seed is refused."""
+    import scripts.collect_navigation_records as collect
+
+    (tmp_path / "runs/a").mkdir(parents=True)
+    (tmp_path / "runs/a/r.json").write_text(json.dumps({"agent": "runs/x/ppo_a_s2_200k/best.zip", "miss_rate": 0.0,
+                                                       "episodes": 500, "miss_mode": "iid"}))
+    eps = [{"seed": 1000 + i, "outcome": "success", "steps": 20} for i in range(500)]
+    (tmp_path / "runs/a/r.episodes.json").write_text(json.dumps(eps))
+    monkeypatch.setattr(collect, "ROOT", tmp_path)
+    for agent, seed, ok in (("ppo_a_200k", 2, True), ("ppo_a", 2, True), ("ppo_b_200k", 2, False),
+                            ("ppo_a_200k", 1, False)):
+        files = {0.0: ("a/r.json", "a/r.episodes.json")}
+        monkeypatch.setitem(collect.SETS, "t", (lambda: [(agent, seed, False, files)], "out.json", "test set."))
+        if ok:
+            collect.main(["--set", "t"])
+            assert json.loads((tmp_path / "out.json").read_text())["records"][0]["agent"] == agent
+        else:
+            with pytest.raises(SystemExit, match="listed here as"):
+                collect.main(["--set", "t"])
 
 
 def test_records_file_errors_name_what_is_wrong(tmp_path):
