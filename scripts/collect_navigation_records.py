@@ -37,7 +37,7 @@ desired velocity solved from the crowd model (``forecast_mpc_social_force_fit`` 
 ``runs/s30/test`` (a second session on 22 Dec, the same command). ``--set plan_policy_fp32``: the PPO
 agents of the plan policy (``ppo_plan_past``, ``ppo_plan_crowdmac_tracks``, ``ppo_plan_oracle``; three
 training seeds each; not shipped, the past and oracle agents on the CrowdMAC agents' crowd pool,
-``ppo_plan_past_pool`` and ``ppo_plan_oracle_pool``, and two shipped seeds continued to 200k steps,
+``ppo_plan_past_pool`` and ``ppo_plan_oracle_pool``, and three agents continued to 200k steps,
 ``*_200k``; ``agents/plan_policy.py``),
 ``runs/s31/eval`` (a third session on 22 Dec; ``agents.evaluate``, the CrowdMAC agent with ``--workers 2``)
 and ``runs/s32/eval`` (the next sessions, the same command: the CrowdMAC agent's seed 0 at miss 0,
@@ -190,9 +190,9 @@ def sources_plan_policy_fp32() -> list[Source]:
     past and oracle agents and seed 0 of the CrowdMAC one at 0.3 (``runs/s31/eval``), the rest
     (``runs/s32/eval``, the next sessions); not shipped: the controls ``ppo_plan_past_pool`` and
     ``ppo_plan_oracle_pool`` (seed 0: the past and oracle agents trained on the CrowdMAC agents' pool of
-    40 crowds), and CrowdMAC seed 2 (miss 0 only) and oracle seed 0 continued from their shipped 40k
-    point to 200k steps (``*_200k``). A folder that did not survive its session's machine is collected
-    with ``--keep-recorded``."""
+    40 crowds), and CrowdMAC seed 2 (miss 0 only), oracle seed 0 and the oracle pool control continued
+    from their 40k point to 200k steps (``*_200k``). A folder that did not survive its session's
+    machine is collected with ``--keep-recorded``."""
     def session(name: str, seed: int, rate: float) -> str:
         first = (seed, rate) == (0, 0.3) if name == "ppo_plan_crowdmac_tracks" else seed < 2
         return "s31" if first else "s32"
@@ -201,9 +201,10 @@ def sources_plan_policy_fp32() -> list[Source]:
                for name in PLAN_AGENTS for seed in (0, 1, 2)]
     controls = [(name, 0, False, {r: _pair(f"s32/eval/{name}_s0_m{r:g}") for r in (0.0, 0.3)})
                 for name in ("ppo_plan_past_pool", "ppo_plan_oracle_pool")]
-    # shipped seeds continued to 200k steps (their folders are named <agent>_s<seed>_200k)
+    # agents continued from 40k to 200k steps (their folders are named <agent>_s<seed>_200k)
     longer = [("ppo_plan_crowdmac_tracks_200k", 2, False, {0.0: _pair("s32/eval/ppo_plan_crowdmac_tracks_s2_200k_m0")}),
-              ("ppo_plan_oracle_200k", 0, False, {r: _pair(f"s32/eval/ppo_plan_oracle_s0_200k_m{r:g}") for r in (0.0, 0.3)})]
+              *((name, 0, False, {r: _pair(f"s32/eval/{name[:-5]}_s0_200k_m{r:g}") for r in (0.0, 0.3)})
+                for name in ("ppo_plan_oracle_200k", "ppo_plan_oracle_pool_200k"))]
     return [*shipped, *controls, *longer]
 
 
@@ -264,8 +265,9 @@ SETS = {
                          "crowdmac_tracks forecasts (ppo_plan_crowdmac_tracks) and the true future "
                          "(ppo_plan_oracle); training seeds 0-2 of each; not shipped: ppo_plan_past_pool and "
                          "ppo_plan_oracle_pool (seed 0), the past and oracle agents trained on the CrowdMAC "
-                         "agents' pool of 40 crowds, and ppo_plan_crowdmac_tracks_200k (seed 2, miss 0) and "
-                         "ppo_plan_oracle_200k (seed 0), shipped seeds continued from 40k to 200k steps."),
+                         "agents' pool of 40 crowds, and ppo_plan_crowdmac_tracks_200k (seed 2, miss 0), "
+                         "ppo_plan_oracle_200k and ppo_plan_oracle_pool_200k (seed 0), those agents continued "
+                         "from 40k to 200k steps."),
     "dropouts_head_track_fp32": (sources_dropouts_head_track_fp32, "docs/records/dropouts_head_track_fp32.json",
                                  "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
                                  "(miss_mode track, rate 0.3, mean 5 frames), 2-core fp32 machine (AMD EPYC, AVX2), "

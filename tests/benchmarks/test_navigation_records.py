@@ -403,7 +403,9 @@ def test_the_plan_policy_records_give_the_quoted_numbers():
               "ppo_plan_past_pool_s0:0": (0.926, 0.074, 0.0), "ppo_plan_past_pool_s0:0.3": (0.940, 0.060, 0.0),
               "ppo_plan_oracle_pool_s0:0": (0.068, 0.830, 0.102), "ppo_plan_oracle_pool_s0:0.3": (0.074, 0.844, 0.082),
               "ppo_plan_crowdmac_tracks_200k_s2:0": (0.308, 0.610, 0.082),
-              "ppo_plan_oracle_200k_s0:0": (0.116, 0.856, 0.028), "ppo_plan_oracle_200k_s0:0.3": (0.112, 0.856, 0.032)}
+              "ppo_plan_oracle_200k_s0:0": (0.116, 0.856, 0.028), "ppo_plan_oracle_200k_s0:0.3": (0.112, 0.856, 0.032),
+              "ppo_plan_oracle_pool_200k_s0:0": (0.072, 0.878, 0.050),
+              "ppo_plan_oracle_pool_200k_s0:0.3": (0.072, 0.886, 0.042)}
     assert_rates(by_key, quoted)
     fc = "ppo_plan_crowdmac_tracks_s0"
     pairs = {0.0: {("ppo_plan_past_s0", PLAN_POLICY): ((241, 8), (6, 357)),
@@ -434,6 +436,8 @@ def test_the_plan_policy_records_give_the_quoted_numbers():
         assert_pairs(PLAN_POLICY, f"ppo_plan_oracle_pool_s0:{rate}", {("ppo_plan_oracle_s0", PLAN_POLICY): want})
     for rate, want in (("0", ((56, 23), (20, 49))), ("0.3", ((58, 22), (19, 56)))):
         assert_pairs(PLAN_POLICY, f"ppo_plan_oracle_200k_s0:{rate}", {("ppo_plan_oracle_s0", PLAN_POLICY): want})
+    for rate, want in (("0", ((53, 29), (24, 22))), ("0.3", ((49, 28), (23, 24)))):
+        assert_pairs(PLAN_POLICY, f"ppo_plan_oracle_pool_200k_s0:{rate}", {("ppo_plan_oracle_pool_s0", PLAN_POLICY): want})
     assert_pairs(PLAN_POLICY, "ppo_plan_crowdmac_tracks_200k_s2:0",
                  {("ppo_plan_crowdmac_tracks_s2", PLAN_POLICY): ((104, 78), (89, 80))})
     assert_pairs(PLAN_POLICY, "ppo_plan_crowdmac_tracks_s2:0", {("ppo_plan_past_s2", PLAN_POLICY): ((251, 11), (8, 324))})
