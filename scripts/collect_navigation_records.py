@@ -38,7 +38,7 @@ desired velocity solved from the crowd model (``forecast_mpc_social_force_fit`` 
 agents of the plan policy (``ppo_plan_past``, ``ppo_plan_crowdmac_tracks``, ``ppo_plan_oracle``; three
 training seeds each; not shipped, the past and oracle agents on the CrowdMAC agents' crowd pool,
 ``ppo_plan_past_pool`` and ``ppo_plan_oracle_pool``, and three agents continued to 200k steps,
-``*_200k``; ``agents/plan_policy.py``),
+``*_200k``, one of them to 400k; ``agents/plan_policy.py``),
 ``runs/s31/eval`` (a third session on 22 Dec; ``agents.evaluate``, the CrowdMAC agent with ``--workers 2``)
 and ``runs/s32/eval`` (the next sessions, the same command: the CrowdMAC agent's seed 0 at miss 0,
 every agent's seed 2, the CrowdMAC one's seed 1, the controls and the longer runs);
@@ -191,7 +191,7 @@ def sources_plan_policy_fp32() -> list[Source]:
     (``runs/s32/eval``, the next sessions); not shipped: the controls ``ppo_plan_past_pool`` and
     ``ppo_plan_oracle_pool`` (seed 0: the past and oracle agents trained on the CrowdMAC agents' pool of
     40 crowds), and CrowdMAC seed 2 (miss 0 only), oracle seed 0 and the oracle pool control continued
-    from their 40k point to 200k steps (``*_200k``). A folder that did not survive its session's
+    from their 40k point to 200k steps (``*_200k``), the last on to 400k (``*_400k``). A folder that did not survive its session's
     machine is collected with ``--keep-recorded``."""
     def session(name: str, seed: int, rate: float) -> str:
         first = (seed, rate) == (0, 0.3) if name == "ppo_plan_crowdmac_tracks" else seed < 2
@@ -201,10 +201,11 @@ def sources_plan_policy_fp32() -> list[Source]:
                for name in PLAN_AGENTS for seed in (0, 1, 2)]
     controls = [(name, 0, False, {r: _pair(f"s32/eval/{name}_s0_m{r:g}") for r in (0.0, 0.3)})
                 for name in ("ppo_plan_past_pool", "ppo_plan_oracle_pool")]
-    # agents continued from 40k to 200k steps (their folders are named <agent>_s<seed>_200k)
+    # agents continued from 40k to 200k steps, and the oracle pool one on to 400k (folders <agent>_s<seed>_<k>)
     longer = [("ppo_plan_crowdmac_tracks_200k", 2, False, {0.0: _pair("s32/eval/ppo_plan_crowdmac_tracks_s2_200k_m0")}),
-              *((name, 0, False, {r: _pair(f"s32/eval/{name[:-5]}_s0_200k_m{r:g}") for r in (0.0, 0.3)})
-                for name in ("ppo_plan_oracle_200k", "ppo_plan_oracle_pool_200k"))]
+              *((f"{name}_{k}", 0, False, {r: _pair(f"s32/eval/{name}_s0_{k}_m{r:g}") for r in (0.0, 0.3)})
+                for name, k in (("ppo_plan_oracle", "200k"), ("ppo_plan_oracle_pool", "200k"),
+                                ("ppo_plan_oracle_pool", "400k")))]
     return [*shipped, *controls, *longer]
 
 
@@ -267,7 +268,7 @@ SETS = {
                          "ppo_plan_oracle_pool (seed 0), the past and oracle agents trained on the CrowdMAC "
                          "agents' pool of 40 crowds, and ppo_plan_crowdmac_tracks_200k (seed 2, miss 0), "
                          "ppo_plan_oracle_200k and ppo_plan_oracle_pool_200k (seed 0), those agents continued "
-                         "from 40k to 200k steps."),
+                         "from 40k to 200k steps, and ppo_plan_oracle_pool_400k, the last continued to 400k."),
     "dropouts_head_track_fp32": (sources_dropouts_head_track_fp32, "docs/records/dropouts_head_track_fp32.json",
                                  "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
                                  "(miss_mode track, rate 0.3, mean 5 frames), 2-core fp32 machine (AMD EPYC, AVX2), "

@@ -405,7 +405,9 @@ def test_the_plan_policy_records_give_the_quoted_numbers():
               "ppo_plan_crowdmac_tracks_200k_s2:0": (0.308, 0.610, 0.082),
               "ppo_plan_oracle_200k_s0:0": (0.116, 0.856, 0.028), "ppo_plan_oracle_200k_s0:0.3": (0.112, 0.856, 0.032),
               "ppo_plan_oracle_pool_200k_s0:0": (0.072, 0.878, 0.050),
-              "ppo_plan_oracle_pool_200k_s0:0.3": (0.072, 0.886, 0.042)}
+              "ppo_plan_oracle_pool_200k_s0:0.3": (0.072, 0.886, 0.042),
+              "ppo_plan_oracle_pool_400k_s0:0": (0.088, 0.896, 0.016),
+              "ppo_plan_oracle_pool_400k_s0:0.3": (0.104, 0.878, 0.018)}
     assert_rates(by_key, quoted)
     fc = "ppo_plan_crowdmac_tracks_s0"
     pairs = {0.0: {("ppo_plan_past_s0", PLAN_POLICY): ((241, 8), (6, 357)),
@@ -438,6 +440,9 @@ def test_the_plan_policy_records_give_the_quoted_numbers():
         assert_pairs(PLAN_POLICY, f"ppo_plan_oracle_200k_s0:{rate}", {("ppo_plan_oracle_s0", PLAN_POLICY): want})
     for rate, want in (("0", ((53, 29), (24, 22))), ("0.3", ((49, 28), (23, 24)))):
         assert_pairs(PLAN_POLICY, f"ppo_plan_oracle_pool_200k_s0:{rate}", {("ppo_plan_oracle_pool_s0", PLAN_POLICY): want})
+    for rate, want in (("0", ((45, 36), (36, 28))), ("0.3", ((39, 43), (43, 27)))):
+        assert_pairs(PLAN_POLICY, f"ppo_plan_oracle_pool_400k_s0:{rate}",
+                     {("ppo_plan_oracle_pool_200k_s0", PLAN_POLICY): want})
     assert_pairs(PLAN_POLICY, "ppo_plan_crowdmac_tracks_200k_s2:0",
                  {("ppo_plan_crowdmac_tracks_s2", PLAN_POLICY): ((104, 78), (89, 80))})
     assert_pairs(PLAN_POLICY, "ppo_plan_crowdmac_tracks_s2:0", {("ppo_plan_past_s2", PLAN_POLICY): ((251, 11), (8, 324))})
