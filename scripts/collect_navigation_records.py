@@ -191,8 +191,8 @@ def sources_plan_policy_fp32() -> list[Source]:
     (``runs/s32/eval``, the next sessions); not shipped: the controls ``ppo_plan_past_pool`` and
     ``ppo_plan_oracle_pool`` (seed 0: the past and oracle agents trained on the CrowdMAC agents' pool of
     40 crowds), and CrowdMAC seed 2 (miss 0 only), oracle seed 0 and the oracle pool control continued
-    from their 40k point to 200k steps (``*_200k``), the last on to 400k (``*_400k``). A folder that did not survive its session's
-    machine is collected with ``--keep-recorded``."""
+    from their 40k point to 200k steps (``*_200k``), the last on to 400k (``*_400k``). A folder that
+    did not survive its session's machine is collected with ``--keep-recorded``."""
     def session(name: str, seed: int, rate: float) -> str:
         first = (seed, rate) == (0, 0.3) if name == "ppo_plan_crowdmac_tracks" else seed < 2
         return "s31" if first else "s32"
@@ -201,12 +201,12 @@ def sources_plan_policy_fp32() -> list[Source]:
                for name in PLAN_AGENTS for seed in (0, 1, 2)]
     controls = [(name, 0, False, {r: _pair(f"s32/eval/{name}_s0_m{r:g}") for r in (0.0, 0.3)})
                 for name in ("ppo_plan_past_pool", "ppo_plan_oracle_pool")]
-    # agents continued from 40k to 200k steps, and the oracle pool one on to 400k (folders <agent>_s<seed>_<k>)
-    longer = [("ppo_plan_crowdmac_tracks_200k", 2, False, {0.0: _pair("s32/eval/ppo_plan_crowdmac_tracks_s2_200k_m0")}),
-              *((f"{name}_{k}", 0, False, {r: _pair(f"s32/eval/{name}_s0_{k}_m{r:g}") for r in (0.0, 0.3)})
-                for name, k in (("ppo_plan_oracle", "200k"), ("ppo_plan_oracle_pool", "200k"),
-                                ("ppo_plan_oracle_pool", "400k")))]
-    return [*shipped, *controls, *longer]
+    # (agent, seed, steps, rates) continued past 40k; folders and records <agent>_s<seed>_<steps>
+    longer = (("ppo_plan_crowdmac_tracks", 2, "200k", (0.0,)), ("ppo_plan_oracle", 0, "200k", (0.0, 0.3)),
+              ("ppo_plan_oracle_pool", 0, "200k", (0.0, 0.3)), ("ppo_plan_oracle_pool", 0, "400k", (0.0, 0.3)))
+    return [*shipped, *controls,
+            *((f"{name}_{k}", seed, False, {r: _pair(f"s32/eval/{name}_s{seed}_{k}_m{r:g}") for r in rates})
+              for name, seed, k, rates in longer)]
 
 
 SETS = {

@@ -428,25 +428,24 @@ def test_the_plan_policy_records_give_the_quoted_numbers():
                    ("forecast_mpc_constant_velocity_coast", RECORDS): ((64, 150), (120, 100))}}
     for rate, against in pairs.items():
         assert_pairs(PLAN_POLICY, f"{fc}:{rate:g}", against)
-    assert_pairs(PLAN_POLICY, "ppo_plan_crowdmac_tracks_s1:0", {("ppo_plan_past_s1", PLAN_POLICY): ((313, 4), (3, 359))})
-    assert_pairs(PLAN_POLICY, "ppo_plan_crowdmac_tracks_s1:0.3", {("ppo_plan_past_s1", PLAN_POLICY): ((227, 4), (4, 267))})
-    # the control: the past agent on the same pool of 40 crowds against the one on new crowds
-    assert_pairs(PLAN_POLICY, "ppo_plan_past_pool_s0:0", {("ppo_plan_past_s0", PLAN_POLICY): ((25, 17), (17, 25))})
-    assert_pairs(PLAN_POLICY, "ppo_plan_past_pool_s0:0.3", {("ppo_plan_past_s0", PLAN_POLICY): ((26, 11), (11, 26))})
-    # the oracle agent on that pool, and two shipped seeds continued from 40k to 200k steps
-    for rate, want in (("0", ((62, 42), (13, 66))), ("0.3", ((67, 37), (15, 71)))):
-        assert_pairs(PLAN_POLICY, f"ppo_plan_oracle_pool_s0:{rate}", {("ppo_plan_oracle_s0", PLAN_POLICY): want})
-    for rate, want in (("0", ((56, 23), (20, 49))), ("0.3", ((58, 22), (19, 56)))):
-        assert_pairs(PLAN_POLICY, f"ppo_plan_oracle_200k_s0:{rate}", {("ppo_plan_oracle_s0", PLAN_POLICY): want})
-    for rate, want in (("0", ((53, 29), (24, 22))), ("0.3", ((49, 28), (23, 24)))):
-        assert_pairs(PLAN_POLICY, f"ppo_plan_oracle_pool_200k_s0:{rate}", {("ppo_plan_oracle_pool_s0", PLAN_POLICY): want})
-    for rate, want in (("0", ((45, 36), (36, 28))), ("0.3", ((39, 43), (43, 27)))):
-        assert_pairs(PLAN_POLICY, f"ppo_plan_oracle_pool_400k_s0:{rate}",
-                     {("ppo_plan_oracle_pool_200k_s0", PLAN_POLICY): want})
-    assert_pairs(PLAN_POLICY, "ppo_plan_crowdmac_tracks_200k_s2:0",
-                 {("ppo_plan_crowdmac_tracks_s2", PLAN_POLICY): ((104, 78), (89, 80))})
-    assert_pairs(PLAN_POLICY, "ppo_plan_crowdmac_tracks_s2:0", {("ppo_plan_past_s2", PLAN_POLICY): ((251, 11), (8, 324))})
-    assert_pairs(PLAN_POLICY, "ppo_plan_crowdmac_tracks_s2:0.3", {("ppo_plan_past_s2", PLAN_POLICY): ((213, 8), (4, 278))})
+    # spec -> {other: ((successes), (collisions)) only here / only there} at each rate
+    other_pairs = {
+        "ppo_plan_crowdmac_tracks_s1": {"ppo_plan_past_s1": {"0": ((313, 4), (3, 359)), "0.3": ((227, 4), (4, 267))}},
+        "ppo_plan_crowdmac_tracks_s2": {"ppo_plan_past_s2": {"0": ((251, 11), (8, 324)), "0.3": ((213, 8), (4, 278))}},
+        # the controls on the pool of 40 crowds against their agents on new crowds
+        "ppo_plan_past_pool_s0": {"ppo_plan_past_s0": {"0": ((25, 17), (17, 25)), "0.3": ((26, 11), (11, 26))}},
+        "ppo_plan_oracle_pool_s0": {"ppo_plan_oracle_s0": {"0": ((62, 42), (13, 66)), "0.3": ((67, 37), (15, 71))}},
+        # agents continued past 40k steps against their earlier point
+        "ppo_plan_oracle_200k_s0": {"ppo_plan_oracle_s0": {"0": ((56, 23), (20, 49)), "0.3": ((58, 22), (19, 56))}},
+        "ppo_plan_oracle_pool_200k_s0": {"ppo_plan_oracle_pool_s0": {"0": ((53, 29), (24, 22)),
+                                                                     "0.3": ((49, 28), (23, 24))}},
+        "ppo_plan_oracle_pool_400k_s0": {"ppo_plan_oracle_pool_200k_s0": {"0": ((45, 36), (36, 28)),
+                                                                          "0.3": ((39, 43), (43, 27))}},
+        "ppo_plan_crowdmac_tracks_200k_s2": {"ppo_plan_crowdmac_tracks_s2": {"0": ((104, 78), (89, 80))}}}
+    for spec, others in other_pairs.items():
+        for other, by_rate in others.items():
+            for rate, want in by_rate.items():
+                assert_pairs(PLAN_POLICY, f"{spec}:{rate}", {(other, PLAN_POLICY): want})
 
     def seed_for_seed(seed: int, rate: str) -> dict:
         return compare(*(episodes_from_records(PLAN_POLICY, f"{agent}_s{seed}:{rate}")
