@@ -15,6 +15,12 @@ head by regression on the discounted returns of the executed episodes, so PPO fi
 from a sensible critic). Afterwards the policy's log-std is set to ``log_std_after`` (PPO's
 default std of 1 would drown the imitated actions in noise on a [-1, 1] action box).
 
+For the plan policy (:mod:`agents.plan_policy`, ``plans``), whose actions are the teacher's own
+candidate plans, the label is the index of the plan the teacher picks and the fit is a
+cross-entropy on the policy's plan logits; nothing to reset afterwards. Its smoothness term then
+compares with the action that was executed (the student's, when the student acted), since that is
+the robot velocity the student's features describe.
+
 Training episodes use the same seeds as PPO training (``2000 + 1000 * seed`` upwards), never a
 validation or test seed.
 """
@@ -54,12 +60,24 @@ def _teacher_obs(env: CrowdNavEnv, obs: dict[str, np.ndarray]) -> dict[str, np.n
     return {**obs, "forecast": env.true_future()}
 
 
+def _student_view(obs: dict[str, np.ndarray], cfg: ObsConfig, plans: Any) -> dict[str, np.ndarray]:
+    """The student's obs of one env obs: the crops, or with ``plans`` (a PlanFeatures) the per-plan features."""
+    s_obs = adapt_single(obs, cfg)
+    if plans is None:
+        return s_obs
+    from .plan_policy import plan_obs
+
+    return {k: v[0] for k, v in plan_obs({k: v[None] for k, v in s_obs.items()}, plans).items()}
+
+
 def collect(policy_predict: Any, cfg: ObsConfig, env: CrowdNavEnv, teacher: Any, seeds: list[int],
-            p_student: float, rng: np.random.Generator, gamma: float, progress: bool = True
+            p_student: float, rng: np.random.Generator, gamma: float, progress: bool = True, plans: Any = None
             ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, dict[str, int]]:
     """Run ``seeds`` mixing student and teacher actions; label every state with the teacher.
 
-    Returns (student obs batch, teacher actions (N, 2), discounted returns (N,), outcome counts).
+    ``policy_predict`` maps a student obs to an env action. Returns (student obs batch, teacher
+    actions (N, 2) -- or with ``plans`` the teacher's plan indices (N,) --, discounted returns (N,),
+    outcome counts).
     """
     obs_rows: dict[str, list[np.ndarray]] = {}
     actions, returns, outcomes = [], [], {"success": 0, "collision": 0, "timeout": 0}
@@ -73,12 +91,18 @@ def collect(policy_predict: Any, cfg: ObsConfig, env: CrowdNavEnv, teacher: Any,
         teacher.reset()
         rewards = []
         while True:
-            s_obs = adapt_single(obs, cfg)
-            a_teacher = teacher.predict(_teacher_obs(env, obs))
+            s_obs = _student_view(obs, cfg, plans)
+            if plans is None:
+                a_teacher = teacher.predict(_teacher_obs(env, obs))
+                actions.append(a_teacher)
+            else:
+                k_teacher, a_teacher = teacher.choose(_teacher_obs(env, obs))
+                actions.append(k_teacher)
             for k, v in s_obs.items():
                 obs_rows.setdefault(k, []).append(v)
-            actions.append(a_teacher)
             a = policy_predict(s_obs) if p_student > 0 and rng.random() < p_student else a_teacher
+            if plans is not None:
+                teacher._last = np.asarray(a, dtype=np.float64)  # the velocity the robot now has
             obs, r, terminated, truncated, info = env.step(np.asarray(a, dtype=np.float32))
             rewards.append(r)
             if terminated or truncated:
@@ -90,12 +114,14 @@ def collect(policy_predict: Any, cfg: ObsConfig, env: CrowdNavEnv, teacher: Any,
         returns.extend(reversed(ret))
         outcomes["success" if info["is_success"] else "collision" if info["collision"] else "timeout"] += 1
     batch = {k: np.stack(v) for k, v in obs_rows.items()}
-    return batch, np.asarray(actions, np.float32), np.asarray(returns, np.float32), outcomes
+    labels = np.asarray(actions, np.int64 if plans is not None else np.float32)
+    return batch, labels, np.asarray(returns, np.float32), outcomes
 
 
 def fit(policy: Any, obs: dict[str, np.ndarray], actions: np.ndarray, returns: np.ndarray,
         dc: DaggerConfig, gen: Any) -> float:
-    """Fit the SB3 policy's action mean (MSE to the teacher) and value (to ``returns``); last loss."""
+    """Fit the SB3 policy's action mean (MSE to the teacher) -- or, for integer ``actions``, the plan
+    policy's logits (cross-entropy to the teacher's plan) -- and its value (to ``returns``); last loss."""
     import torch
     import torch.nn.functional as F
 
@@ -104,6 +130,7 @@ def fit(policy: Any, obs: dict[str, np.ndarray], actions: np.ndarray, returns: n
     n = len(actions)
     obs_t = {k: torch.as_tensor(v) for k, v in obs.items()}
     act_t, ret_t = torch.as_tensor(actions), torch.as_tensor(returns)
+    discrete = not torch.is_floating_point(act_t)
     policy.set_training_mode(True)
     loss_v = float("nan")
     for _ in range(dc.epochs):
@@ -112,9 +139,10 @@ def fit(policy: Any, obs: dict[str, np.ndarray], actions: np.ndarray, returns: n
             idx = perm[i:i + dc.batch_size]
             feats = policy.extract_features({k: v[idx] for k, v in obs_t.items()})
             latent_pi, latent_vf = policy.mlp_extractor(feats)
-            mean = policy.action_net(latent_pi)  # (b, 2)
+            out = policy.action_net(latent_pi)  # (b, 2) action mean, or (b, K) plan logits
             value = policy.value_net(latent_vf).squeeze(-1)  # (b,)
-            loss = F.mse_loss(mean, act_t[idx]) + 0.5 * F.mse_loss(value, ret_t[idx])
+            imitation = F.cross_entropy(out, act_t[idx]) if discrete else F.mse_loss(out, act_t[idx])
+            loss = imitation + 0.5 * F.mse_loss(value, ret_t[idx])
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -124,16 +152,27 @@ def fit(policy: Any, obs: dict[str, np.ndarray], actions: np.ndarray, returns: n
 
 
 def dagger(model: Any, cfg: ObsConfig, forecaster: Any, env_kwargs: dict[str, Any], first_seed: int,
-           dc: DaggerConfig = DaggerConfig(), seed: int = 0, progress: bool = True) -> list[dict[str, Any]]:
+           dc: DaggerConfig = DaggerConfig(), seed: int = 0, progress: bool = True,
+           plans: bool = False) -> list[dict[str, Any]]:
     """DAgger-initialise ``model`` (an SB3 PPO on ``cfg`` observations) in place; per-round log.
 
     ``forecaster`` is what the student's forecast observations come from (a name, an object, or
-    None for ``past``/``state``); ``env_kwargs`` the CrowdNav-v0 settings of the training run.
+    None for ``past``/``state``); ``env_kwargs`` the CrowdNav-v0 settings of the training run;
+    ``plans``: ``model`` is a plan policy (agents/plan_policy.py), taught the teacher's plan index.
     """
     import torch
 
     env = CrowdNavEnv(forecaster=forecaster if cfg.mode == "forecast" else None, **env_kwargs)
     teacher = make_planner(dc.teacher)
+    features = None
+    if plans:
+        from .plan_policy import PlanFeatures, _candidates, plan_velocities
+
+        features = PlanFeatures(cfg)
+        if not hasattr(teacher, "choose") or not np.array_equal(teacher._ang, _candidates()._ang) \
+                or not np.array_equal(teacher._speed, _candidates()._speed) \
+                or not np.array_equal(teacher._switch_half, _candidates()._switch_half):
+            raise ValueError(f"teacher {dc.teacher!r} does not choose among the plan policy's candidate plans")
     rng = np.random.default_rng(seed)
     gen = torch.Generator().manual_seed(seed)
     data: dict[str, list] = {"obs": [], "act": [], "ret": []}
@@ -141,13 +180,16 @@ def dagger(model: Any, cfg: ObsConfig, forecaster: Any, env_kwargs: dict[str, An
 
     def student(o: dict[str, np.ndarray]) -> np.ndarray:
         a, _ = model.predict(o, deterministic=True)
-        return a
+        if features is None:
+            return a
+        return plan_velocities(o["robot"][None], np.asarray(a).reshape(1))[0]
 
     for r in range(dc.rounds):
         seeds = list(range(next_seed, next_seed + dc.episodes_per_round))
         next_seed += dc.episodes_per_round
         p_student = 0.0 if r == 0 else 1.0 - dc.beta ** r
-        obs, act, ret, outcomes = collect(student, cfg, env, teacher, seeds, p_student, rng, dc.gamma, progress)
+        obs, act, ret, outcomes = collect(student, cfg, env, teacher, seeds, p_student, rng, dc.gamma, progress,
+                                          plans=features)
         data["obs"].append(obs)
         data["act"].append(act)
         data["ret"].append(ret)
@@ -158,8 +200,9 @@ def dagger(model: Any, cfg: ObsConfig, forecaster: Any, env_kwargs: dict[str, An
         log.append(row)
         if progress:
             print(f"dagger {row}", file=sys.stderr)
-    with torch.no_grad():
-        model.policy.log_std.fill_(dc.log_std_after)
+    if features is None:  # a categorical policy over plans has no std to set
+        with torch.no_grad():
+            model.policy.log_std.fill_(dc.log_std_after)
     env.close()
     return log
 

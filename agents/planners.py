@@ -219,6 +219,11 @@ class SamplingMPC:
         return cost, v1
 
     def predict(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        return self.choose(obs)[1]
+
+    def choose(self, obs: dict[str, np.ndarray]) -> tuple[int, np.ndarray]:
+        """The index of the best candidate plan and the action taken (``predict``'s); the index is what
+        the plan policy imitates (agents/imitation.py)."""
         cost, v1 = self.costs(obs)
         best = int(np.argmin(cost))
         act = v1[best] / self.v_max
@@ -227,7 +232,7 @@ class SamplingMPC:
         if self._ang[best] == 0.0 and d < FRAME_S * self.v_max:  # do not overshoot the goal
             act = act * d / (FRAME_S * self.v_max)
         self._last = act
-        return act.astype(np.float32)
+        return best, act.astype(np.float32)
 
 
 # Reactive: only the current observed map, so a long horizon is meaningless (a frozen person

@@ -77,7 +77,8 @@ class Args:
     pool: int = 1
     """average-pool the crop by this factor (e.g. --crop-px 64 --pool 2: 12.8 m seen at 0.4 m/px)"""
     dagger_rounds: int = 0
-    """DAgger rounds from the forecast_mpc_oracle teacher before PPO (0: PPO from scratch; see agents/imitation.py)"""
+    """DAgger rounds from the forecast_mpc_oracle teacher before PPO (0: PPO from scratch; see agents/imitation.py;
+    with --policy plans the teacher's plan index is imitated)"""
     dagger_episodes: int = 40
     """teacher/student episodes per DAgger round"""
     eval_freq: int = 20_000
@@ -115,8 +116,8 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
         raise SystemExit(f"--algo {args.algo!r}; valid: ppo, sac")
     if args.policy not in ("cnn", "plans"):
         raise SystemExit(f"--policy {args.policy!r}; valid: cnn, plans")
-    if args.policy == "plans" and (args.algo != "ppo" or args.obs == "state" or args.dagger_rounds):
-        raise SystemExit("--policy plans needs --algo ppo, --obs past or forecast, and no --dagger-rounds")
+    if args.policy == "plans" and (args.algo != "ppo" or args.obs == "state"):
+        raise SystemExit("--policy plans needs --algo ppo and --obs past or forecast")
     if not 0 <= args.crowd_pool <= 1000:
         raise SystemExit(f"--crowd-pool {args.crowd_pool}: need 0..1000 (a seed's training crowds are 1000 seeds wide)")
     return args
@@ -290,7 +291,8 @@ def imitate(args: Args, model: Any, cfg: Any, fc: Any, out: Path, meta: dict[str
     dc = DaggerConfig(rounds=args.dagger_rounds, episodes_per_round=args.dagger_episodes, gamma=args.gamma)
     env_kwargs = dict(scenario=args.scenario, miss_rate=args.miss_rate, miss_mode=args.miss_mode,
                       collision_penalty=args.collision_penalty)
-    log = dagger(model, cfg, fc, env_kwargs, 2000 + 1000 * args.seed + 500_000, dc, args.seed, args.progress)
+    log = dagger(model, cfg, fc, env_kwargs, 2000 + 1000 * args.seed + 500_000, dc, args.seed, args.progress,
+                 plans=args.policy == "plans")
     with open(out / "dagger.jsonl", "w") as fh:
         fh.writelines(json.dumps(row) + "\n" for row in log)
     save_agent(model, out / "checkpoint.zip", {**meta, "num_timesteps": 0, "dagger": log})

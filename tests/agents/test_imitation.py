@@ -65,3 +65,67 @@ def test_train_cli_with_dagger(tmp_path):
     evals = [json.loads(x) for x in (out / "evaluations.jsonl").read_text().splitlines()]
     assert evals[0]["timesteps"] == 0  # the imitated policy is validated before PPO starts
     assert (out / "best.zip").exists() and (out / "final.zip").exists()
+
+
+def test_plan_labels_are_the_teachers_chosen_plan():
+    from agents.plan_policy import PlanFeatures, n_plans, plan_velocities
+
+    env = CrowdNavEnv(forecaster="oracle", miss_rate=0.3)
+    teacher = make_planner("forecast_mpc_oracle")
+    cfg = ObsConfig(mode="forecast")
+    features = PlanFeatures(cfg)
+    executed = []
+
+    def student(o):  # the straight-at-goal plan, whatever the teacher says
+        a = plan_velocities(o["robot"][None], np.array([n_plans() - 2]))[0]
+        executed.append(a)
+        return a
+
+    rng = np.random.default_rng(0)
+    obs, labels, ret, outcomes = collect(student, cfg, env, teacher, [2001], 1.0, rng, 0.99, progress=False,
+                                         plans=features)
+    n = len(labels)
+    assert labels.dtype == np.int64 and obs["plans"].shape == (n, n_plans(), 31) and ret.shape == (n,)
+    assert labels.min() >= 0 and labels.max() < n_plans() and len(set(labels.tolist())) > 1
+    assert len(executed) == n and sum(outcomes.values()) == 1
+    # the label is predict()'s own choice: the index drives the robot as the teacher's action does
+    t2 = make_planner("forecast_mpc_oracle")
+    o, _ = env.reset(seed=2001)
+    k, act = t2.choose({**o, "forecast": env.true_future()})
+    t3 = make_planner("forecast_mpc_oracle")
+    np.testing.assert_array_equal(act, t3.predict({**o, "forecast": env.true_future()}))
+    robot = obs["robot"][:1]
+    np.testing.assert_allclose(plan_velocities(robot, np.array([k]))[0], act, atol=1e-5)
+
+
+def test_plan_fit_reduces_the_cross_entropy():
+    from stable_baselines3 import PPO
+
+    from agents.plan_policy import PlanPolicy, PlanVecWrapper, n_plans
+    from agents.vec import make_vec_env
+
+    cfg = ObsConfig(mode="past")
+    venv = PlanVecWrapper(make_vec_env(cfg, 1, 0, subprocess=False), cfg)
+    model = PPO(PlanPolicy, venv, n_steps=64, device="cpu", seed=0)
+    rng = np.random.default_rng(1)
+    obs = {"plans": rng.random((64, n_plans(), 31)).astype(np.float32),
+           "robot": rng.normal(size=(64, 7)).astype(np.float32)}
+    obs["plans"][..., 0] *= 10.0
+    labels = obs["plans"][..., 0].argmax(axis=1)  # a rule the scorer can learn: the plan with the largest feature 0
+    ret = np.zeros(64, np.float32)
+    gen = torch.Generator().manual_seed(0)
+    first = fit(model.policy, obs, labels, ret, DaggerConfig(epochs=1), gen)
+    last = fit(model.policy, obs, labels, ret, DaggerConfig(epochs=200), gen)
+    assert last < 0.5 * first
+    venv.close()
+
+
+def test_train_cli_plan_policy_with_dagger(tmp_path):
+    out = tmp_path / "dagplans"
+    train_main(["--obs", "past", "--policy", "plans", "--miss-rate", "0.3", "--timesteps", "128", "--n-envs", "1",
+                "--out", str(out), "--n-steps", "64", "--batch-size", "64", "--n-epochs", "1", "--eval-freq", "64",
+                "--eval-episodes", "1", "--dagger-rounds", "2", "--dagger-episodes", "1", "--no-progress"])
+    log = [json.loads(x) for x in (out / "dagger.jsonl").read_text().splitlines()]
+    assert [r["round"] for r in log] == [0, 1] and log[0]["executed_collision"] == 0
+    assert json.loads((out / "final.json").read_text())["policy"] == "plans"
+    assert (out / "best.zip").exists()
