@@ -1,6 +1,7 @@
 """Train the shipped agents one after another (resumable) and copy them into ``agents/trained``.
 
     nice -n 15 python -m agents.ship --timesteps 300000 --seeds 0 1 --agents ppo_past ppo_oracle ppo_crowdmac
+    python -m agents.ship --seeds 0 1 --agents dagger_plan_past dagger_plan_oracle dagger_plan_crowdmac_tracks
 
 Each (agent, seed) trains in ``runs/agents/<agent>_s<seed>`` with :mod:`agents.train` (a rerun
 resumes every unfinished run from its checkpoint and skips finished ones), then its ``best.zip``
@@ -29,12 +30,25 @@ SHIPPED = {
     "ppo_plan_past": ("past", "persistence"),  # the current map held still
     "ppo_plan_crowdmac_tracks": ("forecast", "crowdmac_tracks"),
     "ppo_plan_oracle": ("forecast", "oracle"),
+    # the same plan policy taught by DAgger (agents/imitation.py) to pick the plan the oracle MPC picks;
+    # no PPO steps after it (--timesteps 0)
+    "dagger_plan_past": ("past", "persistence"),
+    "dagger_plan_crowdmac_tracks": ("forecast", "crowdmac_tracks"),
+    "dagger_plan_oracle": ("forecast", "oracle"),
 }
 
 
 def policy_of(name: str) -> str:
-    """The --policy of a shipped agent: ``plans`` for the ``ppo_plan_*`` agents, else ``cnn``."""
-    return "plans" if name.startswith("ppo_plan_") else "cnn"
+    """The --policy of a shipped agent: ``plans`` for the ``ppo_plan_*`` / ``dagger_plan_*`` agents, else ``cnn``."""
+    return "plans" if name.startswith(("ppo_plan_", "dagger_plan_")) else "cnn"
+
+
+def dagger_args(name: str, rounds: int, episodes: int) -> list[str]:
+    """The extra agents.train arguments of a ``dagger_*`` agent (trained with ``--timesteps 0``: DAgger
+    only, no PPO); none for the others."""
+    if not name.startswith("dagger_"):
+        return []
+    return ["--dagger-rounds", str(rounds), "--dagger-episodes", str(episodes)]
 
 
 def slim_copy(src: Path, dst: Path) -> None:
@@ -61,6 +75,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--eval-episodes", type=int, default=50, help="validation episodes (seeds 0..N-1)")
     ap.add_argument("--checkpoint-freq", type=int, default=5_000)
     ap.add_argument("--crowd-pool", type=int, default=0, help="train on this many fixed crowds (agents.train)")
+    ap.add_argument("--dagger-rounds", type=int, default=8, help="DAgger rounds of the dagger_* agents")
+    ap.add_argument("--dagger-episodes", type=int, default=80, help="episodes per DAgger round of the dagger_* agents")
     ap.add_argument("--runs", default="runs/agents")
     a = ap.parse_args(argv)
     from .train import main as train_main
@@ -70,12 +86,14 @@ def main(argv: list[str] | None = None) -> None:
             obs, fc = SHIPPED[name]
             out = Path(a.runs) / f"{name}_s{seed}"
             final = out / "final.json"
-            if not (final.exists() and json.loads(final.read_text())["num_timesteps"] >= a.timesteps):
+            extra = dagger_args(name, a.dagger_rounds, a.dagger_episodes)
+            steps = 0 if extra else a.timesteps
+            if not (final.exists() and json.loads(final.read_text())["num_timesteps"] >= steps):
                 train_main(["--obs", obs, "--forecaster", fc, "--miss-rate", str(a.miss_rate), "--timesteps",
-                            str(a.timesteps), "--n-envs", str(a.n_envs), "--seed", str(seed), "--out", str(out),
+                            str(steps), "--n-envs", str(a.n_envs), "--seed", str(seed), "--out", str(out),
                             "--eval-freq", str(a.eval_freq), "--eval-episodes", str(a.eval_episodes),
                             "--checkpoint-freq", str(a.checkpoint_freq), "--crowd-pool", str(a.crowd_pool),
-                            "--policy", policy_of(name), "--no-progress"])
+                            "--policy", policy_of(name), "--no-progress", *extra])
             src = out / "best.zip" if (out / "best.zip").exists() else out / "final.zip"
             TRAINED_DIR.mkdir(parents=True, exist_ok=True)
             dst = TRAINED_DIR / f"{name}_s{seed}.zip"

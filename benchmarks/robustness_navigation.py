@@ -26,12 +26,16 @@ LAYOUT_CONTROL = "ppo_persistence"
 # The plan policy (agents/plan_policy.py): PPO scoring the MPC's candidate plans; its forecast agent
 # against its past-only agent (the current map held still), with its own oracle agent for the gap.
 PLAN_COMPARISON = ("ppo_plan_crowdmac_tracks", "ppo_plan_past", "ppo_plan_oracle")
+# The same policy taught by DAgger to pick the oracle planner's plan (agents/imitation.py), no PPO
+DAGGER_COMPARISON = ("dagger_plan_crowdmac_tracks", "dagger_plan_past", "dagger_plan_oracle")
 # (policy, baseline, oracle) triples of ppo_comparison, each seed for seed
 PPO_COMPARISONS = (*((name, "ppo_past", "ppo_oracle") for name in FORECAST_POLICIES),
                    (LAYOUT_CONTROL, "ppo_past", "ppo_oracle"),
-                   *((name, LAYOUT_CONTROL, "ppo_oracle") for name in FORECAST_POLICIES), PLAN_COMPARISON)
+                   *((name, LAYOUT_CONTROL, "ppo_oracle") for name in FORECAST_POLICIES), PLAN_COMPARISON,
+                   DAGGER_COMPARISON)
 # every shipped seed of these is evaluated
-POLICY_SEEDS_COMPARED = ("ppo_past", *FORECAST_POLICIES, LAYOUT_CONTROL, "ppo_oracle", *PLAN_COMPARISON)
+POLICY_SEEDS_COMPARED = ("ppo_past", *FORECAST_POLICIES, LAYOUT_CONTROL, "ppo_oracle", *PLAN_COMPARISON,
+                         *DAGGER_COMPARISON)
 DEFAULT_EPISODES = 4  # per (agent, miss rate) in the default run, sized to fit 5 minutes on the slowest 2-core
 # machine measured (docs/speed.md); docs/results: 20; --episodes 500 for the protocol
 
@@ -200,7 +204,8 @@ def ppo_comparison(per_episode: dict, rates) -> str:
     """Issue 5's check, seed for seed (k-th shipped seed of each): does a forecast policy
     (:data:`FORECAST_POLICIES`) collide less than ``ppo_past``, and than :data:`LAYOUT_CONTROL`,
     which sees the same crops without any knowledge of the future? And the plan policy's forecast
-    agent than its past-only one (:data:`PLAN_COMPARISON`, with its own oracle agent)? McNemar on the
+    agent than its past-only one (:data:`PLAN_COMPARISON`, and taught by DAgger :data:`DAGGER_COMPARISON`,
+    each with its own oracle agent)? McNemar on the
     paired episodes, the relative reduction, and the share of the gap to the oracle agent that is closed:
     (baseline - policy) / (baseline - oracle) (:func:`agents.compare.compare`). Absolute rates stand
     beside both. Where a pair has several seeds, a last row per rate pools them
@@ -225,7 +230,7 @@ def ppo_comparison(per_episode: dict, rates) -> str:
         return ""
     return ("\nForecasts in a learned policy (issue 5): each policy against a baseline of the same training "
             f"seed (`ppo_past`, and `{LAYOUT_CONTROL}`: the same forecast crops and crowd pool, copy-last forecasts; "
-            "the plan policy against its own past-only agent), "
+            "the plan policy, learned by PPO or by DAgger, against its own past-only agent), "
             "paired episodes; reduction = (baseline - policy) / baseline, gap closed = (baseline - policy) / "
             "(baseline - oracle); pooled rows sum the seeds' discordant episodes under one exact test:\n\n"
             "| policy / baseline / oracle | miss rate | collision policy | baseline | oracle | discordant (policy only / "

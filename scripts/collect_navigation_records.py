@@ -209,6 +209,18 @@ def sources_plan_policy_fp32() -> list[Source]:
               for name, seed, k, rates in longer)]
 
 
+# agents evaluated from run folders named otherwise than the agent (runs/s33/agents/dag8_plan_<fc>_s<seed>)
+RUN_NAMES = {f"dagger_plan_{fc}": f"dag8_plan_{fc}" for fc in ("past", "crowdmac_tracks", "oracle")}
+
+
+def sources_plan_dagger_fp32() -> list[Source]:
+    """The plan policy taught by DAgger to pick the oracle MPC's plan (``dagger_plan_*``, agents/imitation.py;
+    no PPO steps), training seeds 0 and 1 of the past, CrowdMAC and oracle agents, iid misses at 0 and
+    0.3 (``runs/s33/eval``, ``agents.evaluate --workers 2``, the seed-1 past and oracle agents ``--workers 1``)."""
+    return [(f"dagger_plan_{fc}", seed, True, {r: _pair(f"s33/eval/dag8_{fc}_s{seed}_m{r:g}") for r in (0.0, 0.3)})
+            for fc in ("past", "crowdmac_tracks", "oracle") for seed in (0, 1)]
+
+
 SETS = {
     "fp32": (sources, "docs/records/navigation_500.json",
              "500-episode test records (seeds 1000-1499, crossing, iid misses), 2-core fp32 machine, 16-17 Dec 2026."),
@@ -269,6 +281,13 @@ SETS = {
                          "agents' pool of 40 crowds, and ppo_plan_crowdmac_tracks_200k (seed 2, miss 0), "
                          "ppo_plan_oracle_200k and ppo_plan_oracle_pool_200k (seed 0), those agents continued "
                          "from 40k to 200k steps, and ppo_plan_oracle_pool_400k, the last continued to 400k."),
+    "plan_dagger_fp32": (sources_plan_dagger_fp32, "docs/records/plan_dagger_fp32.json",
+                         "500-episode test records (seeds 1000-1499, crossing, iid misses at 0 and 0.3), 2-core fp32 "
+                         "machine (AMD EPYC, AVX2), 22 Dec 2026: the plan policy (agents/plan_policy.py) taught by "
+                         "DAgger to choose the candidate plan that forecast_mpc_oracle chooses (8 rounds x 80 "
+                         "episodes, agents/imitation.py; no PPO steps), on past maps (dagger_plan_past), "
+                         "crowdmac_tracks forecasts (dagger_plan_crowdmac_tracks) and the true future "
+                         "(dagger_plan_oracle); training seeds 0 and 1 of each."),
     "dropouts_head_track_fp32": (sources_dropouts_head_track_fp32, "docs/records/dropouts_head_track_fp32.json",
                                  "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
                                  "(miss_mode track, rate 0.3, mean 5 frames), 2-core fp32 machine (AMD EPYC, AVX2), "
@@ -329,7 +348,8 @@ def main(argv: list[str] | None = None) -> None:
             else:  # a seed's name, a path to its file (the seed tag may sit inside the name: ..._s2_200k/),
                 # or the base name for the lowest seed
                 tag = f"_s{seed}"
-                named = agent in evaluated_as or agent in evaluated_as.replace(tag, "", 1)
+                run = RUN_NAMES.get(agent, agent)
+                named = any(n in evaluated_as or n in evaluated_as.replace(tag, "", 1) for n in {agent, run})
                 name_ok = (tag in evaluated_as and named) or (seed == 0 and evaluated_as == agent)
             if not name_ok:
                 raise SystemExit(f"{rec_path}: evaluated as {evaluated_as!r}, listed here as {agent!r} seed {seed}")

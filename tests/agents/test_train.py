@@ -128,6 +128,21 @@ def test_ship_copies_best_and_load_resolves_seeds(tmp_path, monkeypatch):
     assert agent.name == "ppo_past" and agent.forecaster is None
 
 
+def test_ship_trains_a_dagger_agent_without_ppo_steps(tmp_path, monkeypatch):
+    import agents.ship as ship
+
+    trained = tmp_path / "trained"
+    monkeypatch.setattr(agents, "TRAINED_DIR", trained)
+    monkeypatch.setattr(ship, "TRAINED_DIR", trained)
+    assert ship.policy_of("dagger_plan_oracle") == "plans" and ship.dagger_args("ppo_plan_oracle", 8, 80) == []
+    ship.main(["--agents", "dagger_plan_oracle", "--seeds", "0", "--dagger-rounds", "1", "--dagger-episodes", "1",
+               "--eval-episodes", "1", "--runs", str(tmp_path / "runs")])
+    meta = json.loads((trained / "dagger_plan_oracle_s0.json").read_text())
+    assert meta["num_timesteps"] == 0 and meta["policy"] == "plans"
+    assert "--dagger-rounds 1" in meta["command"] and "--timesteps 0" in meta["command"]
+    assert agents.load("dagger_plan_oracle").plans is not None
+
+
 def test_command_line_reproduces_the_arguments_booleans_included():
     import shlex
 

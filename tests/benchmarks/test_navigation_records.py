@@ -20,6 +20,7 @@ MAX_COAST = RECORDS.with_name("max_coast_fp32.json")
 SOCIAL_FORCE = RECORDS.with_name("social_force_fp32.json")
 SOCIAL_FORCE_FIT = RECORDS.with_name("social_force_fit_fp32.json")
 PLAN_POLICY = RECORDS.with_name("plan_policy_fp32.json")
+PLAN_DAGGER = RECORDS.with_name("plan_dagger_fp32.json")
 KEYS = {"agent", "miss_mode", "miss_rate", "episodes", "success_rate", "collision_rate", "timeout_rate",
         "nav_time_s", "path_length_m", "min_distance_m", "discomfort_freq"}
 
@@ -66,7 +67,7 @@ def assert_rates(by_key: dict, quoted: dict) -> None:
 
 @pytest.mark.parametrize("path", [RECORDS, TUNED_BF16, TUNED_FP32, TRACKERS_FP32, TRACK_MISSES, DROPOUTS_IID,
                                   DROPOUTS_TRACK, DROPOUTS_RETUNED, MAX_COAST, SOCIAL_FORCE,
-                                  SOCIAL_FORCE_FIT, PLAN_POLICY], ids=lambda p: p.name)
+                                  SOCIAL_FORCE_FIT, PLAN_POLICY, PLAN_DAGGER], ids=lambda p: p.name)
 def test_every_record_agrees_with_its_own_episodes(path):
     recs = records(path)
     assert len({(r["agent"], r["training_seed"], r["miss_rate"]) for r in recs}) == len(recs)
@@ -466,6 +467,66 @@ def test_the_plan_policy_records_give_the_quoted_numbers():
         assert res["gap_closed"] == pytest.approx(want[1], abs=5e-4)
         if seed == "pooled":
             assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want[2]
+
+
+def test_the_plan_dagger_records_give_the_quoted_numbers():
+    """docs/navigation.md, "The plan policy taught by the oracle planner": rates, paired tests, gains."""
+    from agents.compare import record_key
+    from scripts.collect_navigation_records import ROOT, SETS
+
+    list_sources, out, _ = SETS["plan_dagger_fp32"]
+    by_key = {record_key(r): r for r in records(ROOT / out)}
+    assert {k: r["source"] for k, r in by_key.items()} == {
+        f"{agent}_s{seed}:{rate:g}": f"runs/{files[0]}" for agent, seed, _, by_rate in list_sources()
+        for rate, files in by_rate.items()}
+    quoted = {"dagger_plan_past_s0:0": (0.948, 0.052, 0.0), "dagger_plan_past_s0:0.3": (0.962, 0.038, 0.0),
+              "dagger_plan_past_s1:0": (0.960, 0.040, 0.0), "dagger_plan_past_s1:0.3": (0.964, 0.036, 0.0),
+              "dagger_plan_crowdmac_tracks_s0:0": (0.480, 0.518, 0.002),
+              "dagger_plan_crowdmac_tracks_s0:0.3": (0.670, 0.330, 0.0),
+              "dagger_plan_crowdmac_tracks_s1:0": (0.492, 0.508, 0.0),
+              "dagger_plan_crowdmac_tracks_s1:0.3": (0.674, 0.326, 0.0),
+              "dagger_plan_oracle_s0:0": (0.036, 0.960, 0.004), "dagger_plan_oracle_s0:0.3": (0.046, 0.950, 0.004),
+              "dagger_plan_oracle_s1:0": (0.058, 0.938, 0.004), "dagger_plan_oracle_s1:0.3": (0.062, 0.932, 0.006)}
+    assert_rates(by_key, quoted)
+    # the success target: both oracle students' 95% intervals above 0.90 at miss 0
+    assert all(by_key[f"dagger_plan_oracle_s{s}:0"]["success_rate_ci"][0] > 0.90 for s in (0, 1))
+    # spec -> {(other, its records): {rate: ((successes), (collisions)) only here / only there}}
+    oracle_pool = ("ppo_plan_oracle_pool_400k_s0", PLAN_POLICY)
+    pairs = {
+        "dagger_plan_oracle_s0": {("forecast_mpc_oracle", RECORDS): {"0": ((13, 18), (17, 3)), "0.3": ((14, 23), (22, 4))},
+                                  oracle_pool: {"0": ((49, 17), (16, 42)), "0.3": ((55, 19), (19, 48))},
+                                  ("forecast_mpc_social_force_fit_tuned", SOCIAL_FORCE_FIT):
+                                      {"0": ((26, 18), (18, 19)), "0.3": ((179, 14), (14, 143))}},
+        "dagger_plan_oracle_s1": {("forecast_mpc_oracle", RECORDS): {"0": ((10, 26), (27, 2)), "0.3": ((12, 30), (30, 4))},
+                                  oracle_pool: {"0": ((46, 25), (26, 41)), "0.3": ((54, 27), (27, 48))}},
+        "dagger_plan_crowdmac_tracks_s0": {
+            ("ppo_plan_crowdmac_tracks_s0", PLAN_POLICY): {"0": ((109, 112), (168, 48)), "0.3": ((94, 113), (189, 64))},
+            ("ppo_past_s0", RECORDS): {"0": ((243, 4), (55, 183)), "0.3": ((155, 6), (53, 131))},
+            ("reactive", RECORDS): {"0": ((177, 55), (67, 162)), "0.3": ((144, 31), (34, 144))}},
+        "dagger_plan_crowdmac_tracks_s1": {
+            ("ppo_plan_crowdmac_tracks_s1", PLAN_POLICY): {"0": ((74, 145), (168, 50)), "0.3": ((78, 152), (181, 67))},
+            ("ppo_past_s1", RECORDS): {"0": ((246, 5), (61, 160)), "0.3": ((160, 7), (46, 129))},
+            ("reactive", RECORDS): {"0": ((174, 57), (74, 163)), "0.3": ((141, 30), (32, 140))}},
+        "dagger_plan_past_s0": {("ppo_plan_past_s0", PLAN_POLICY): {"0": ((23, 26), (26, 23)), "0.3": ((18, 14), (14, 18))}},
+        "dagger_plan_past_s1": {("ppo_plan_past_s1", PLAN_POLICY): {"0": ((19, 15), (15, 19)), "0.3": ((17, 13), (13, 17))}}}
+    for spec, others in pairs.items():
+        for other, by_rate in others.items():
+            for rate, want in by_rate.items():
+                assert_pairs(PLAN_DAGGER, f"{spec}:{rate}", {other: want})
+
+    def seed_for_seed(seed: int, rate: str) -> dict:
+        return compare(*(episodes_from_records(PLAN_DAGGER, f"{agent}_s{seed}:{rate}")
+                         for agent in ("dagger_plan_crowdmac_tracks", "dagger_plan_past", "dagger_plan_oracle")))
+
+    # (seed or "pooled", rate) -> (collision reduction, gap closed, discordant collisions)
+    quoted_gain = {(0, "0"): (0.494, 0.513, (9, 243)), (0, "0.3"): (0.304, 0.319, (11, 157)),
+                   (1, "0"): (0.4875, 0.519, (4, 238)), (1, "0.3"): (0.301, 0.322, (12, 157)),
+                   ("pooled", "0"): (0.491, 0.516, (13, 481)), ("pooled", "0.3"): (0.302, 0.320, (23, 314))}
+    for (seed, rate), want in quoted_gain.items():
+        res = pooled([seed_for_seed(s, rate) for s in (0, 1)]) if seed == "pooled" else seed_for_seed(seed, rate)
+        assert res["collision_reduction"] == pytest.approx(want[0], abs=5e-4)
+        assert res["gap_closed"] == pytest.approx(want[1], abs=5e-4)
+        assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want[2]
 
 
 def test_collector_refuses_a_record_of_another_miss_mode(tmp_path):
