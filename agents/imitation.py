@@ -17,12 +17,17 @@ default std of 1 would drown the imitated actions in noise on a [-1, 1] action b
 
 For the plan policy (:mod:`agents.plan_policy`, ``plans``), whose actions are the teacher's own
 candidate plans, the label is the index of the plan the teacher picks and the fit is a
-cross-entropy on the policy's plan logits; nothing to reset afterwards. Its smoothness term then
-compares with the action that was executed (the student's, when the student acted), since that is
-the robot velocity the student's features describe.
+cross-entropy on the policy's plan logits; nothing to reset afterwards. The teacher's smoothness
+term then compares with the action that was executed (the student's, when the student acted), since
+that is the robot velocity the student's features describe; the CNN path keeps comparing with the
+teacher's own last action, as when its shipped agents were trained. Several plans share a first
+velocity (217 plans, 73 distinct first velocities), so the cross-entropy also counts as wrong a plan
+that would move the robot exactly as the teacher's does. Memory: the plan features are 217 x 31
+floats a state, ~0.9 GB for the 34k states of 8 rounds x 80 episodes, held twice while a round is
+appended.
 
-Training episodes use the same seeds as PPO training (``2000 + 1000 * seed`` upwards), never a
-validation or test seed.
+Training episodes start at seed ``502000 + 1000 * seed`` (``agents.train``: beyond PPO's training
+seeds ``2000 + 1000 * seed + i``), never a validation or test seed.
 """
 
 from __future__ import annotations
@@ -30,7 +35,7 @@ from __future__ import annotations
 import math
 import sys
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -39,10 +44,14 @@ from crowdnav_env.env import CrowdNavEnv
 from .observation import ObsConfig, adapt_single
 from .planners import make_planner
 
+if TYPE_CHECKING:
+    from .plan_policy import PlanFeatures
+
 
 @dataclass(frozen=True)
 class DaggerConfig:
-    """Knobs of :func:`dagger` (the defaults trained the shipped agents)."""
+    """Knobs of :func:`dagger` (the defaults trained the shipped CNN agents; the ``dagger_plan_*``
+    agents used 8 rounds of 80 episodes)."""
 
     rounds: int = 4
     episodes_per_round: int = 40
@@ -60,7 +69,7 @@ def _teacher_obs(env: CrowdNavEnv, obs: dict[str, np.ndarray]) -> dict[str, np.n
     return {**obs, "forecast": env.true_future()}
 
 
-def _student_view(obs: dict[str, np.ndarray], cfg: ObsConfig, plans: Any) -> dict[str, np.ndarray]:
+def _student_view(obs: dict[str, np.ndarray], cfg: ObsConfig, plans: PlanFeatures | None) -> dict[str, np.ndarray]:
     """The student's obs of one env obs: the crops, or with ``plans`` (a PlanFeatures) the per-plan features."""
     s_obs = adapt_single(obs, cfg)
     if plans is None:
@@ -71,7 +80,8 @@ def _student_view(obs: dict[str, np.ndarray], cfg: ObsConfig, plans: Any) -> dic
 
 
 def collect(policy_predict: Any, cfg: ObsConfig, env: CrowdNavEnv, teacher: Any, seeds: list[int],
-            p_student: float, rng: np.random.Generator, gamma: float, progress: bool = True, plans: Any = None
+            p_student: float, rng: np.random.Generator, gamma: float, progress: bool = True,
+            plans: PlanFeatures | None = None
             ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, dict[str, int]]:
     """Run ``seeds`` mixing student and teacher actions; label every state with the teacher.
 
@@ -102,7 +112,7 @@ def collect(policy_predict: Any, cfg: ObsConfig, env: CrowdNavEnv, teacher: Any,
                 obs_rows.setdefault(k, []).append(v)
             a = policy_predict(s_obs) if p_student > 0 and rng.random() < p_student else a_teacher
             if plans is not None:
-                teacher._last = np.asarray(a, dtype=np.float64)  # the velocity the robot now has
+                teacher.observe(a)  # the velocity the robot now has
             obs, r, terminated, truncated, info = env.step(np.asarray(a, dtype=np.float32))
             rewards.append(r)
             if terminated or truncated:

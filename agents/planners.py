@@ -221,6 +221,11 @@ class SamplingMPC:
     def predict(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         return self.choose(obs)[1]
 
+    def observe(self, action: np.ndarray) -> None:
+        """Take ``action`` (velocity / v_max) as the last one executed: the smoothness term's reference
+        when someone else drove (a DAgger student, agents/imitation.py)."""
+        self._last = np.asarray(action, dtype=np.float64).reshape(2)
+
     def choose(self, obs: dict[str, np.ndarray]) -> tuple[int, np.ndarray]:
         """The index of the best candidate plan and the action taken (``predict``'s); the index is what
         the plan policy imitates (agents/imitation.py)."""

@@ -282,12 +282,13 @@ def make_callbacks(args: Args, cfg: Any, fc: Any, meta: dict[str, Any], out: Pat
     return [Checkpoint(), Validation()], validate
 
 
-def imitate(args: Args, model: Any, cfg: Any, fc: Any, out: Path, meta: dict[str, Any]) -> None:
-    """DAgger initialisation (agents/imitation.py); writes dagger.jsonl and the resume checkpoint."""
+def imitate(args: Args, model: Any, cfg: Any, fc: Any, out: Path, meta: dict[str, Any]) -> list[dict[str, Any]]:
+    """DAgger initialisation (agents/imitation.py); writes dagger.jsonl and the resume checkpoint;
+    returns the per-round log."""
     from .imitation import DaggerConfig, dagger
 
     if args.algo != "ppo":
-        raise SystemExit("--dagger-rounds needs --algo ppo (it fits the Gaussian policy's mean)")
+        raise SystemExit("--dagger-rounds needs --algo ppo (it fits PPO's policy: the action mean or the plan logits)")
     dc = DaggerConfig(rounds=args.dagger_rounds, episodes_per_round=args.dagger_episodes, gamma=args.gamma)
     env_kwargs = dict(scenario=args.scenario, miss_rate=args.miss_rate, miss_mode=args.miss_mode,
                       collision_penalty=args.collision_penalty)
@@ -296,6 +297,7 @@ def imitate(args: Args, model: Any, cfg: Any, fc: Any, out: Path, meta: dict[str
     with open(out / "dagger.jsonl", "w") as fh:
         fh.writelines(json.dumps(row) + "\n" for row in log)
     save_agent(model, out / "checkpoint.zip", {**meta, "num_timesteps": 0, "dagger": log})
+    return log
 
 
 def train(args: Args, forecaster_obj: Any = None) -> Path:
@@ -340,7 +342,7 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
         else:
             model = SAC("MultiInputPolicy", venv, buffer_size=100_000, learning_starts=1000, **common)
     if not ckpt.exists() and args.dagger_rounds > 0:
-        imitate(args, model, cfg, fc, out, meta)
+        meta = {**meta, "dagger": imitate(args, model, cfg, fc, out, meta)}  # in every sidecar from here on
         if args.eval_freq > 0:  # the imitated policy is the first candidate for best.zip
             make_callbacks(args, cfg, fc, meta, out)[1](model, 0, NO_SCORE)
     callbacks, _ = make_callbacks(args, cfg, fc, meta, out)  # reads the validation log so far

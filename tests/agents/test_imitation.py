@@ -76,7 +76,7 @@ def test_plan_labels_are_the_teachers_chosen_plan():
     features = PlanFeatures(cfg)
     executed = []
 
-    def student(o):  # the straight-at-goal plan, whatever the teacher says
+    def student(o):  # one fixed plan (165 degrees off the goal, full speed), whatever the teacher says
         a = plan_velocities(o["robot"][None], np.array([n_plans() - 2]))[0]
         executed.append(a)
         return a
@@ -88,6 +88,7 @@ def test_plan_labels_are_the_teachers_chosen_plan():
     assert labels.dtype == np.int64 and obs["plans"].shape == (n, n_plans(), 31) and ret.shape == (n,)
     assert labels.min() >= 0 and labels.max() < n_plans() and len(set(labels.tolist())) > 1
     assert len(executed) == n and sum(outcomes.values()) == 1
+    np.testing.assert_allclose(teacher._last, executed[-1])  # its smoothness reference: what was driven
     # the label is predict()'s own choice: the index drives the robot as the teacher's action does
     t2 = make_planner("forecast_mpc_oracle")
     o, _ = env.reset(seed=2001)

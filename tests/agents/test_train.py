@@ -138,7 +138,7 @@ def test_ship_trains_a_dagger_agent_without_ppo_steps(tmp_path, monkeypatch):
     ship.main(["--agents", "dagger_plan_oracle", "--seeds", "0", "--dagger-rounds", "1", "--dagger-episodes", "1",
                "--eval-episodes", "1", "--runs", str(tmp_path / "runs")])
     meta = json.loads((trained / "dagger_plan_oracle_s0.json").read_text())
-    assert meta["num_timesteps"] == 0 and meta["policy"] == "plans"
+    assert meta["num_timesteps"] == 0 and meta["policy"] == "plans" and len(meta["dagger"]) == 1
     assert "--dagger-rounds 1" in meta["command"] and "--timesteps 0" in meta["command"]
     assert agents.load("dagger_plan_oracle").plans is not None
 

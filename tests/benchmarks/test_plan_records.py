@@ -1,0 +1,160 @@
+"""The plan policy's 500-episode records (docs/records/plan_policy_fp32.json, plan_dagger_fp32.json):
+every number docs/navigation.md quotes from them (split from test_navigation_records.py for size)."""
+
+import pytest
+
+from agents.compare import compare, episodes_from_records, pooled
+
+from .test_navigation_records import (PLAN_DAGGER, PLAN_POLICY, RECORDS, SOCIAL_FORCE_FIT, assert_pairs,
+                                      assert_rates, records)
+
+
+def test_the_plan_policy_records_give_the_quoted_numbers():
+    """docs/navigation.md, "PPO over the planner's candidate plans": the agents' rates and the paired
+    tests quoted there ((successes, collisions) only here / only there, paired by seed)."""
+    from agents.compare import record_key
+    from scripts.collect_navigation_records import ROOT, SETS
+
+    list_sources, out, _ = SETS["plan_policy_fp32"]
+    by_key = {record_key(r): r for r in records(ROOT / out)}
+    assert {k: r["source"] for k, r in by_key.items()} == {
+        f"{agent}_s{seed}:{rate:g}": f"runs/{files[0]}" for agent, seed, _, by_rate in list_sources()
+        for rate, files in by_rate.items()}
+    quoted = {"ppo_plan_past_s0:0.3": (0.970, 0.030, 0.0), "ppo_plan_past_s1:0.3": (0.972, 0.028, 0.0),
+              "ppo_plan_crowdmac_tracks_s0:0": (0.240, 0.524, 0.236),
+              "ppo_plan_crowdmac_tracks_s0:0.3": (0.420, 0.368, 0.212),
+              "ppo_plan_crowdmac_tracks_s1:0": (0.256, 0.650, 0.094),
+              "ppo_plan_crowdmac_tracks_s1:0.3": (0.446, 0.474, 0.080),
+              "ppo_plan_crowdmac_tracks_s2:0": (0.290, 0.558, 0.152),
+              "ppo_plan_crowdmac_tracks_s2:0.3": (0.404, 0.458, 0.138),
+              "ppo_plan_oracle_s0:0": (0.174, 0.790, 0.036), "ppo_plan_oracle_s0:0.3": (0.186, 0.784, 0.030),
+              "ppo_plan_oracle_s1:0": (0.192, 0.764, 0.044), "ppo_plan_oracle_s1:0.3": (0.196, 0.754, 0.050),
+              "ppo_plan_oracle_s2:0": (0.112, 0.784, 0.104), "ppo_plan_oracle_s2:0.3": (0.118, 0.776, 0.106),
+              "ppo_plan_past_s0:0": (0.942, 0.058, 0.0), "ppo_plan_past_s1:0": (0.968, 0.032, 0.0),
+              "ppo_plan_past_s2:0": (0.922, 0.078, 0.0), "ppo_plan_past_s2:0.3": (0.952, 0.048, 0.0),
+              "ppo_plan_past_pool_s0:0": (0.926, 0.074, 0.0), "ppo_plan_past_pool_s0:0.3": (0.940, 0.060, 0.0),
+              "ppo_plan_oracle_pool_s0:0": (0.068, 0.830, 0.102), "ppo_plan_oracle_pool_s0:0.3": (0.074, 0.844, 0.082),
+              "ppo_plan_crowdmac_tracks_200k_s2:0": (0.308, 0.610, 0.082),
+              "ppo_plan_oracle_200k_s0:0": (0.116, 0.856, 0.028), "ppo_plan_oracle_200k_s0:0.3": (0.112, 0.856, 0.032),
+              "ppo_plan_oracle_pool_200k_s0:0": (0.072, 0.878, 0.050),
+              "ppo_plan_oracle_pool_200k_s0:0.3": (0.072, 0.886, 0.042),
+              "ppo_plan_oracle_pool_400k_s0:0": (0.088, 0.896, 0.016),
+              "ppo_plan_oracle_pool_400k_s0:0.3": (0.104, 0.878, 0.018)}
+    assert_rates(by_key, quoted)
+    fc = "ppo_plan_crowdmac_tracks_s0"
+    pairs = {0.0: {("ppo_plan_past_s0", PLAN_POLICY): ((241, 8), (6, 357)),
+                   ("ppo_plan_past_pool_s0", PLAN_POLICY): ((242, 17), (10, 353)),
+                   ("ppo_plan_past_s1", PLAN_POLICY): ((251, 5), (2, 366)),
+                   ("ppo_past_s0", RECORDS): ((248, 6), (20, 268)),
+                   ("ppo_crowdmac_tracks_s0", RECORDS): ((189, 45), (32, 238)),
+                   ("reactive", RECORDS): ((187, 62), (33, 248)),
+                   ("forecast_mpc_crowdmac_tracks", RECORDS): ((27, 177), (100, 11)),
+                   ("forecast_mpc_constant_velocity_coast", RECORDS): ((22, 200), (112, 25))},
+             0.3: {("ppo_plan_past_s0", PLAN_POLICY): ((177, 8), (6, 281)),
+                   ("ppo_plan_past_pool_s0", PLAN_POLICY): ((171, 17), (9, 269)),
+                   ("ppo_plan_past_s1", PLAN_POLICY): ((180, 10), (6, 282)),
+                   ("ppo_past_s0", RECORDS): ((173, 5), (24, 227)),
+                   ("ppo_crowdmac_tracks_s0", RECORDS): ((138, 61), (61, 199)),
+                   ("reactive", RECORDS): ((166, 34), (24, 259)),
+                   ("forecast_mpc_crowdmac_tracks", RECORDS): ((54, 166), (134, 81)),
+                   ("forecast_mpc_constant_velocity_coast", RECORDS): ((64, 150), (120, 100))}}
+    for rate, against in pairs.items():
+        assert_pairs(PLAN_POLICY, f"{fc}:{rate:g}", against)
+    # spec -> {other: ((successes), (collisions)) only here / only there} at each rate
+    other_pairs = {
+        "ppo_plan_crowdmac_tracks_s1": {"ppo_plan_past_s1": {"0": ((313, 4), (3, 359)), "0.3": ((227, 4), (4, 267))}},
+        "ppo_plan_crowdmac_tracks_s2": {"ppo_plan_past_s2": {"0": ((251, 11), (8, 324)), "0.3": ((213, 8), (4, 278))}},
+        # the controls on the pool of 40 crowds against their agents on new crowds
+        "ppo_plan_past_pool_s0": {"ppo_plan_past_s0": {"0": ((25, 17), (17, 25)), "0.3": ((26, 11), (11, 26))}},
+        "ppo_plan_oracle_pool_s0": {"ppo_plan_oracle_s0": {"0": ((62, 42), (13, 66)), "0.3": ((67, 37), (15, 71))}},
+        # agents continued past 40k steps against their earlier point
+        "ppo_plan_oracle_200k_s0": {"ppo_plan_oracle_s0": {"0": ((56, 23), (20, 49)), "0.3": ((58, 22), (19, 56))}},
+        "ppo_plan_oracle_pool_200k_s0": {"ppo_plan_oracle_pool_s0": {"0": ((53, 29), (24, 22)),
+                                                                     "0.3": ((49, 28), (23, 24))}},
+        "ppo_plan_oracle_pool_400k_s0": {"ppo_plan_oracle_pool_200k_s0": {"0": ((45, 36), (36, 28)),
+                                                                          "0.3": ((39, 43), (43, 27))}},
+        "ppo_plan_crowdmac_tracks_200k_s2": {"ppo_plan_crowdmac_tracks_s2": {"0": ((104, 78), (89, 80))}}}
+    for spec, others in other_pairs.items():
+        for other, by_rate in others.items():
+            for rate, want in by_rate.items():
+                assert_pairs(PLAN_POLICY, f"{spec}:{rate}", {(other, PLAN_POLICY): want})
+
+    def seed_for_seed(seed: int, rate: str) -> dict:
+        return compare(*(episodes_from_records(PLAN_POLICY, f"{agent}_s{seed}:{rate}")
+                         for agent in ("ppo_plan_crowdmac_tracks", "ppo_plan_past", "ppo_plan_oracle")))
+
+    # (seed or "pooled", rate) -> (collision reduction, gap closed, pooled discordant collisions)
+    quoted_gain = {(0, "0"): (0.745, 0.914), (0, "0.3"): (0.567, 0.702),
+                   (1, "0"): (0.736, 0.918), (1, "0.3"): (0.541, 0.678),
+                   (2, "0"): (0.685, 0.780), (2, "0.3"): (0.576, 0.657),
+                   ("pooled", "0"): (0.722, 0.869, (17, 1040)), ("pooled", "0.3"): (0.561, 0.678, (14, 826))}
+    for rate, want in (("0", (0.741, 0.800)), ("0.3", (0.553, 0.600))):  # all three trained on the pool of 40
+        res = compare(*(episodes_from_records(PLAN_POLICY, f"{agent}_s0:{rate}")
+                        for agent in ("ppo_plan_crowdmac_tracks", "ppo_plan_past_pool", "ppo_plan_oracle_pool")))
+        assert (res["collision_reduction"], res["gap_closed"]) == pytest.approx(want, abs=5e-4)
+    for (seed, rate), want in quoted_gain.items():
+        res = pooled([seed_for_seed(s, rate) for s in (0, 1, 2)]) if seed == "pooled" else seed_for_seed(seed, rate)
+        assert res["collision_reduction"] == pytest.approx(want[0], abs=5e-4)
+        assert res["gap_closed"] == pytest.approx(want[1], abs=5e-4)
+        if seed == "pooled":
+            assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want[2]
+
+
+def test_the_plan_dagger_records_give_the_quoted_numbers():
+    """docs/navigation.md, "The plan policy taught by the oracle planner": rates, paired tests, gains."""
+    from agents.compare import record_key
+    from scripts.collect_navigation_records import ROOT, SETS
+
+    list_sources, out, _ = SETS["plan_dagger_fp32"]
+    by_key = {record_key(r): r for r in records(ROOT / out)}
+    assert {k: r["source"] for k, r in by_key.items()} == {
+        f"{agent}_s{seed}:{rate:g}": f"runs/{files[0]}" for agent, seed, _, by_rate in list_sources()
+        for rate, files in by_rate.items()}
+    quoted = {"dagger_plan_past_s0:0": (0.948, 0.052, 0.0), "dagger_plan_past_s0:0.3": (0.962, 0.038, 0.0),
+              "dagger_plan_past_s1:0": (0.960, 0.040, 0.0), "dagger_plan_past_s1:0.3": (0.964, 0.036, 0.0),
+              "dagger_plan_crowdmac_tracks_s0:0": (0.480, 0.518, 0.002),
+              "dagger_plan_crowdmac_tracks_s0:0.3": (0.670, 0.330, 0.0),
+              "dagger_plan_crowdmac_tracks_s1:0": (0.492, 0.508, 0.0),
+              "dagger_plan_crowdmac_tracks_s1:0.3": (0.674, 0.326, 0.0),
+              "dagger_plan_oracle_s0:0": (0.036, 0.960, 0.004), "dagger_plan_oracle_s0:0.3": (0.046, 0.950, 0.004),
+              "dagger_plan_oracle_s1:0": (0.058, 0.938, 0.004), "dagger_plan_oracle_s1:0.3": (0.062, 0.932, 0.006)}
+    assert_rates(by_key, quoted)
+    # the success target: both oracle students' 95% intervals above 0.90 at miss 0
+    assert all(by_key[f"dagger_plan_oracle_s{s}:0"]["success_rate_ci"][0] > 0.90 for s in (0, 1))
+    # spec -> {(other, its records): {rate: ((successes), (collisions)) only here / only there}}
+    oracle_pool = ("ppo_plan_oracle_pool_400k_s0", PLAN_POLICY)
+    pairs = {
+        "dagger_plan_oracle_s0": {("forecast_mpc_oracle", RECORDS): {"0": ((13, 18), (17, 3)), "0.3": ((14, 23), (22, 4))},
+                                  oracle_pool: {"0": ((49, 17), (16, 42)), "0.3": ((55, 19), (19, 48))},
+                                  ("forecast_mpc_social_force_fit_tuned", SOCIAL_FORCE_FIT):
+                                      {"0": ((26, 18), (18, 19)), "0.3": ((179, 14), (14, 143))}},
+        "dagger_plan_oracle_s1": {("forecast_mpc_oracle", RECORDS): {"0": ((10, 26), (27, 2)), "0.3": ((12, 30), (30, 4))},
+                                  oracle_pool: {"0": ((46, 25), (26, 41)), "0.3": ((54, 27), (27, 48))}},
+        "dagger_plan_crowdmac_tracks_s0": {
+            ("ppo_plan_crowdmac_tracks_s0", PLAN_POLICY): {"0": ((109, 112), (168, 48)), "0.3": ((94, 113), (189, 64))},
+            ("ppo_past_s0", RECORDS): {"0": ((243, 4), (55, 183)), "0.3": ((155, 6), (53, 131))},
+            ("reactive", RECORDS): {"0": ((177, 55), (67, 162)), "0.3": ((144, 31), (34, 144))}},
+        "dagger_plan_crowdmac_tracks_s1": {
+            ("ppo_plan_crowdmac_tracks_s1", PLAN_POLICY): {"0": ((74, 145), (168, 50)), "0.3": ((78, 152), (181, 67))},
+            ("ppo_past_s1", RECORDS): {"0": ((246, 5), (61, 160)), "0.3": ((160, 7), (46, 129))},
+            ("reactive", RECORDS): {"0": ((174, 57), (74, 163)), "0.3": ((141, 30), (32, 140))}},
+        "dagger_plan_past_s0": {("ppo_plan_past_s0", PLAN_POLICY): {"0": ((23, 26), (26, 23)), "0.3": ((18, 14), (14, 18))}},
+        "dagger_plan_past_s1": {("ppo_plan_past_s1", PLAN_POLICY): {"0": ((19, 15), (15, 19)), "0.3": ((17, 13), (13, 17))}}}
+    for spec, others in pairs.items():
+        for other, by_rate in others.items():
+            for rate, want in by_rate.items():
+                assert_pairs(PLAN_DAGGER, f"{spec}:{rate}", {other: want})
+
+    def seed_for_seed(seed: int, rate: str) -> dict:
+        return compare(*(episodes_from_records(PLAN_DAGGER, f"{agent}_s{seed}:{rate}")
+                         for agent in ("dagger_plan_crowdmac_tracks", "dagger_plan_past", "dagger_plan_oracle")))
+
+    # (seed or "pooled", rate) -> (collision reduction, gap closed, discordant collisions)
+    quoted_gain = {(0, "0"): (0.494, 0.513, (9, 243)), (0, "0.3"): (0.304, 0.319, (11, 157)),
+                   (1, "0"): (0.4875, 0.519, (4, 238)), (1, "0.3"): (0.301, 0.322, (12, 157)),
+                   ("pooled", "0"): (0.491, 0.516, (13, 481)), ("pooled", "0.3"): (0.302, 0.320, (23, 314))}
+    for (seed, rate), want in quoted_gain.items():
+        res = pooled([seed_for_seed(s, rate) for s in (0, 1)]) if seed == "pooled" else seed_for_seed(seed, rate)
+        assert res["collision_reduction"] == pytest.approx(want[0], abs=5e-4)
+        assert res["gap_closed"] == pytest.approx(want[1], abs=5e-4)
+        assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want[2]
