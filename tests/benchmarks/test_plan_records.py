@@ -9,17 +9,24 @@ from .test_navigation_records import (PLAN_DAGGER, PLAN_POLICY, RECORDS, SOCIAL_
                                       assert_rates, records)
 
 
-def test_the_plan_policy_records_give_the_quoted_numbers():
-    """docs/navigation.md, "PPO over the planner's candidate plans": the agents' rates and the paired
-    tests quoted there ((successes, collisions) only here / only there, paired by seed)."""
+def records_by_key(set_name: str) -> dict:
+    """Collector set ``set_name``'s records keyed "AGENT_sSEED:RATE", after checking that each came
+    from the file the set lists for it."""
     from agents.compare import record_key
     from scripts.collect_navigation_records import ROOT, SETS
 
-    list_sources, out, _ = SETS["plan_policy_fp32"]
+    list_sources, out, _ = SETS[set_name]
     by_key = {record_key(r): r for r in records(ROOT / out)}
     assert {k: r["source"] for k, r in by_key.items()} == {
         f"{agent}_s{seed}:{rate:g}": f"runs/{files[0]}" for agent, seed, _, by_rate in list_sources()
         for rate, files in by_rate.items()}
+    return by_key
+
+
+def test_the_plan_policy_records_give_the_quoted_numbers():
+    """docs/navigation.md, "PPO over the planner's candidate plans": the agents' rates and the paired
+    tests quoted there ((successes, collisions) only here / only there, paired by seed)."""
+    by_key = records_by_key("plan_policy_fp32")
     quoted = {"ppo_plan_past_s0:0.3": (0.970, 0.030, 0.0), "ppo_plan_past_s1:0.3": (0.972, 0.028, 0.0),
               "ppo_plan_crowdmac_tracks_s0:0": (0.240, 0.524, 0.236),
               "ppo_plan_crowdmac_tracks_s0:0.3": (0.420, 0.368, 0.212),
@@ -102,14 +109,7 @@ def test_the_plan_policy_records_give_the_quoted_numbers():
 
 def test_the_plan_dagger_records_give_the_quoted_numbers():
     """docs/navigation.md, "The plan policy taught by the oracle planner": rates, paired tests, gains."""
-    from agents.compare import record_key
-    from scripts.collect_navigation_records import ROOT, SETS
-
-    list_sources, out, _ = SETS["plan_dagger_fp32"]
-    by_key = {record_key(r): r for r in records(ROOT / out)}
-    assert {k: r["source"] for k, r in by_key.items()} == {
-        f"{agent}_s{seed}:{rate:g}": f"runs/{files[0]}" for agent, seed, _, by_rate in list_sources()
-        for rate, files in by_rate.items()}
+    by_key = records_by_key("plan_dagger_fp32")
     quoted = {"dagger_plan_past_s0:0": (0.948, 0.052, 0.0), "dagger_plan_past_s0:0.3": (0.962, 0.038, 0.0),
               "dagger_plan_past_s1:0": (0.960, 0.040, 0.0), "dagger_plan_past_s1:0.3": (0.964, 0.036, 0.0),
               "dagger_plan_crowdmac_tracks_s0:0": (0.480, 0.518, 0.002),
