@@ -117,7 +117,9 @@ def test_the_plan_dagger_records_give_the_quoted_numbers():
               "dagger_plan_crowdmac_tracks_s1:0": (0.492, 0.508, 0.0),
               "dagger_plan_crowdmac_tracks_s1:0.3": (0.674, 0.326, 0.0),
               "dagger_plan_oracle_s0:0": (0.036, 0.960, 0.004), "dagger_plan_oracle_s0:0.3": (0.046, 0.950, 0.004),
-              "dagger_plan_oracle_s1:0": (0.058, 0.938, 0.004), "dagger_plan_oracle_s1:0.3": (0.062, 0.932, 0.006)}
+              "dagger_plan_oracle_s1:0": (0.058, 0.938, 0.004), "dagger_plan_oracle_s1:0.3": (0.062, 0.932, 0.006),
+              "dagger_ppo_plan_crowdmac_tracks_s0:0": (0.090, 0.786, 0.124),
+              "dagger_ppo_plan_crowdmac_tracks_s0:0.3": (0.302, 0.590, 0.108)}
     assert_rates(by_key, quoted)
     # the success target: both oracle students' 95% intervals above 0.90 at miss 0
     assert all(by_key[f"dagger_plan_oracle_s{s}:0"]["success_rate_ci"][0] > 0.90 for s in (0, 1))
@@ -138,6 +140,10 @@ def test_the_plan_dagger_records_give_the_quoted_numbers():
             ("ppo_plan_crowdmac_tracks_s1", PLAN_POLICY): {"0": ((74, 145), (168, 50)), "0.3": ((78, 152), (181, 67))},
             ("ppo_past_s1", RECORDS): {"0": ((246, 5), (61, 160)), "0.3": ((160, 7), (46, 129))},
             ("reactive", RECORDS): {"0": ((174, 57), (74, 163)), "0.3": ((141, 30), (32, 140))}},
+        "dagger_ppo_plan_crowdmac_tracks_s0": {
+            ("dagger_plan_crowdmac_tracks_s0", PLAN_DAGGER): {"0": ((183, 49), (22, 217)), "0.3": ((180, 50), (33, 217))},
+            ("ppo_plan_crowdmac_tracks_s0", PLAN_POLICY): {"0": ((161, 30), (26, 101)), "0.3": ((168, 57), (77, 136))},
+            ("forecast_mpc_crowdmac_tracks", RECORDS): {"0": ((49, 68), (39, 25)), "0.3": ((108, 109), (94, 100))}},
         "dagger_plan_past_s0": {("ppo_plan_past_s0", PLAN_POLICY): {"0": ((23, 26), (26, 23)), "0.3": ((18, 14), (14, 18))}},
         "dagger_plan_past_s1": {("ppo_plan_past_s1", PLAN_POLICY): {"0": ((19, 15), (15, 19)), "0.3": ((17, 13), (13, 17))}}}
     for spec, others in pairs.items():
@@ -153,6 +159,15 @@ def test_the_plan_dagger_records_give_the_quoted_numbers():
     quoted_gain = {(0, "0"): (0.494, 0.513, (9, 243)), (0, "0.3"): (0.304, 0.319, (11, 157)),
                    (1, "0"): (0.4875, 0.519, (4, 238)), (1, "0.3"): (0.301, 0.322, (12, 157)),
                    ("pooled", "0"): (0.491, 0.516, (13, 481)), ("pooled", "0.3"): (0.302, 0.320, (23, 314))}
+    # imitation then PPO against the past student / oracle student and the pool-matched PPO controls
+    for (base, orc, path), by_rate in {("dagger_plan_past_s0", "dagger_plan_oracle_s0", PLAN_DAGGER):
+                                       {"0": (0.905, 0.941), "0.3": (0.686, 0.721)},
+                                       ("ppo_plan_past_pool_s0", "ppo_plan_oracle_pool_s0", PLAN_POLICY):
+                                       {"0": (0.903, 0.974), "0.3": (0.679, 0.737)}}.items():
+        for rate, want in by_rate.items():
+            res = compare(episodes_from_records(PLAN_DAGGER, f"dagger_ppo_plan_crowdmac_tracks_s0:{rate}"),
+                          episodes_from_records(path, f"{base}:{rate}"), episodes_from_records(path, f"{orc}:{rate}"))
+            assert (res["collision_reduction"], res["gap_closed"]) == pytest.approx(want, abs=5e-4)
     for (seed, rate), want in quoted_gain.items():
         res = pooled([seed_for_seed(s, rate) for s in (0, 1)]) if seed == "pooled" else seed_for_seed(seed, rate)
         assert res["collision_reduction"] == pytest.approx(want[0], abs=5e-4)
