@@ -179,9 +179,9 @@ def dagger(model: Any, cfg: ObsConfig, forecaster: Any, env_kwargs: dict[str, An
         from .plan_policy import PlanFeatures, _candidates, plan_velocities
 
         features = PlanFeatures(cfg)
-        if not hasattr(teacher, "choose") or not np.array_equal(teacher._ang, _candidates()._ang) \
-                or not np.array_equal(teacher._speed, _candidates()._speed) \
-                or not np.array_equal(teacher._switch_half, _candidates()._switch_half):
+        ref = _candidates()
+        if not hasattr(teacher, "choose") or not all(np.array_equal(getattr(teacher, k), getattr(ref, k))
+                                                     for k in ("_ang", "_speed", "_switch_half")):
             raise ValueError(f"teacher {dc.teacher!r} does not choose among the plan policy's candidate plans")
     rng = np.random.default_rng(seed)
     gen = torch.Generator().manual_seed(seed)

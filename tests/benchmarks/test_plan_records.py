@@ -23,6 +23,14 @@ def records_by_key(set_name: str) -> dict:
     return by_key
 
 
+def assert_pair_table(path, table: dict) -> None:
+    """``{spec: {(other, other_path): {rate: ((successes), (collisions))}}}``: each quoted pair of ``path``."""
+    for spec, others in table.items():
+        for other, by_rate in others.items():
+            for rate, want in by_rate.items():
+                assert_pairs(path, f"{spec}:{rate}", {other: want})
+
+
 def test_the_plan_policy_records_give_the_quoted_numbers():
     """docs/navigation.md, "PPO over the planner's candidate plans": the agents' rates and the paired
     tests quoted there ((successes, collisions) only here / only there, paired by seed)."""
@@ -81,10 +89,8 @@ def test_the_plan_policy_records_give_the_quoted_numbers():
         "ppo_plan_oracle_pool_400k_s0": {"ppo_plan_oracle_pool_200k_s0": {"0": ((45, 36), (36, 28)),
                                                                           "0.3": ((39, 43), (43, 27))}},
         "ppo_plan_crowdmac_tracks_200k_s2": {"ppo_plan_crowdmac_tracks_s2": {"0": ((104, 78), (89, 80))}}}
-    for spec, others in other_pairs.items():
-        for other, by_rate in others.items():
-            for rate, want in by_rate.items():
-                assert_pairs(PLAN_POLICY, f"{spec}:{rate}", {(other, PLAN_POLICY): want})
+    assert_pair_table(PLAN_POLICY, {spec: {(other, PLAN_POLICY): by_rate for other, by_rate in others.items()}
+                                    for spec, others in other_pairs.items()})
 
     def seed_for_seed(seed: int, rate: str) -> dict:
         return compare(*(episodes_from_records(PLAN_POLICY, f"{agent}_s{seed}:{rate}")
@@ -146,10 +152,7 @@ def test_the_plan_dagger_records_give_the_quoted_numbers():
             ("forecast_mpc_crowdmac_tracks", RECORDS): {"0": ((49, 68), (39, 25)), "0.3": ((108, 109), (94, 100))}},
         "dagger_plan_past_s0": {("ppo_plan_past_s0", PLAN_POLICY): {"0": ((23, 26), (26, 23)), "0.3": ((18, 14), (14, 18))}},
         "dagger_plan_past_s1": {("ppo_plan_past_s1", PLAN_POLICY): {"0": ((19, 15), (15, 19)), "0.3": ((17, 13), (13, 17))}}}
-    for spec, others in pairs.items():
-        for other, by_rate in others.items():
-            for rate, want in by_rate.items():
-                assert_pairs(PLAN_DAGGER, f"{spec}:{rate}", {other: want})
+    assert_pair_table(PLAN_DAGGER, pairs)
 
     def seed_for_seed(seed: int, rate: str) -> dict:
         return compare(*(episodes_from_records(PLAN_DAGGER, f"{agent}_s{seed}:{rate}")
