@@ -367,16 +367,16 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
 def throughput(modes: Sequence[str] = ("past", "forecast"), forecaster: str = "persistence", timesteps: int = 2048,
                n_envs: int = 2, miss_rate: float = 0.3, out: str = "runs/agents/throughput",
                forecaster_obj: Any = None, crowd_pool: int = 0, prefill_pool: bool = Args.prefill_pool,
-               prefill_threads: int = Args.prefill_threads, forecast_threads: int = Args.forecast_threads
-               ) -> dict[str, float]:
+               prefill_threads: int = Args.prefill_threads, forecast_threads: int = Args.forecast_threads,
+               policy: str = "cnn") -> dict[str, float]:
     """PPO training env-steps/s per obs mode, measured back to back in one process (same load).
 
     The first rollout+update of each run is a warm-up and not counted; the measured run starts
     with an empty forecast memory, so with ``crowd_pool`` its cost of first visits (or of the
     prefill, ``prefill_pool``) is counted.
     ``forecaster_obj``: use this forecaster object instead of resolving ``forecaster`` (e.g. a
-    CrowdMAC checkpoint). For ``benchmarks/speed.py``: ``overhead = steps_s["past"] /
-    steps_s["forecast"] - 1``.
+    CrowdMAC checkpoint). ``policy``: ``cnn`` or ``plans`` (agents/plan_policy.py). For
+    ``benchmarks/speed.py``: ``overhead = steps_s["past"] / steps_s["forecast"] - 1``.
     """
     import shutil
 
@@ -386,7 +386,8 @@ def throughput(modes: Sequence[str] = ("past", "forecast"), forecaster: str = "p
         shutil.rmtree(d, ignore_errors=True)
         base = Args(obs=mode, forecaster=forecaster, miss_rate=miss_rate, n_envs=n_envs, out=str(d),
                     eval_freq=0, checkpoint_freq=10**9, progress=False, n_steps=256, crowd_pool=crowd_pool,
-                    prefill_pool=prefill_pool, prefill_threads=prefill_threads, forecast_threads=forecast_threads)
+                    prefill_pool=prefill_pool, prefill_threads=prefill_threads, forecast_threads=forecast_threads,
+                    policy=policy)
         train(dataclasses.replace(base, timesteps=n_envs * 256), forecaster_obj)
         final = train(dataclasses.replace(base, timesteps=n_envs * 256 + timesteps), forecaster_obj)
         res[mode] = json.loads(final.with_suffix(".json").read_text())["env_steps_per_s"]

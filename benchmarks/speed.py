@@ -11,7 +11,9 @@
   measured in the same run (needs torch; ``benchmarks/speed_forecast.py``).
 * ppo: PPO training env-steps/s with CrowdMAC ``forecast`` observations (plain and refined, new
   crowds every episode, then crowd pools whose forecasts are remembered) against ``past`` ones,
-  back to back in one process: the forecasting overhead (needs stable-baselines3; ~4 min).
+  back to back in one process: the forecasting overhead (needs stable-baselines3; ~4 min). The same
+  for the plan policy on CrowdMAC + tracker forecasts, new crowds and the shipped agents' pool ratio
+  (``--ppo-policy cnn|plans|both``).
 
 Numbers depend on what else the machine is doing: the JSON records the load average.
 """
@@ -143,6 +145,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--part", choices=["env", "forecast", "ppo", "all"], default="all")
     p.add_argument("--seconds", type=float, default=3.0, help="measuring time per figure")
     p.add_argument("--json", default=None, help="write the figures here")
+    p.add_argument("--ppo-policy", choices=["cnn", "plans", "both"], default="both",
+                   help="which policies the ppo part trains: the CNN, the plan policy, or both")
     args = p.parse_args(argv)
     out = {"load_average_1min": os.getloadavg()[0], "cpu_count": os.cpu_count()}
     if args.part in ("env", "all"):
@@ -161,7 +165,7 @@ def main(argv: list[str] | None = None) -> None:
             print(f"ppo part unavailable: {exc}")
         else:
             from benchmarks.speed_forecast import ppo_part
-            out["ppo"] = ppo_part()
+            out["ppo"] = ppo_part(policies=("cnn", "plans") if args.ppo_policy == "both" else (args.ppo_policy,))
     print(f"(load average at start: {out['load_average_1min']:.2f} on {out['cpu_count']} cores)")
     if args.json:
         with open(args.json, "w") as f:

@@ -62,36 +62,50 @@ def forecast_part(seconds: float) -> dict:
 
 
 def ppo_part(timesteps: int = 4096, n_envs: int = 2, forecasters: tuple[str, ...] = ("crowdmac", "crowdmac_refined"),
-             pools: tuple[int, ...] = (2, 8), prefill_threads: int = 2) -> dict:
+             pools: tuple[int, ...] = (2, 8), prefill_threads: int = 2, policies: tuple[str, ...] = ("cnn", "plans"),
+             plan_forecaster: str = "crowdmac_tracks", plan_pools: tuple[int, ...] = (0, 4)) -> dict:
     """PPO training env-steps/s with ``forecast`` observations against ``past`` ones, back to back in
     one process (``agents.train.throughput``); forecasting overhead = past / forecast - 1.
 
-    Each forecaster on a new crowd every episode, then the last one (``crowdmac_refined``, what the
-    shipped ``ppo_crowdmac`` trains on) on crowd pools, whose first visits are paid inside the
-    measured steps: the overhead of a pool scales with pool size / steps, so the figure for
-    ``timesteps / pool`` steps per crowd holds for any run with that ratio. The first pool is run
-    twice: with its forecasts computed as visited (the default) and up front (``agents.train
-    --prefill-pool`` with ``prefill_threads``)."""
+    CNN policy (``cnn``): each forecaster on a new crowd every episode, then the last one
+    (``crowdmac_refined``, what the shipped ``ppo_crowdmac`` trains on) on crowd pools, whose first
+    visits are paid inside the measured steps: the overhead of a pool scales with pool size / steps,
+    so the figure for ``timesteps / pool`` steps per crowd holds for any run with that ratio. The
+    first pool is run twice: with its forecasts computed as visited (the default) and up front
+    (``agents.train --prefill-pool`` with ``prefill_threads``).
+
+    Plan policy (``plans``, agents/plan_policy.py): its own past-obs run, then ``plan_forecaster``
+    (what the shipped ``ppo_plan_crowdmac_tracks`` trains on) on each of ``plan_pools`` (0 = a new
+    crowd every episode). The pool of 4 over 4,096 steps has the shipped agents' 1,024 steps per
+    crowd (40,000 steps on a pool of 40), so its overhead is theirs."""
     import crowdmac
     from agents.train import throughput
 
     if not crowdmac.refiner_path("sim").exists():
         forecasters = tuple(f for f in forecasters if f != "crowdmac_refined")
     res: dict = {"n_envs": n_envs, "timesteps": timesteps}
-    res["past_steps_per_s"] = past = throughput(("past",), timesteps=timesteps, n_envs=n_envs)["past"]
-    print(f"PPO training, {n_envs} envs, {timesteps} steps after a warm-up rollout; past obs {past:.0f} env-steps/s")
-    runs = [(fc, 0, False) for fc in forecasters]  # (forecaster, pool, prefill)
-    if pools:
-        runs += [(forecasters[-1], n, False) for n in pools] + [(forecasters[-1], pools[0], True)]
-    for fc, pool, filled in runs:
-        steps = throughput(("forecast",), forecaster=fc, timesteps=timesteps, n_envs=n_envs, crowd_pool=pool,
-                           prefill_pool=filled, prefill_threads=prefill_threads)["forecast"]
-        overhead = past / steps - 1.0
-        where = (f"crowd pool of {pool} ({timesteps // pool} steps per crowd, "
-                 + (f"forecast up front, {prefill_threads} thread(s))" if filled else "forecast as visited)")
-                 if pool else "new crowd every episode")
-        print(f"  {fc} forecast obs, {where}: {steps:.0f} env-steps/s -> forecasting overhead {overhead:.0%} "
-              "(goal <= 30%)")
-        key = (f"{fc}_pool{pool}" + ("_prefilled" if filled else "")) if pool else fc
-        res[key] = {"forecast_steps_per_s": steps, "overhead": overhead, "crowd_pool": pool, "prefill": filled}
+    print(f"PPO training, {n_envs} envs, {timesteps} steps after a warm-up rollout")
+    for policy in policies:
+        past = throughput(("past",), timesteps=timesteps, n_envs=n_envs, policy=policy)["past"]
+        prefix = "" if policy == "cnn" else "plans_"
+        res[f"{prefix}past_steps_per_s"] = past
+        print(f"  {policy} policy, past obs: {past:.0f} env-steps/s")
+        if policy == "cnn":
+            runs = [(fc, 0, False) for fc in forecasters]  # (forecaster, pool, prefill)
+            if pools:
+                runs += [(forecasters[-1], n, False) for n in pools] + [(forecasters[-1], pools[0], True)]
+        else:
+            runs = [(plan_forecaster, n, False) for n in plan_pools]
+        for fc, pool, filled in runs:
+            steps = throughput(("forecast",), forecaster=fc, timesteps=timesteps, n_envs=n_envs, crowd_pool=pool,
+                               prefill_pool=filled, prefill_threads=prefill_threads, policy=policy)["forecast"]
+            overhead = past / steps - 1.0
+            where = (f"crowd pool of {pool} ({timesteps // pool} steps per crowd, "
+                     + (f"forecast up front, {prefill_threads} thread(s))" if filled else "forecast as visited)")
+                     if pool else "new crowd every episode")
+            print(f"  {policy} policy, {fc} forecast obs, {where}: {steps:.0f} env-steps/s -> forecasting overhead "
+                  f"{overhead:.0%} (goal <= 30%)")
+            key = prefix + ((f"{fc}_pool{pool}" + ("_prefilled" if filled else "")) if pool else fc)
+            res[key] = {"forecast_steps_per_s": steps, "overhead": overhead, "crowd_pool": pool, "prefill": filled,
+                        "policy": policy}
     return res
