@@ -2,11 +2,14 @@
 
     nice -n 15 python -m agents.ship --timesteps 300000 --seeds 0 1 --agents ppo_past ppo_oracle ppo_crowdmac
     python -m agents.ship --seeds 0 1 --agents dagger_plan_past dagger_plan_oracle dagger_plan_crowdmac_tracks
+    python -m agents.ship --seeds 0 1 --timesteps 40000 --crowd-pool 40 --agents dagger_ppo_plan_crowdmac_tracks
 
 Each (agent, seed) trains in ``runs/agents/<agent>_s<seed>`` with :mod:`agents.train` (a rerun
 resumes every unfinished run from its checkpoint and skips finished ones), then its ``best.zip``
 (best validation success) is copied to ``agents/trained/<agent>_s<seed>.zip`` with the ``.json``
-sidecar that records the command. ``agents.load("ppo_past")`` loads the lowest seed;
+sidecar that records the command. A ``dagger_ppo_*`` agent first trains (or reuses) its
+``dagger_*`` run, then PPO continues from that run's checkpoint (``agents.train --init-from``).
+``agents.load("ppo_past")`` loads the lowest seed;
 ``agents.seeds_of("ppo_past")`` lists them all, for reporting across seeds.
 """
 
@@ -35,18 +38,28 @@ SHIPPED = {
     "dagger_plan_past": ("past", "persistence"),
     "dagger_plan_crowdmac_tracks": ("forecast", "crowdmac_tracks"),
     "dagger_plan_oracle": ("forecast", "oracle"),
+    # imitation, then PPO: each dagger_plan_* run's checkpoint trained on by PPO (--timesteps, --crowd-pool)
+    "dagger_ppo_plan_past": ("past", "persistence"),
+    "dagger_ppo_plan_crowdmac_tracks": ("forecast", "crowdmac_tracks"),
+    "dagger_ppo_plan_oracle": ("forecast", "oracle"),
 }
 
 
 def policy_of(name: str) -> str:
-    """The --policy of a shipped agent: ``plans`` for the ``ppo_plan_*`` / ``dagger_plan_*`` agents, else ``cnn``."""
-    return "plans" if name.startswith(("ppo_plan_", "dagger_plan_")) else "cnn"
+    """The --policy of a shipped agent: ``plans`` for the ``*_plan_*`` agents, else ``cnn``."""
+    return "plans" if name.startswith(("ppo_plan_", "dagger_plan_", "dagger_ppo_plan_")) else "cnn"
+
+
+def imitation_stage(name: str) -> str | None:
+    """The DAgger agent a ``dagger_ppo_*`` agent starts from (``dagger_ppo_plan_x`` -> ``dagger_plan_x``);
+    None for the others."""
+    return "dagger_" + name.removeprefix("dagger_ppo_") if name.startswith("dagger_ppo_") else None
 
 
 def dagger_args(name: str, rounds: int, episodes: int) -> list[str]:
     """The extra agents.train arguments of a ``dagger_*`` agent (trained with ``--timesteps 0``: DAgger
-    only, no PPO); none for the others."""
-    if not name.startswith("dagger_"):
+    only, no PPO); none for the others (a ``dagger_ppo_*`` agent's PPO stage included)."""
+    if not name.startswith("dagger_") or imitation_stage(name):
         return []
     return ["--dagger-rounds", str(rounds), "--dagger-episodes", str(episodes)]
 
@@ -79,26 +92,36 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--dagger-episodes", type=int, default=80, help="episodes per DAgger round of the dagger_* agents")
     ap.add_argument("--runs", default="runs/agents")
     a = ap.parse_args(argv)
-    from .train import main as train_main
-
     for seed in a.seeds:  # seed-major: every agent gets one seed before any gets two
         for name in a.agents:
-            obs, fc = SHIPPED[name]
-            out = Path(a.runs) / f"{name}_s{seed}"
-            final = out / "final.json"
-            extra = dagger_args(name, a.dagger_rounds, a.dagger_episodes)
-            steps = 0 if extra else a.timesteps
-            if not (final.exists() and json.loads(final.read_text())["num_timesteps"] >= steps):
-                train_main(["--obs", obs, "--forecaster", fc, "--miss-rate", str(a.miss_rate), "--timesteps",
-                            str(steps), "--n-envs", str(a.n_envs), "--seed", str(seed), "--out", str(out),
-                            "--eval-freq", str(a.eval_freq), "--eval-episodes", str(a.eval_episodes),
-                            "--checkpoint-freq", str(a.checkpoint_freq), "--crowd-pool", str(a.crowd_pool),
-                            "--policy", policy_of(name), "--no-progress", *extra])
+            first = imitation_stage(name)  # its DAgger run is the one dagger_plan_* ships: no crowd pool
+            init = train_run(first, seed, a, crowd_pool=0) / "checkpoint.zip" if first else None
+            out = train_run(name, seed, a, a.crowd_pool, init)
             src = out / "best.zip" if (out / "best.zip").exists() else out / "final.zip"
             TRAINED_DIR.mkdir(parents=True, exist_ok=True)
             dst = TRAINED_DIR / f"{name}_s{seed}.zip"
             slim_copy(src, dst)
             print(f"shipped {dst} ({dst.stat().st_size // 1024} KiB)", flush=True)
+
+
+def train_run(name: str, seed: int, a: argparse.Namespace, crowd_pool: int, init_from: Path | None = None) -> Path:
+    """Train ``runs/<name>_s<seed>`` (or resume it, or skip it when finished); returns the folder."""
+    from .train import main as train_main
+
+    obs, fc = SHIPPED[name]
+    out = Path(a.runs) / f"{name}_s{seed}"
+    final = out / "final.json"
+    extra = dagger_args(name, a.dagger_rounds, a.dagger_episodes)
+    steps = 0 if extra else a.timesteps
+    if init_from is not None:
+        extra = ["--init-from", str(init_from)]
+    if not (final.exists() and json.loads(final.read_text())["num_timesteps"] >= steps):
+        train_main(["--obs", obs, "--forecaster", fc, "--miss-rate", str(a.miss_rate), "--timesteps",
+                    str(steps), "--n-envs", str(a.n_envs), "--seed", str(seed), "--out", str(out),
+                    "--eval-freq", str(a.eval_freq), "--eval-episodes", str(a.eval_episodes),
+                    "--checkpoint-freq", str(a.checkpoint_freq), "--crowd-pool", str(crowd_pool),
+                    "--policy", policy_of(name), "--no-progress", *extra])
+    return out
 
 
 if __name__ == "__main__":

@@ -81,6 +81,9 @@ class Args:
     with --policy plans the teacher's plan index is imitated)"""
     dagger_episodes: int = 40
     """teacher/student episodes per DAgger round"""
+    init_from: str = ""
+    """start from this saved agent (e.g. a DAgger run's checkpoint.zip) when --out has no checkpoint yet; it must have
+    the same --policy and observation; its DAgger log is carried into every sidecar of the new run"""
     eval_freq: int = 20_000
     """validate every this many env steps (0: never)"""
     eval_episodes: int = 100
@@ -118,6 +121,8 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
         raise SystemExit(f"--policy {args.policy!r}; valid: cnn, plans")
     if args.policy == "plans" and (args.algo != "ppo" or args.obs == "state"):
         raise SystemExit("--policy plans needs --algo ppo and --obs past or forecast")
+    if args.init_from and args.dagger_rounds:
+        raise SystemExit("--init-from and --dagger-rounds: choose one start (the --init-from agent's own DAgger log is kept)")
     if not 0 <= args.crowd_pool <= 1000:
         raise SystemExit(f"--crowd-pool {args.crowd_pool}: need 0..1000 (a seed's training crowds are 1000 seeds wide)")
     return args
@@ -300,6 +305,23 @@ def imitate(args: Args, model: Any, cfg: Any, fc: Any, out: Path, meta: dict[str
     return log
 
 
+def initial_agent(args: Args, meta: dict[str, Any]) -> Path:
+    """The ``--init-from`` agent's path, after checking that it is one this run can continue."""
+    path = Path(args.init_from)
+    side = path.with_suffix(".json")
+    if path.suffix != ".zip" or not path.exists() or not side.exists():
+        raise SystemExit(f"--init-from {path}: need a saved agent (.zip) with its .json sidecar")
+    try:
+        other = json.loads(side.read_text())
+    except json.JSONDecodeError as exc:
+        raise SystemExit(f"--init-from {path}: its sidecar {side} is not JSON ({exc})") from exc
+    for key in ("algo", "policy", "obs"):
+        if other.get(key) != meta[key]:
+            raise SystemExit(f"--init-from {path}: its {key} is {other.get(key)!r}, this run's {meta[key]!r}")
+    meta["init_from"] = str(path)
+    return path
+
+
 def train(args: Args, forecaster_obj: Any = None) -> Path:
     """Train (or resume) as ``args`` says; returns the path of ``final.zip``."""
     import torch
@@ -323,10 +345,13 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
             "timesteps": args.timesteps, "command": cmd}
     algo = PPO if args.algo == "ppo" else SAC
     ckpt = out / "checkpoint.zip"
-    if ckpt.exists():
-        model = algo.load(str(ckpt), env=venv, device="cpu", tensorboard_log=str(out / "tb"))
+    start = ckpt if ckpt.exists() else (initial_agent(args, meta) if args.init_from else None)
+    if start is not None:
+        start_meta = json.loads(start.with_suffix(".json").read_text())
+        meta.update({k: start_meta[k] for k in ("dagger", "init_from") if k in start_meta and k not in meta})
+        model = algo.load(str(start), env=venv, device="cpu", tensorboard_log=str(out / "tb"))
         venv.seed(training_seed(args.seed, model.num_timesteps))  # applied at learn()'s first reset
-        print(f"resuming from {ckpt} at {model.num_timesteps} steps", file=sys.stderr)
+        print(f"resuming from {start} at {model.num_timesteps} steps", file=sys.stderr)
     else:
         policy_kwargs = dict(features_extractor_class=CrowdCNN, net_arch=dict(pi=[128], vf=[128]) if
                              args.algo == "ppo" else [256, 256])
@@ -362,36 +387,6 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
     save_agent(model, ckpt, {**meta, "num_timesteps": model.num_timesteps})
     venv.close()
     return final
-
-
-def throughput(modes: Sequence[str] = ("past", "forecast"), forecaster: str = "persistence", timesteps: int = 2048,
-               n_envs: int = 2, miss_rate: float = 0.3, out: str = "runs/agents/throughput",
-               forecaster_obj: Any = None, crowd_pool: int = 0, prefill_pool: bool = Args.prefill_pool,
-               prefill_threads: int = Args.prefill_threads, forecast_threads: int = Args.forecast_threads,
-               policy: str = "cnn") -> dict[str, float]:
-    """PPO training env-steps/s per obs mode, measured back to back in one process (same load).
-
-    The first rollout+update of each run is a warm-up and not counted; the measured run starts
-    with an empty forecast memory, so with ``crowd_pool`` its cost of first visits (or of the
-    prefill, ``prefill_pool``) is counted.
-    ``forecaster_obj``: use this forecaster object instead of resolving ``forecaster`` (e.g. a
-    CrowdMAC checkpoint). ``policy``: ``cnn`` or ``plans`` (agents/plan_policy.py). For
-    ``benchmarks/speed.py``: ``overhead = steps_s["past"] / steps_s["forecast"] - 1``.
-    """
-    import shutil
-
-    res = {}
-    for mode in modes:
-        d = Path(out) / mode
-        shutil.rmtree(d, ignore_errors=True)
-        base = Args(obs=mode, forecaster=forecaster, miss_rate=miss_rate, n_envs=n_envs, out=str(d),
-                    eval_freq=0, checkpoint_freq=10**9, progress=False, n_steps=256, crowd_pool=crowd_pool,
-                    prefill_pool=prefill_pool, prefill_threads=prefill_threads, forecast_threads=forecast_threads,
-                    policy=policy)
-        train(dataclasses.replace(base, timesteps=n_envs * 256), forecaster_obj)
-        final = train(dataclasses.replace(base, timesteps=n_envs * 256 + timesteps), forecaster_obj)
-        res[mode] = json.loads(final.with_suffix(".json").read_text())["env_steps_per_s"]
-    return res
 
 
 def main(argv: Sequence[str] | None = None) -> None:

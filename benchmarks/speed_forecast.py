@@ -6,7 +6,11 @@ and the same dtype, so the figure says how much of the CPU the transformer actua
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import time
+from pathlib import Path
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -61,11 +65,42 @@ def forecast_part(seconds: float) -> dict:
     return res
 
 
+def throughput(modes: Sequence[str] = ("past", "forecast"), forecaster: str = "persistence", timesteps: int = 2048,
+               n_envs: int = 2, miss_rate: float = 0.3, out: str = "runs/agents/throughput",
+               forecaster_obj: Any = None, crowd_pool: int = 0, policy: str = "cnn", **train_args: Any
+               ) -> dict[str, float]:
+    """PPO training env-steps/s per obs mode, measured back to back in one process (same load).
+
+    The first rollout+update of each run is a warm-up and not counted; the measured run starts
+    with an empty forecast memory, so with ``crowd_pool`` its cost of first visits (or of the
+    prefill, ``prefill_pool``) is counted.
+    ``forecaster_obj``: use this forecaster object instead of resolving ``forecaster`` (e.g. a
+    CrowdMAC checkpoint). ``policy``: ``cnn`` or ``plans`` (agents/plan_policy.py); ``train_args``:
+    any other :class:`agents.train.Args` field (``prefill_pool``, ``prefill_threads``, ...; their
+    defaults otherwise). ``overhead = steps_s["past"] / steps_s["forecast"] - 1``.
+    """
+    import shutil
+
+    from agents.train import Args, train  # imported here: benchmarks/speed.py runs without SB3 too
+
+    res = {}
+    for mode in modes:
+        d = Path(out) / mode
+        shutil.rmtree(d, ignore_errors=True)
+        base = Args(obs=mode, forecaster=forecaster, miss_rate=miss_rate, n_envs=n_envs, out=str(d),
+                    eval_freq=0, checkpoint_freq=10**9, progress=False, n_steps=256, crowd_pool=crowd_pool,
+                    policy=policy, **train_args)
+        train(dataclasses.replace(base, timesteps=n_envs * 256), forecaster_obj)
+        final = train(dataclasses.replace(base, timesteps=n_envs * 256 + timesteps), forecaster_obj)
+        res[mode] = json.loads(final.with_suffix(".json").read_text())["env_steps_per_s"]
+    return res
+
+
 def ppo_part(timesteps: int = 4096, n_envs: int = 2, forecasters: tuple[str, ...] = ("crowdmac", "crowdmac_refined"),
              pools: tuple[int, ...] = (2, 8), prefill_threads: int = 2, policies: tuple[str, ...] = ("cnn", "plans"),
              plan_forecaster: str = "crowdmac_tracks", plan_pools: tuple[int, ...] = (0, 4)) -> dict:
     """PPO training env-steps/s with ``forecast`` observations against ``past`` ones, back to back in
-    one process (``agents.train.throughput``); forecasting overhead = past / forecast - 1.
+    one process (:func:`throughput`); forecasting overhead = past / forecast - 1.
 
     CNN policy (``cnn``): each forecaster on a new crowd every episode, then the last one
     (``crowdmac_refined``, what the shipped ``ppo_crowdmac`` trains on) on crowd pools, whose first
@@ -79,7 +114,6 @@ def ppo_part(timesteps: int = 4096, n_envs: int = 2, forecasters: tuple[str, ...
     crowd every episode). The pool of 4 over 4,096 steps has the shipped agents' 1,024 steps per
     crowd (40,000 steps on a pool of 40), so its overhead is theirs."""
     import crowdmac
-    from agents.train import throughput
 
     if not crowdmac.refiner_path("sim").exists():
         forecasters = tuple(f for f in forecasters if f != "crowdmac_refined")

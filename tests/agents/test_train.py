@@ -143,6 +143,55 @@ def test_ship_trains_a_dagger_agent_without_ppo_steps(tmp_path, monkeypatch):
     assert agents.load("dagger_plan_oracle").plans is not None
 
 
+def test_ship_trains_dagger_then_ppo_from_the_dagger_checkpoint(tmp_path, monkeypatch):
+    import agents.ship as ship
+
+    trained = tmp_path / "trained"
+    monkeypatch.setattr(agents, "TRAINED_DIR", trained)
+    monkeypatch.setattr(ship, "TRAINED_DIR", trained)
+    assert ship.imitation_stage("dagger_ppo_plan_oracle") == "dagger_plan_oracle" and ship.imitation_stage("ppo_past") is None
+    assert ship.dagger_args("dagger_ppo_plan_oracle", 8, 80) == [] and ship.policy_of("dagger_ppo_plan_past") == "plans"
+    runs = tmp_path / "runs"
+    ship.main(["--agents", "dagger_ppo_plan_oracle", "--seeds", "0", "--dagger-rounds", "1", "--dagger-episodes", "1",
+               "--timesteps", "256", "--eval-freq", "0", "--runs", str(runs)])
+    first = json.loads((runs / "dagger_plan_oracle_s0" / "final.json").read_text())
+    assert first["num_timesteps"] == 0 and len(first["dagger"]) == 1  # the DAgger stage, no PPO
+    meta = json.loads((trained / "dagger_ppo_plan_oracle_s0.json").read_text())
+    assert meta["num_timesteps"] >= 256 and meta["dagger"] == first["dagger"]
+    assert meta["init_from"] == str(runs / "dagger_plan_oracle_s0" / "checkpoint.zip")
+    assert "--init-from" in meta["command"] and "--dagger-rounds 0" in meta["command"]
+
+
+def test_init_from_starts_from_the_agent_and_checks_it(tmp_path):
+    import torch
+    from stable_baselines3 import PPO
+
+    first = tmp_path / "first"
+    _train(first, obs="past", extra=("--no-subprocess",))
+    side = json.loads((first / "final.json").read_text())
+    (first / "final.json").write_text(json.dumps({**side, "dagger": [{"round": 0}]}))
+    start = PPO.load(str(first / "final.zip"))
+    second = tmp_path / "second"
+    _train(second, obs="past", timesteps=start.num_timesteps,  # nothing left to train: the start agent itself
+           extra=("--no-subprocess", "--init-from", str(first / "final.zip")))
+    meta = json.loads((second / "final.json").read_text())
+    assert meta["init_from"] == str(first / "final.zip") and meta["dagger"] == [{"round": 0}]
+    assert meta["num_timesteps"] == start.num_timesteps
+    got = PPO.load(str(second / "final.zip")).policy.state_dict()
+    for key, value in start.policy.state_dict().items():
+        assert torch.equal(got[key], value), key
+    _train(second, obs="past", timesteps=meta["num_timesteps"] + 128,
+           extra=("--no-subprocess", "--init-from", str(first / "final.zip")))  # a resume keeps both
+    again = json.loads((second / "final.json").read_text())
+    assert again["num_timesteps"] > start.num_timesteps and again["init_from"] == meta["init_from"] and again["dagger"] == [{"round": 0}]
+    with pytest.raises(SystemExit, match="its obs is"):
+        _train(tmp_path / "third", obs="forecast", extra=("--no-subprocess", "--init-from", str(first / "final.zip")))
+    with pytest.raises(SystemExit, match="need a saved agent"):
+        _train(tmp_path / "fourth", obs="past", extra=("--init-from", str(tmp_path / "missing.zip")))
+    with pytest.raises(SystemExit, match="choose one start"):
+        parse_args(["--init-from", str(first / "final.zip"), "--dagger-rounds", "2"])
+
+
 def test_command_line_reproduces_the_arguments_booleans_included():
     import shlex
 

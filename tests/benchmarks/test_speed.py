@@ -4,12 +4,12 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-import agents.train as train_mod
+import benchmarks.speed_forecast as speed_forecast
 from benchmarks.speed_forecast import ppo_part
 
 
 def test_plan_policy_throughput_runs_both_obs_modes(tmp_path):
-    rates = train_mod.throughput(("past", "forecast"), forecaster="persistence", timesteps=256, n_envs=2,
+    rates = speed_forecast.throughput(("past", "forecast"), forecaster="persistence", timesteps=256, n_envs=2,
                                  out=str(tmp_path), policy="plans")
     assert set(rates) == {"past", "forecast"}
     assert all(r > 0 for r in rates.values())
@@ -24,7 +24,7 @@ def test_ppo_part_rows_and_overheads(monkeypatch):
         calls.append((policy, mode, forecaster if mode == "forecast" else None, crowd_pool, prefill_pool))
         return {mode: rates.get((policy, mode), 100.0 if policy == "cnn" else 160.0)}
 
-    monkeypatch.setattr(train_mod, "throughput", fake)
+    monkeypatch.setattr(speed_forecast, "throughput", fake)
     res = ppo_part(forecasters=("crowdmac",), pools=(2,), plan_forecaster="crowdmac_tracks", plan_pools=(0, 4))
     assert calls == [("cnn", "past", None, 0, False), ("cnn", "forecast", "crowdmac", 0, False),
                      ("cnn", "forecast", "crowdmac", 2, False), ("cnn", "forecast", "crowdmac", 2, True),
