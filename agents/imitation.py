@@ -161,6 +161,26 @@ def fit(policy: Any, obs: dict[str, np.ndarray], actions: np.ndarray, returns: n
     return loss_v
 
 
+def plan_agreement(policy: Any, obs: dict[str, np.ndarray], labels: np.ndarray, batch: int = 1024) -> dict[str, float]:
+    """How often the plan policy's most likely plan is the teacher's (``agree_plan``), and how often
+    it sends the robot the same first velocity (``agree_velocity``: of the 217 plans only 73 first
+    velocities differ, so a plan can be 'wrong' and move the robot exactly as the teacher's does)."""
+    import torch
+
+    from .plan_policy import plan_velocities
+
+    picks = []
+    policy.set_training_mode(False)
+    with torch.no_grad():
+        for i in range(0, len(labels), batch):
+            part = {k: torch.as_tensor(v[i:i + batch]) for k, v in obs.items()}
+            latent_pi, _ = policy.mlp_extractor(policy.extract_features(part))
+            picks.append(policy.action_net(latent_pi).argmax(-1).numpy())  # (b,) plan index
+    pick = np.concatenate(picks)
+    same_v = np.all(np.isclose(plan_velocities(obs["robot"], pick), plan_velocities(obs["robot"], labels)), axis=-1)
+    return {"agree_plan": float(np.mean(pick == labels)), "agree_velocity": float(np.mean(same_v))}
+
+
 def dagger(model: Any, cfg: ObsConfig, forecaster: Any, env_kwargs: dict[str, Any], first_seed: int,
            dc: DaggerConfig = DaggerConfig(), seed: int = 0, progress: bool = True,
            plans: bool = False) -> list[dict[str, Any]]:
@@ -200,16 +220,17 @@ def dagger(model: Any, cfg: ObsConfig, forecaster: Any, env_kwargs: dict[str, An
         p_student = 0.0 if r == 0 else 1.0 - dc.beta ** r
         obs, act, ret, outcomes = collect(student, cfg, env, teacher, seeds, p_student, rng, dc.gamma, progress,
                                           plans=features)
+        # before the fit: how far the student that (partly) drove this round agrees with the teacher there
+        agreement = plan_agreement(model.policy, obs, act) if features is not None else {}
         data["obs"].append(obs)
         data["act"].append(act)
         data["ret"].append(ret)
         all_obs = {k: np.concatenate([o[k] for o in data["obs"]]) for k in obs}
         loss = fit(model.policy, all_obs, np.concatenate(data["act"]), np.concatenate(data["ret"]), dc, gen)
         row = {"round": r, "p_student": p_student, "samples": int(len(np.concatenate(data["act"]))),
-               "loss": loss, **{f"executed_{k}": v for k, v in outcomes.items()}}
+               "loss": loss, **agreement, **{f"executed_{k}": v for k, v in outcomes.items()}}
         log.append(row)
-        if progress:
-            print(f"dagger {row}", file=sys.stderr)
+        print(f"dagger {row}", file=sys.stderr, flush=True)  # a log line per round, progress bar or not
     if features is None:  # a categorical policy over plans has no std to set
         with torch.no_grad():
             model.policy.log_std.fill_(dc.log_std_after)
@@ -217,4 +238,4 @@ def dagger(model: Any, cfg: ObsConfig, forecaster: Any, env_kwargs: dict[str, An
     return log
 
 
-__all__ = ["DaggerConfig", "dagger", "collect", "fit"]
+__all__ = ["DaggerConfig", "dagger", "collect", "fit", "plan_agreement"]

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import torch
 
-from agents.imitation import DaggerConfig, collect, fit
+from agents.imitation import DaggerConfig, collect, fit, plan_agreement
 from agents.observation import ObsConfig
 from agents.planners import make_planner
 from agents.train import main as train_main
@@ -115,9 +115,13 @@ def test_plan_fit_reduces_the_cross_entropy():
     labels = obs["plans"][..., 0].argmax(axis=1)  # a rule the scorer can learn: the plan with the largest feature 0
     ret = np.zeros(64, np.float32)
     gen = torch.Generator().manual_seed(0)
+    before = plan_agreement(model.policy, obs, labels, batch=16)
     first = fit(model.policy, obs, labels, ret, DaggerConfig(epochs=1), gen)
     last = fit(model.policy, obs, labels, ret, DaggerConfig(epochs=200), gen)
     assert last < 0.5 * first
+    after = plan_agreement(model.policy, obs, labels)
+    assert before["agree_plan"] < 0.2 < 0.8 < after["agree_plan"]  # K = 217: chance is 0.5%
+    assert after["agree_velocity"] >= after["agree_plan"]  # the same plan moves the robot the same way
     venv.close()
 
 
@@ -128,5 +132,6 @@ def test_train_cli_plan_policy_with_dagger(tmp_path):
                 "--eval-episodes", "1", "--dagger-rounds", "2", "--dagger-episodes", "1", "--no-progress"])
     log = [json.loads(x) for x in (out / "dagger.jsonl").read_text().splitlines()]
     assert [r["round"] for r in log] == [0, 1] and log[0]["executed_collision"] == 0
+    assert all(0.0 <= r["agree_plan"] <= r["agree_velocity"] <= 1.0 for r in log)
     assert json.loads((out / "final.json").read_text())["policy"] == "plans"
     assert (out / "best.zip").exists()
