@@ -147,6 +147,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--json", default=None, help="write the figures here")
     p.add_argument("--ppo-policy", choices=["cnn", "plans", "both"], default="both",
                    help="which policies the ppo part trains: the CNN, the plan policy, or both")
+    p.add_argument("--plan-repeats", type=int, default=3,
+                   help="rounds of past-obs / pooled forecast-obs runs of the plan policy (the median overhead)")
     args = p.parse_args(argv)
     out = {"load_average_1min": os.getloadavg()[0], "cpu_count": os.cpu_count()}
     if args.part in ("env", "all"):
@@ -165,7 +167,8 @@ def main(argv: list[str] | None = None) -> None:
             print(f"ppo part unavailable: {exc}")
         else:
             from benchmarks.speed_forecast import ppo_part
-            out["ppo"] = ppo_part(policies=("cnn", "plans") if args.ppo_policy == "both" else (args.ppo_policy,))
+            out["ppo"] = ppo_part(policies=("cnn", "plans") if args.ppo_policy == "both" else (args.ppo_policy,),
+                                  plan_repeats=args.plan_repeats)
     print(f"(load average at start: {out['load_average_1min']:.2f} on {out['cpu_count']} cores)")
     if args.json:
         with open(args.json, "w") as f:

@@ -98,7 +98,7 @@ def throughput(modes: Sequence[str] = ("past", "forecast"), forecaster: str = "p
 
 def ppo_part(timesteps: int = 4096, n_envs: int = 2, forecasters: tuple[str, ...] = ("crowdmac", "crowdmac_refined"),
              pools: tuple[int, ...] = (2, 8), prefill_threads: int = 2, policies: tuple[str, ...] = ("cnn", "plans"),
-             plan_forecaster: str = "crowdmac_tracks", plan_pools: tuple[int, ...] = (0, 4)) -> dict:
+             plan_forecaster: str = "crowdmac_tracks", plan_pools: tuple[int, ...] = (0, 4), plan_repeats: int = 3) -> dict:
     """PPO training env-steps/s with ``forecast`` observations against ``past`` ones, back to back in
     one process (:func:`throughput`); forecasting overhead = past / forecast - 1.
 
@@ -109,10 +109,7 @@ def ppo_part(timesteps: int = 4096, n_envs: int = 2, forecasters: tuple[str, ...
     first pool is run twice: with its forecasts computed as visited (the default) and up front
     (``agents.train --prefill-pool`` with ``prefill_threads``).
 
-    Plan policy (``plans``, agents/plan_policy.py): its own past-obs run, then ``plan_forecaster``
-    (what the shipped ``ppo_plan_crowdmac_tracks`` trains on) on each of ``plan_pools`` (0 = a new
-    crowd every episode). The pool of 4 over 4,096 steps has the shipped agents' 1,024 steps per
-    crowd (40,000 steps on a pool of 40), so its overhead is theirs."""
+    Plan policy (``plans``, agents/plan_policy.py): :func:`plan_rows`."""
     import crowdmac
 
     if not crowdmac.refiner_path("sim").exists():
@@ -120,16 +117,15 @@ def ppo_part(timesteps: int = 4096, n_envs: int = 2, forecasters: tuple[str, ...
     res: dict = {"n_envs": n_envs, "timesteps": timesteps}
     print(f"PPO training, {n_envs} envs, {timesteps} steps after a warm-up rollout")
     for policy in policies:
+        if policy == "plans":
+            res.update(plan_rows(timesteps, n_envs, plan_forecaster, plan_pools, plan_repeats))
+            continue
         past = throughput(("past",), timesteps=timesteps, n_envs=n_envs, policy=policy)["past"]
-        prefix = "" if policy == "cnn" else "plans_"
-        res[f"{prefix}past_steps_per_s"] = past
+        res["past_steps_per_s"] = past
         print(f"  {policy} policy, past obs: {past:.0f} env-steps/s")
-        if policy == "cnn":
-            runs = [(fc, 0, False) for fc in forecasters]  # (forecaster, pool, prefill)
-            if pools:
-                runs += [(forecasters[-1], n, False) for n in pools] + [(forecasters[-1], pools[0], True)]
-        else:
-            runs = [(plan_forecaster, n, False) for n in plan_pools]
+        runs = [(fc, 0, False) for fc in forecasters]  # (forecaster, pool, prefill)
+        if pools:
+            runs += [(forecasters[-1], n, False) for n in pools] + [(forecasters[-1], pools[0], True)]
         for fc, pool, filled in runs:
             steps = throughput(("forecast",), forecaster=fc, timesteps=timesteps, n_envs=n_envs, crowd_pool=pool,
                                prefill_pool=filled, prefill_threads=prefill_threads, policy=policy)["forecast"]
@@ -139,7 +135,40 @@ def ppo_part(timesteps: int = 4096, n_envs: int = 2, forecasters: tuple[str, ...
                      if pool else "new crowd every episode")
             print(f"  {policy} policy, {fc} forecast obs, {where}: {steps:.0f} env-steps/s -> forecasting overhead "
                   f"{overhead:.0%} (goal <= 30%)")
-            key = prefix + ((f"{fc}_pool{pool}" + ("_prefilled" if filled else "")) if pool else fc)
+            key = (f"{fc}_pool{pool}" + ("_prefilled" if filled else "")) if pool else fc
             res[key] = {"forecast_steps_per_s": steps, "overhead": overhead, "crowd_pool": pool, "prefill": filled,
                         "policy": policy}
+    return res
+
+
+def plan_rows(timesteps: int, n_envs: int, forecaster: str, pools: tuple[int, ...], repeats: int) -> dict:
+    """The plan policy's PPO env-steps/s with past obs against ``forecaster`` (the shipped
+    ``ppo_plan_crowdmac_tracks``'s) on each crowd pool of ``pools`` (0: a new crowd every episode).
+
+    ``repeats`` rounds of a past-obs run, each followed by the pooled runs (the new-crowd run in
+    the first round only: it is slow and far from the goal), so that each overhead comes from two
+    runs a minute apart: this shared machine's speed drifts between runs (188 against 271 past-obs
+    env-steps/s in two runs 5 minutes apart, 22 Dec 2026). Every round's figures and the median
+    overhead are reported. The pool of 4 over 4,096 steps has the shipped agents' 1,024 steps per
+    crowd (40,000 steps on a pool of 40), so its overhead is theirs."""
+    res: dict = {"plans_past_steps_per_s": []}
+    for i in range(repeats):
+        past = throughput(("past",), timesteps=timesteps, n_envs=n_envs, policy="plans")["past"]
+        res["plans_past_steps_per_s"].append(past)
+        print(f"  plans policy, round {i + 1}/{repeats}, past obs: {past:.0f} env-steps/s")
+        for pool in pools if i == 0 else [p for p in pools if p]:
+            steps = throughput(("forecast",), forecaster=forecaster, timesteps=timesteps, n_envs=n_envs,
+                               crowd_pool=pool, policy="plans")["forecast"]
+            key = f"plans_{forecaster}" + (f"_pool{pool}" if pool else "")
+            row = res.setdefault(key, {"forecast_steps_per_s": [], "overhead": [], "crowd_pool": pool, "policy": "plans"})
+            row["forecast_steps_per_s"].append(steps)
+            row["overhead"].append(past / steps - 1.0)
+            where = f"crowd pool of {pool} ({timesteps // pool} steps per crowd)" if pool else "new crowd every episode"
+            print(f"  plans policy, round {i + 1}/{repeats}, {forecaster} forecast obs, {where}: {steps:.0f} "
+                  f"env-steps/s -> forecasting overhead {row['overhead'][-1]:.0%}")
+    for key, row in res.items():
+        if isinstance(row, dict):
+            row["overhead_median"] = float(np.median(row["overhead"]))
+            print(f"  plans policy, {key}: median forecasting overhead {row['overhead_median']:.0%} over "
+                  f"{len(row['overhead'])} round(s) (goal <= 30%)")
     return res

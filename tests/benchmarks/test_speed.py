@@ -17,20 +17,26 @@ def test_plan_policy_throughput_runs_both_obs_modes(tmp_path):
 
 def test_ppo_part_rows_and_overheads(monkeypatch):
     calls = []
-    rates = {("cnn", "past"): 400.0, ("plans", "past"): 200.0}
+    past_rates = {"cnn": iter([400.0]), "plans": iter([200.0, 300.0])}
 
     def fake(modes, forecaster="persistence", crowd_pool=0, prefill_pool=False, policy="cnn", **kw):
         (mode,) = modes
         calls.append((policy, mode, forecaster if mode == "forecast" else None, crowd_pool, prefill_pool))
-        return {mode: rates.get((policy, mode), 100.0 if policy == "cnn" else 160.0)}
+        if mode == "past":
+            return {mode: next(past_rates[policy])}
+        return {mode: 100.0 if policy == "cnn" else (20.0 if crowd_pool == 0 else 160.0)}
 
     monkeypatch.setattr(speed_forecast, "throughput", fake)
-    res = ppo_part(forecasters=("crowdmac",), pools=(2,), plan_forecaster="crowdmac_tracks", plan_pools=(0, 4))
+    res = ppo_part(forecasters=("crowdmac",), pools=(2,), plan_forecaster="crowdmac_tracks", plan_pools=(0, 4),
+                   plan_repeats=2)
     assert calls == [("cnn", "past", None, 0, False), ("cnn", "forecast", "crowdmac", 0, False),
                      ("cnn", "forecast", "crowdmac", 2, False), ("cnn", "forecast", "crowdmac", 2, True),
                      ("plans", "past", None, 0, False), ("plans", "forecast", "crowdmac_tracks", 0, False),
-                     ("plans", "forecast", "crowdmac_tracks", 4, False)]
-    assert res["past_steps_per_s"] == 400.0 and res["plans_past_steps_per_s"] == 200.0
+                     ("plans", "forecast", "crowdmac_tracks", 4, False),  # round 2: past, then the pool only
+                     ("plans", "past", None, 0, False), ("plans", "forecast", "crowdmac_tracks", 4, False)]
+    assert res["past_steps_per_s"] == 400.0 and res["plans_past_steps_per_s"] == [200.0, 300.0]
     assert res["crowdmac"]["overhead"] == pytest.approx(3.0)  # 400 / 100 - 1
-    assert res["plans_crowdmac_tracks_pool4"]["overhead"] == pytest.approx(0.25)  # 200 / 160 - 1
-    assert res["plans_crowdmac_tracks"]["policy"] == "plans"
+    pool = res["plans_crowdmac_tracks_pool4"]
+    assert pool["overhead"] == pytest.approx([0.25, 0.875])  # each round's past over its own pooled run
+    assert pool["overhead_median"] == pytest.approx(0.5625) and pool["policy"] == "plans"
+    assert res["plans_crowdmac_tracks"]["overhead"] == pytest.approx([9.0])  # 200 / 20 - 1, first round only
