@@ -209,21 +209,27 @@ def sources_plan_policy_fp32() -> list[Source]:
               for name, seed, k, rates in longer)]
 
 
-# agents evaluated from run folders named otherwise than the agent (runs/s33/agents/dag8_plan_<fc>_s<seed>)
-RUN_NAMES = {**{f"dagger_plan_{fc}": f"dag8_plan_{fc}" for fc in ("past", "crowdmac_tracks", "oracle")},
-             "dagger_ppo_plan_crowdmac_tracks": "dag8ppo_plan_crowdmac_tracks"}
+# agents evaluated from run folders named otherwise than the agent (runs/s33/agents/dag8_plan_<fc>_s<seed>,
+# runs/s3[34]/agents/dag8ppo_plan_<fc>_s<seed>)
+DAGGER_FORECASTS = ("past", "crowdmac_tracks", "oracle")
+RUN_NAMES = {**{f"dagger_plan_{fc}": f"dag8_plan_{fc}" for fc in DAGGER_FORECASTS},
+             **{f"dagger_ppo_plan_{fc}": f"dag8ppo_plan_{fc}" for fc in DAGGER_FORECASTS}}
 
 
 def sources_plan_dagger_fp32() -> list[Source]:
     """The plan policy taught by DAgger to pick the oracle MPC's plan (``dagger_plan_*``, agents/imitation.py;
     no PPO steps), training seeds 0 and 1 of the past, CrowdMAC and oracle agents, iid misses at 0 and
     0.3 (``runs/s33/eval``, ``agents.evaluate --workers 2``, the seed-1 past and oracle agents ``--workers 1``);
-    not shipped: ``dagger_ppo_plan_crowdmac_tracks`` (seed 0), the CrowdMAC student fine-tuned by PPO for
-    40k steps on the pool of 40 crowds."""
+    and ``dagger_ppo_plan_*``, each of those students then trained by PPO for 40k steps on the pool of 40
+    crowds (CrowdMAC seed 0 in ``runs/s33/eval``, the rest in ``runs/s34/eval``)."""
+    def session(fc: str, seed: int) -> str:
+        return "s33" if (fc, seed) == ("crowdmac_tracks", 0) else "s34"
+
     return [*((f"dagger_plan_{fc}", seed, True, {r: _pair(f"s33/eval/dag8_{fc}_s{seed}_m{r:g}") for r in (0.0, 0.3)})
-              for fc in ("past", "crowdmac_tracks", "oracle") for seed in (0, 1)),
-            ("dagger_ppo_plan_crowdmac_tracks", 0, False,
-             {r: _pair(f"s33/eval/dag8ppo_crowdmac_tracks_s0_m{r:g}") for r in (0.0, 0.3)})]
+              for fc in DAGGER_FORECASTS for seed in (0, 1)),
+            *((f"dagger_ppo_plan_{fc}", seed, True,
+               {r: _pair(f"{session(fc, seed)}/eval/dag8ppo_{fc}_s{seed}_m{r:g}") for r in (0.0, 0.3)})
+              for fc in DAGGER_FORECASTS for seed in (0, 1))]
 
 
 SETS = {
@@ -292,9 +298,9 @@ SETS = {
                          "DAgger to choose the candidate plan that forecast_mpc_oracle chooses (8 rounds x 80 "
                          "episodes, agents/imitation.py; no PPO steps), on past maps (dagger_plan_past), "
                          "crowdmac_tracks forecasts (dagger_plan_crowdmac_tracks) and the true future "
-                         "(dagger_plan_oracle); training seeds 0 and 1 of each; not shipped: "
-                         "dagger_ppo_plan_crowdmac_tracks (seed 0), the CrowdMAC student then trained by PPO for "
-                         "40k steps on the CrowdMAC agents' pool of 40 crowds."),
+                         "(dagger_plan_oracle); training seeds 0 and 1 of each; and dagger_ppo_plan_* (seeds 0 and "
+                         "1, 22 Dec 2026), each student then trained by PPO for 40k steps on the CrowdMAC agents' "
+                         "pool of 40 crowds (agents.train --init-from its DAgger checkpoint)."),
     "dropouts_head_track_fp32": (sources_dropouts_head_track_fp32, "docs/records/dropouts_head_track_fp32.json",
                                  "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
                                  "(miss_mode track, rate 0.3, mean 5 frames), 2-core fp32 machine (AMD EPYC, AVX2), "

@@ -115,7 +115,7 @@ def test_the_plan_policy_records_give_the_quoted_numbers():
 
 def test_the_plan_dagger_records_give_the_quoted_numbers():
     """docs/navigation.md, "The plan policy taught by the oracle planner": rates, paired tests, gains."""
-    by_key = records_by_key("plan_dagger_fp32")
+    by_key = {k: r for k, r in records_by_key("plan_dagger_fp32").items() if not k.startswith("dagger_ppo_")}
     quoted = {"dagger_plan_past_s0:0": (0.948, 0.052, 0.0), "dagger_plan_past_s0:0.3": (0.962, 0.038, 0.0),
               "dagger_plan_past_s1:0": (0.960, 0.040, 0.0), "dagger_plan_past_s1:0.3": (0.964, 0.036, 0.0),
               "dagger_plan_crowdmac_tracks_s0:0": (0.480, 0.518, 0.002),
@@ -123,9 +123,7 @@ def test_the_plan_dagger_records_give_the_quoted_numbers():
               "dagger_plan_crowdmac_tracks_s1:0": (0.492, 0.508, 0.0),
               "dagger_plan_crowdmac_tracks_s1:0.3": (0.674, 0.326, 0.0),
               "dagger_plan_oracle_s0:0": (0.036, 0.960, 0.004), "dagger_plan_oracle_s0:0.3": (0.046, 0.950, 0.004),
-              "dagger_plan_oracle_s1:0": (0.058, 0.938, 0.004), "dagger_plan_oracle_s1:0.3": (0.062, 0.932, 0.006),
-              "dagger_ppo_plan_crowdmac_tracks_s0:0": (0.090, 0.786, 0.124),
-              "dagger_ppo_plan_crowdmac_tracks_s0:0.3": (0.302, 0.590, 0.108)}
+              "dagger_plan_oracle_s1:0": (0.058, 0.938, 0.004), "dagger_plan_oracle_s1:0.3": (0.062, 0.932, 0.006)}
     assert_rates(by_key, quoted)
     # the success target: both oracle students' 95% intervals above 0.90 at miss 0
     assert all(by_key[f"dagger_plan_oracle_s{s}:0"]["success_rate_ci"][0] > 0.90 for s in (0, 1))
@@ -146,10 +144,6 @@ def test_the_plan_dagger_records_give_the_quoted_numbers():
             ("ppo_plan_crowdmac_tracks_s1", PLAN_POLICY): {"0": ((74, 145), (168, 50)), "0.3": ((78, 152), (181, 67))},
             ("ppo_past_s1", RECORDS): {"0": ((246, 5), (61, 160)), "0.3": ((160, 7), (46, 129))},
             ("reactive", RECORDS): {"0": ((174, 57), (74, 163)), "0.3": ((141, 30), (32, 140))}},
-        "dagger_ppo_plan_crowdmac_tracks_s0": {
-            ("dagger_plan_crowdmac_tracks_s0", PLAN_DAGGER): {"0": ((183, 49), (22, 217)), "0.3": ((180, 50), (33, 217))},
-            ("ppo_plan_crowdmac_tracks_s0", PLAN_POLICY): {"0": ((161, 30), (26, 101)), "0.3": ((168, 57), (77, 136))},
-            ("forecast_mpc_crowdmac_tracks", RECORDS): {"0": ((49, 68), (39, 25)), "0.3": ((108, 109), (94, 100))}},
         "dagger_plan_past_s0": {("ppo_plan_past_s0", PLAN_POLICY): {"0": ((23, 26), (26, 23)), "0.3": ((18, 14), (14, 18))}},
         "dagger_plan_past_s1": {("ppo_plan_past_s1", PLAN_POLICY): {"0": ((19, 15), (15, 19)), "0.3": ((17, 13), (13, 17))}}}
     assert_pair_table(PLAN_DAGGER, pairs)
@@ -162,17 +156,57 @@ def test_the_plan_dagger_records_give_the_quoted_numbers():
     quoted_gain = {(0, "0"): (0.494, 0.513, (9, 243)), (0, "0.3"): (0.304, 0.319, (11, 157)),
                    (1, "0"): (0.4875, 0.519, (4, 238)), (1, "0.3"): (0.301, 0.322, (12, 157)),
                    ("pooled", "0"): (0.491, 0.516, (13, 481)), ("pooled", "0.3"): (0.302, 0.320, (23, 314))}
-    # imitation then PPO against the past student / oracle student and the pool-matched PPO controls
-    for (base, orc, path), by_rate in {("dagger_plan_past_s0", "dagger_plan_oracle_s0", PLAN_DAGGER):
-                                       {"0": (0.905, 0.941), "0.3": (0.686, 0.721)},
-                                       ("ppo_plan_past_pool_s0", "ppo_plan_oracle_pool_s0", PLAN_POLICY):
-                                       {"0": (0.903, 0.974), "0.3": (0.679, 0.737)}}.items():
-        for rate, want in by_rate.items():
-            res = compare(episodes_from_records(PLAN_DAGGER, f"dagger_ppo_plan_crowdmac_tracks_s0:{rate}"),
-                          episodes_from_records(path, f"{base}:{rate}"), episodes_from_records(path, f"{orc}:{rate}"))
-            assert (res["collision_reduction"], res["gap_closed"]) == pytest.approx(want, abs=5e-4)
     for (seed, rate), want in quoted_gain.items():
         res = pooled([seed_for_seed(s, rate) for s in (0, 1)]) if seed == "pooled" else seed_for_seed(seed, rate)
         assert res["collision_reduction"] == pytest.approx(want[0], abs=5e-4)
         assert res["gap_closed"] == pytest.approx(want[1], abs=5e-4)
         assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want[2]
+
+
+def test_the_dagger_ppo_records_give_the_quoted_numbers():
+    """docs/navigation.md, "Imitation, then PPO": the DAgger students trained on by PPO, seeds 0-1."""
+    by_key = {k: r for k, r in records_by_key("plan_dagger_fp32").items() if k.startswith("dagger_ppo_")}
+    quoted = {"dagger_ppo_plan_past_s0:0": (0.604, 0.282, 0.114), "dagger_ppo_plan_past_s0:0.3": (0.808, 0.182, 0.010),
+              "dagger_ppo_plan_past_s1:0": (0.772, 0.214, 0.014), "dagger_ppo_plan_past_s1:0.3": (0.860, 0.140, 0.0),
+              "dagger_ppo_plan_crowdmac_tracks_s0:0": (0.090, 0.786, 0.124),
+              "dagger_ppo_plan_crowdmac_tracks_s0:0.3": (0.302, 0.590, 0.108),
+              "dagger_ppo_plan_crowdmac_tracks_s1:0": (0.098, 0.748, 0.154),
+              "dagger_ppo_plan_crowdmac_tracks_s1:0.3": (0.372, 0.526, 0.102),
+              "dagger_ppo_plan_oracle_s0:0": (0.042, 0.958, 0.0), "dagger_ppo_plan_oracle_s0:0.3": (0.048, 0.952, 0.0),
+              "dagger_ppo_plan_oracle_s1:0": (0.024, 0.972, 0.004), "dagger_ppo_plan_oracle_s1:0.3": (0.032, 0.960, 0.008)}
+    assert_rates(by_key, quoted)
+    assert by_key["dagger_ppo_plan_oracle_s1:0"]["success_rate_ci"][0] > 0.95
+    cm = {s: f"dagger_ppo_plan_crowdmac_tracks_s{s}" for s in (0, 1)}
+    pairs = {
+        cm[0]: {("ppo_plan_crowdmac_tracks_s0", PLAN_POLICY): {"0": ((161, 30), (26, 101)), "0.3": ((168, 57), (77, 136))},
+                ("dagger_plan_crowdmac_tracks_s0", PLAN_DAGGER): {"0": ((183, 49), (22, 217)), "0.3": ((180, 50), (33, 217))},
+                ("forecast_mpc_crowdmac_tracks", RECORDS): {"0": ((49, 68), (39, 25)), "0.3": ((108, 109), (94, 100))},
+                ("ppo_past_s0", RECORDS): {"0": ((376, 3), (10, 333)), "0.3": ((283, 4), (16, 278))},
+                ("reactive", RECORDS): {"0": ((275, 19), (12, 302)), "0.3": ((258, 15), (13, 307))}},
+        cm[1]: {("ppo_plan_crowdmac_tracks_s1", PLAN_POLICY): {"0": ((112, 63), (31, 110)), "0.3": ((122, 96), (87, 124))},
+                ("dagger_plan_crowdmac_tracks_s1", PLAN_DAGGER): {"0": ((181, 61), (17, 214)), "0.3": ((177, 77), (58, 209))},
+                ("forecast_mpc_crowdmac_tracks", RECORDS): {"0": ((56, 94), (44, 26)), "0.3": ((81, 114), (109, 80))},
+                ("ppo_past_s1", RECORDS): {"0": ((366, 5), (14, 310)), "0.3": ((255, 2), (27, 261))},
+                ("reactive", RECORDS): {"0": ((275, 38), (17, 303)), "0.3": ((234, 23), (20, 279))}},
+        "dagger_ppo_plan_past_s0": {("dagger_plan_past_s0", PLAN_DAGGER): {"0": ((135, 20), (18, 190)), "0.3": ((86, 14), (14, 91))}},
+        "dagger_ppo_plan_past_s1": {("dagger_plan_past_s1", PLAN_DAGGER): {"0": ((104, 17), (16, 110)), "0.3": ((69, 17), (17, 69))}},
+        "dagger_ppo_plan_oracle_s0": {("dagger_plan_oracle_s0", PLAN_DAGGER): {"0": ((16, 17), (18, 15)), "0.3": ((20, 19), (20, 19))},
+                                      ("forecast_mpc_oracle", RECORDS): {"0": ((12, 18), (20, 3)), "0.3": ((13, 21), (23, 4))}},
+        "dagger_ppo_plan_oracle_s1": {("dagger_plan_oracle_s1", PLAN_DAGGER): {"0": ((26, 9), (8, 25)), "0.3": ((29, 15), (13, 28))},
+                                      ("forecast_mpc_oracle", RECORDS): {"0": ((13, 12), (12, 4)), "0.3": ((13, 17), (15, 4))}}}
+    assert_pair_table(PLAN_DAGGER, pairs)
+
+    def seed_for_seed(seed: int, rate: str) -> dict:
+        return compare(*(episodes_from_records(PLAN_DAGGER, f"dagger_ppo_plan_{fc}_s{seed}:{rate}")
+                         for fc in ("crowdmac_tracks", "past", "oracle")))
+
+    # (seed or "pooled", rate) -> (collision reduction, gap closed, discordant collisions): the issue's check
+    quoted_gain = {(0, "0"): (0.851, 0.915, (21, 278)), (0, "0.3"): (0.626, 0.666, (20, 273)),
+                   (1, "0"): (0.873, 0.901, (10, 347)), (1, "0.3"): (0.567, 0.589, (27, 271)),
+                   ("pooled", "0"): (0.863, 0.907, (31, 625)), ("pooled", "0.3"): (0.596, 0.626, (47, 544))}
+    for (seed, rate), want in quoted_gain.items():
+        res = pooled([seed_for_seed(s, rate) for s in (0, 1)]) if seed == "pooled" else seed_for_seed(seed, rate)
+        assert res["collision_reduction"] == pytest.approx(want[0], abs=5e-4)
+        assert res["gap_closed"] == pytest.approx(want[1], abs=5e-4)
+        assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want[2]
+        assert res["collisions"]["p_value"] < 1e-50
