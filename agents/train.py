@@ -131,13 +131,15 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
 def command_line(args: Args) -> str:
     """The command that reproduces ``args``: every valued field, and each boolean that differs from
     its default as ``--x`` / ``--no-x`` (``--prefill-pool`` changes how the forecasts are batched,
-    so a command without it is not the run's)."""
+    so a command without it is not the run's); an empty path that is empty by default is left out."""
     parts = []
     for f in dataclasses.fields(Args):
         flag, value = f.name.replace("_", "-"), getattr(args, f.name)
         if isinstance(value, bool):
             if value != f.default:
                 parts.append(f"--{flag}" if value else f"--no-{flag}")
+        elif value == "" == f.default:  # an unset path (--init-from)
+            continue
         else:
             parts.append(f"--{flag} {shlex.quote(str(value))}")
     return "python -m agents.train " + " ".join(parts)
@@ -313,7 +315,7 @@ def initial_agent(args: Args, meta: dict[str, Any]) -> Path:
         raise SystemExit(f"--init-from {path}: need a saved agent (.zip) with its .json sidecar")
     try:
         other = json.loads(side.read_text())
-    except json.JSONDecodeError as exc:
+    except json.JSONDecodeError as exc:  # a checkpoint whose sidecar was cut short
         raise SystemExit(f"--init-from {path}: its sidecar {side} is not JSON ({exc})") from exc
     for key in ("algo", "policy", "obs"):
         if other.get(key) != meta[key]:

@@ -201,3 +201,7 @@ def test_command_line_reproduces_the_arguments_booleans_included():
     cmd = command_line(args)
     assert "--prefill-pool" in cmd and "--no-progress" in cmd and "--subprocess" not in cmd  # defaults stay out
     assert parse_args(shlex.split(cmd)[3:]) == args  # the recorded command parses back to the same run
+    assert "--init-from" not in cmd
+    started = parse_args(["--obs", "past", "--init-from", "runs/a b/checkpoint.zip"])
+    assert "--init-from 'runs/a b/checkpoint.zip'" in command_line(started)
+    assert parse_args(shlex.split(command_line(started))[3:]) == started
