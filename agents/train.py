@@ -349,7 +349,8 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
     ckpt = out / "checkpoint.zip"
     start = ckpt if ckpt.exists() else (initial_agent(args, meta) if args.init_from else None)
     if start is not None:
-        start_meta = json.loads(start.with_suffix(".json").read_text())
+        side = start.with_suffix(".json")  # a checkpoint copied without its sidecar still resumes
+        start_meta = json.loads(side.read_text()) if side.exists() else {}
         meta.update({k: start_meta[k] for k in ("dagger", "init_from") if k in start_meta and k not in meta})
         model = algo.load(str(start), env=venv, device="cpu", tensorboard_log=str(out / "tb"))
         venv.seed(training_seed(args.seed, model.num_timesteps))  # applied at learn()'s first reset

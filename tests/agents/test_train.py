@@ -50,6 +50,7 @@ def test_train_cli_end_to_end_reload_and_resume(tmp_path, monkeypatch):
     calls = []
     seed_fn = train_mod.training_seed
     monkeypatch.setattr(train_mod, "training_seed", lambda *a: calls.append(a) or seed_fn(*a))
+    (out / "checkpoint.json").unlink()  # a checkpoint copied without its sidecar still resumes
     _train(out, timesteps=384)  # resume from the checkpoint, on new training crowds
     assert json.loads((out / "final.json").read_text())["num_timesteps"] >= 384
     assert calls == [(0,), (0, meta["num_timesteps"])]
