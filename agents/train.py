@@ -309,17 +309,15 @@ def imitate(args: Args, model: Any, cfg: Any, fc: Any, out: Path, meta: dict[str
 
 def initial_agent(args: Args, meta: dict[str, Any]) -> Path:
     """The ``--init-from`` agent's path, after checking that it is one this run can continue."""
-    path = Path(args.init_from)
-    side = path.with_suffix(".json")
+    path, side = Path(args.init_from), Path(args.init_from).with_suffix(".json")
     if path.suffix != ".zip" or not path.exists() or not side.exists():
         raise SystemExit(f"--init-from {path}: need a saved agent (.zip) with its .json sidecar")
     try:
         other = json.loads(side.read_text())
     except json.JSONDecodeError as exc:  # a checkpoint whose sidecar was cut short
         raise SystemExit(f"--init-from {path}: its sidecar {side} is not JSON ({exc})") from exc
-    for key in ("algo", "policy", "obs"):
-        if other.get(key) != meta[key]:
-            raise SystemExit(f"--init-from {path}: its {key} is {other.get(key)!r}, this run's {meta[key]!r}")
+    for key in (k for k in ("algo", "policy", "obs") if other.get(k) != meta[k]):
+        raise SystemExit(f"--init-from {path}: its {key} is {other.get(key)!r}, this run's {meta[key]!r}")
     meta["init_from"] = str(path)
     return path
 
@@ -349,7 +347,7 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
     ckpt = out / "checkpoint.zip"
     start = ckpt if ckpt.exists() else (initial_agent(args, meta) if args.init_from else None)
     if start is not None:
-        side = start.with_suffix(".json")  # a checkpoint copied without its sidecar still resumes
+        side = start.with_suffix(".json")  # a checkpoint copied without its sidecar resumes: no carried keys
         start_meta = json.loads(side.read_text()) if side.exists() else {}
         meta.update({k: start_meta[k] for k in ("dagger", "init_from") if k in start_meta and k not in meta})
         model = algo.load(str(start), env=venv, device="cpu", tensorboard_log=str(out / "tb"))
