@@ -148,19 +148,27 @@ def test_the_plan_dagger_records_give_the_quoted_numbers():
         "dagger_plan_past_s1": {("ppo_plan_past_s1", PLAN_POLICY): {"0": ((19, 15), (15, 19)), "0.3": ((17, 13), (13, 17))}}}
     assert_pair_table(PLAN_DAGGER, pairs)
 
-    def seed_for_seed(seed: int, rate: str) -> dict:
-        return compare(*(episodes_from_records(PLAN_DAGGER, f"{agent}_s{seed}:{rate}")
-                         for agent in ("dagger_plan_crowdmac_tracks", "dagger_plan_past", "dagger_plan_oracle")))
-
     # (seed or "pooled", rate) -> (collision reduction, gap closed, discordant collisions)
-    quoted_gain = {(0, "0"): (0.494, 0.513, (9, 243)), (0, "0.3"): (0.304, 0.319, (11, 157)),
-                   (1, "0"): (0.4875, 0.519, (4, 238)), (1, "0.3"): (0.301, 0.322, (12, 157)),
-                   ("pooled", "0"): (0.491, 0.516, (13, 481)), ("pooled", "0.3"): (0.302, 0.320, (23, 314))}
-    for (seed, rate), want in quoted_gain.items():
+    assert_gains("dagger_plan", {(0, "0"): (0.494, 0.513, (9, 243)), (0, "0.3"): (0.304, 0.319, (11, 157)),
+                                 (1, "0"): (0.4875, 0.519, (4, 238)), (1, "0.3"): (0.301, 0.322, (12, 157)),
+                                 ("pooled", "0"): (0.491, 0.516, (13, 481)),
+                                 ("pooled", "0.3"): (0.302, 0.320, (23, 314))})
+
+
+def assert_gains(family: str, quoted: dict, max_p: float = 1.0) -> dict:
+    """``{(seed or "pooled", rate): (reduction, gap closed, discordant collisions)}`` of
+    ``<family>_crowdmac_tracks`` against ``<family>_past`` with ``<family>_oracle`` for the gap, seed
+    for seed (seeds 0-1) and pooled; each with McNemar's p below ``max_p``."""
+    def seed_for_seed(seed: int, rate: str) -> dict:
+        return compare(*(episodes_from_records(PLAN_DAGGER, f"{family}_{fc}_s{seed}:{rate}")
+                         for fc in ("crowdmac_tracks", "past", "oracle")))
+
+    for (seed, rate), want in quoted.items():
         res = pooled([seed_for_seed(s, rate) for s in (0, 1)]) if seed == "pooled" else seed_for_seed(seed, rate)
         assert res["collision_reduction"] == pytest.approx(want[0], abs=5e-4)
         assert res["gap_closed"] == pytest.approx(want[1], abs=5e-4)
         assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want[2]
+        assert res["collisions"]["p_value"] < max_p
 
 
 def test_the_dagger_ppo_records_give_the_quoted_numbers():
@@ -196,17 +204,8 @@ def test_the_dagger_ppo_records_give_the_quoted_numbers():
                                       ("forecast_mpc_oracle", RECORDS): {"0": ((13, 12), (12, 4)), "0.3": ((13, 17), (15, 4))}}}
     assert_pair_table(PLAN_DAGGER, pairs)
 
-    def seed_for_seed(seed: int, rate: str) -> dict:
-        return compare(*(episodes_from_records(PLAN_DAGGER, f"dagger_ppo_plan_{fc}_s{seed}:{rate}")
-                         for fc in ("crowdmac_tracks", "past", "oracle")))
-
     # (seed or "pooled", rate) -> (collision reduction, gap closed, discordant collisions): the issue's check
-    quoted_gain = {(0, "0"): (0.851, 0.915, (21, 278)), (0, "0.3"): (0.626, 0.666, (20, 273)),
-                   (1, "0"): (0.873, 0.901, (10, 347)), (1, "0.3"): (0.567, 0.589, (27, 271)),
-                   ("pooled", "0"): (0.863, 0.907, (31, 625)), ("pooled", "0.3"): (0.596, 0.626, (47, 544))}
-    for (seed, rate), want in quoted_gain.items():
-        res = pooled([seed_for_seed(s, rate) for s in (0, 1)]) if seed == "pooled" else seed_for_seed(seed, rate)
-        assert res["collision_reduction"] == pytest.approx(want[0], abs=5e-4)
-        assert res["gap_closed"] == pytest.approx(want[1], abs=5e-4)
-        assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want[2]
-        assert res["collisions"]["p_value"] < 1e-50
+    assert_gains("dagger_ppo_plan", {(0, "0"): (0.851, 0.915, (21, 278)), (0, "0.3"): (0.626, 0.666, (20, 273)),
+                                     (1, "0"): (0.873, 0.901, (10, 347)), (1, "0.3"): (0.567, 0.589, (27, 271)),
+                                     ("pooled", "0"): (0.863, 0.907, (31, 625)),
+                                     ("pooled", "0.3"): (0.596, 0.626, (47, 544))}, max_p=1e-50)
