@@ -174,8 +174,7 @@ def plan_agreement(policy: Any, obs: dict[str, np.ndarray], labels: np.ndarray, 
     with torch.no_grad():
         for i in range(0, len(labels), batch):
             part = {k: torch.as_tensor(v[i:i + batch]) for k, v in obs.items()}
-            latent_pi, _ = policy.mlp_extractor(policy.extract_features(part))
-            picks.append(policy.action_net(latent_pi).argmax(-1).numpy())  # (b,) plan index
+            picks.append(policy.get_distribution(part).get_actions(deterministic=True).numpy())  # (b,) plan index
     pick = np.concatenate(picks)
     same_v = np.all(np.isclose(plan_velocities(obs["robot"], pick), plan_velocities(obs["robot"], labels)), axis=-1)
     return {"agree_plan": float(np.mean(pick == labels)), "agree_velocity": float(np.mean(same_v))}

@@ -111,10 +111,9 @@ def train_run(name: str, seed: int, a: argparse.Namespace, crowd_pool: int, init
     obs, fc = SHIPPED[name]
     out = Path(a.runs) / f"{name}_s{seed}"
     final = out / "final.json"
-    extra = dagger_args(name, a.dagger_rounds, a.dagger_episodes)
-    steps = 0 if extra else a.timesteps
-    if init_from is not None:
-        extra = ["--init-from", str(init_from)]
+    dagger = dagger_args(name, a.dagger_rounds, a.dagger_episodes)
+    steps = 0 if dagger else a.timesteps
+    extra = dagger + (["--init-from", str(init_from)] if init_from is not None else [])
     if not (final.exists() and json.loads(final.read_text())["num_timesteps"] >= steps):
         train_main(["--obs", obs, "--forecaster", fc, "--miss-rate", str(a.miss_rate), "--timesteps",
                     str(steps), "--n-envs", str(a.n_envs), "--seed", str(seed), "--out", str(out),

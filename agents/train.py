@@ -318,7 +318,6 @@ def initial_agent(args: Args, meta: dict[str, Any]) -> Path:
         raise SystemExit(f"--init-from {path}: its sidecar {side} is not JSON ({exc})") from exc
     for key in (k for k in ("algo", "policy", "obs") if other.get(k) != meta[k]):
         raise SystemExit(f"--init-from {path}: its {key} is {other.get(key)!r}, this run's {meta[key]!r}")
-    meta["init_from"] = str(path)
     return path
 
 
@@ -342,14 +341,14 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
     cmd = command_line(args)
     meta = {"algo": args.algo, "policy": args.policy, "obs": cfg.to_dict(), "forecaster": args.forecaster if args.obs == "forecast" else None,
             "miss_rate": args.miss_rate, "miss_mode": args.miss_mode, "scenario": args.scenario, "seed": args.seed,
-            "timesteps": args.timesteps, "command": cmd}
+            "timesteps": args.timesteps, "command": cmd, **({"init_from": args.init_from} if args.init_from else {})}
     algo = PPO if args.algo == "ppo" else SAC
     ckpt = out / "checkpoint.zip"
     start = ckpt if ckpt.exists() else (initial_agent(args, meta) if args.init_from else None)
     if start is not None:
-        side = start.with_suffix(".json")  # a checkpoint copied without its sidecar resumes: no carried keys
-        start_meta = json.loads(side.read_text()) if side.exists() else {}
-        meta.update({k: start_meta[k] for k in ("dagger", "init_from") if k in start_meta and k not in meta})
+        side = start.with_suffix(".json")  # a checkpoint copied without its sidecar resumes, without the log
+        if "dagger" in (start_meta := json.loads(side.read_text()) if side.exists() else {}):
+            meta["dagger"] = start_meta["dagger"]  # imitation happened before this start: its log stays along
         model = algo.load(str(start), env=venv, device="cpu", tensorboard_log=str(out / "tb"))
         venv.seed(training_seed(args.seed, model.num_timesteps))  # applied at learn()'s first reset
         print(f"resuming from {start} at {model.num_timesteps} steps", file=sys.stderr)

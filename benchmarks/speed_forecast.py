@@ -100,16 +100,8 @@ def ppo_part(timesteps: int = 4096, n_envs: int = 2, forecasters: tuple[str, ...
              pools: tuple[int, ...] = (2, 8), prefill_threads: int = 2, policies: tuple[str, ...] = ("cnn", "plans"),
              plan_forecaster: str = "crowdmac_tracks", plan_pools: tuple[int, ...] = (0, 4), plan_repeats: int = 3) -> dict:
     """PPO training env-steps/s with ``forecast`` observations against ``past`` ones, back to back in
-    one process (:func:`throughput`); forecasting overhead = past / forecast - 1.
-
-    CNN policy (``cnn``): each forecaster on a new crowd every episode, then the last one
-    (``crowdmac_refined``, what the shipped ``ppo_crowdmac`` trains on) on crowd pools, whose first
-    visits are paid inside the measured steps: the overhead of a pool scales with pool size / steps,
-    so the figure for ``timesteps / pool`` steps per crowd holds for any run with that ratio. The
-    first pool is run twice: with its forecasts computed as visited (the default) and up front
-    (``agents.train --prefill-pool`` with ``prefill_threads``).
-
-    Plan policy (``plans``, agents/plan_policy.py): :func:`plan_rows`."""
+    one process (:func:`throughput`); forecasting overhead = past / forecast - 1. The CNN policy's
+    rows: :func:`cnn_rows`; the plan policy's (agents/plan_policy.py): :func:`plan_rows`."""
     import crowdmac
 
     if not crowdmac.refiner_path("sim").exists():
@@ -117,27 +109,37 @@ def ppo_part(timesteps: int = 4096, n_envs: int = 2, forecasters: tuple[str, ...
     res: dict = {"n_envs": n_envs, "timesteps": timesteps}
     print(f"PPO training, {n_envs} envs, {timesteps} steps after a warm-up rollout")
     for policy in policies:
-        if policy == "plans":
-            res.update(plan_rows(timesteps, n_envs, plan_forecaster, plan_pools, plan_repeats))
-            continue
-        past = throughput(("past",), timesteps=timesteps, n_envs=n_envs, policy=policy)["past"]
-        res["past_steps_per_s"] = past
-        print(f"  {policy} policy, past obs: {past:.0f} env-steps/s")
-        runs = [(fc, 0, False) for fc in forecasters]  # (forecaster, pool, prefill)
-        if pools:
-            runs += [(forecasters[-1], n, False) for n in pools] + [(forecasters[-1], pools[0], True)]
-        for fc, pool, filled in runs:
-            steps = throughput(("forecast",), forecaster=fc, timesteps=timesteps, n_envs=n_envs, crowd_pool=pool,
-                               prefill_pool=filled, prefill_threads=prefill_threads, policy=policy)["forecast"]
-            overhead = past / steps - 1.0
-            where = (f"crowd pool of {pool} ({timesteps // pool} steps per crowd, "
-                     + (f"forecast up front, {prefill_threads} thread(s))" if filled else "forecast as visited)")
-                     if pool else "new crowd every episode")
-            print(f"  {policy} policy, {fc} forecast obs, {where}: {steps:.0f} env-steps/s -> forecasting overhead "
-                  f"{overhead:.0%} (goal <= 30%)")
-            key = (f"{fc}_pool{pool}" + ("_prefilled" if filled else "")) if pool else fc
-            res[key] = {"forecast_steps_per_s": steps, "overhead": overhead, "crowd_pool": pool, "prefill": filled,
-                        "policy": policy}
+        res.update(cnn_rows(timesteps, n_envs, forecasters, pools, prefill_threads) if policy == "cnn"
+                   else plan_rows(timesteps, n_envs, plan_forecaster, plan_pools, plan_repeats))
+    return res
+
+
+def cnn_rows(timesteps: int, n_envs: int, forecasters: tuple[str, ...], pools: tuple[int, ...],
+             prefill_threads: int) -> dict:
+    """The CNN policy's rows: each forecaster on a new crowd every episode, then the last one
+    (``crowdmac_refined``, what the shipped ``ppo_crowdmac`` trains on) on crowd pools, whose first
+    visits are paid inside the measured steps: the overhead of a pool scales with pool size / steps,
+    so the figure for ``timesteps / pool`` steps per crowd holds for any run with that ratio. The
+    first pool is run twice: with its forecasts computed as visited (the default) and up front
+    (``agents.train --prefill-pool`` with ``prefill_threads``)."""
+    past = throughput(("past",), timesteps=timesteps, n_envs=n_envs)["past"]
+    res: dict = {"past_steps_per_s": past}
+    print(f"  cnn policy, past obs: {past:.0f} env-steps/s")
+    runs = [(fc, 0, False) for fc in forecasters]  # (forecaster, pool, prefill)
+    if pools:
+        runs += [(forecasters[-1], n, False) for n in pools] + [(forecasters[-1], pools[0], True)]
+    for fc, pool, filled in runs:
+        steps = throughput(("forecast",), forecaster=fc, timesteps=timesteps, n_envs=n_envs, crowd_pool=pool,
+                           prefill_pool=filled, prefill_threads=prefill_threads)["forecast"]
+        overhead = past / steps - 1.0
+        where = (f"crowd pool of {pool} ({timesteps // pool} steps per crowd, "
+                 + (f"forecast up front, {prefill_threads} thread(s))" if filled else "forecast as visited)")
+                 if pool else "new crowd every episode")
+        print(f"  cnn policy, {fc} forecast obs, {where}: {steps:.0f} env-steps/s -> forecasting overhead "
+              f"{overhead:.0%} (goal <= 30%)")
+        key = (f"{fc}_pool{pool}" + ("_prefilled" if filled else "")) if pool else fc
+        res[key] = {"forecast_steps_per_s": steps, "overhead": overhead, "crowd_pool": pool, "prefill": filled,
+                    "policy": "cnn"}
     return res
 
 
