@@ -210,7 +210,7 @@ def sources_plan_policy_fp32() -> list[Source]:
 
 
 # agents evaluated from run folders named otherwise than the agent (runs/s33/agents/dag8_plan_<fc>_s<seed>,
-# runs/s3[34]/agents/dag8ppo_plan_<fc>_s<seed>)
+# runs/s3[34]/agents/dag8ppo_plan_<fc>_s<seed>; seed 2's runs/s35/agents/dagger_ppo_plan_<fc>_s2 is named as shipped)
 DAGGER_FORECASTS = ("past", "crowdmac_tracks", "oracle")
 RUN_NAMES = {**{f"dagger_plan_{fc}": f"dag8_plan_{fc}" for fc in DAGGER_FORECASTS},
              **{f"dagger_ppo_plan_{fc}": f"dag8ppo_plan_{fc}" for fc in DAGGER_FORECASTS}}
@@ -221,15 +221,16 @@ def sources_plan_dagger_fp32() -> list[Source]:
     no PPO steps), training seeds 0 and 1 of the past, CrowdMAC and oracle agents, iid misses at 0 and
     0.3 (``runs/s33/eval``, ``agents.evaluate --workers 2``, the seed-1 past and oracle agents ``--workers 1``);
     and ``dagger_ppo_plan_*``, each of those students then trained by PPO for 40k steps on the pool of 40
-    crowds (CrowdMAC seed 0 in ``runs/s33/eval``, the rest in ``runs/s34/eval``)."""
+    crowds (CrowdMAC seed 0 in ``runs/s33/eval``, seeds 0-1 of the rest in ``runs/s34/eval``), and their
+    seed 2 (``python -m agents.ship --seeds 2``, ``runs/s35/eval``; its DAgger student is not shipped)."""
     def session(fc: str, seed: int) -> str:
-        return "s33" if (fc, seed) == ("crowdmac_tracks", 0) else "s34"
+        return "s35" if seed == 2 else "s33" if (fc, seed) == ("crowdmac_tracks", 0) else "s34"
 
     return [*((f"dagger_plan_{fc}", seed, True, {r: _pair(f"s33/eval/dag8_{fc}_s{seed}_m{r:g}") for r in (0.0, 0.3)})
               for fc in DAGGER_FORECASTS for seed in (0, 1)),
             *((f"dagger_ppo_plan_{fc}", seed, True,
                {r: _pair(f"{session(fc, seed)}/eval/dag8ppo_{fc}_s{seed}_m{r:g}") for r in (0.0, 0.3)})
-              for fc in DAGGER_FORECASTS for seed in (0, 1))]
+              for fc in DAGGER_FORECASTS for seed in (0, 1, 2))]
 
 
 SETS = {

@@ -155,16 +155,16 @@ def test_the_plan_dagger_records_give_the_quoted_numbers():
                                  ("pooled", "0.3"): (0.302, 0.320, (23, 314))})
 
 
-def assert_gains(family: str, quoted: dict, max_p: float = 1.0) -> dict:
+def assert_gains(family: str, quoted: dict, max_p: float = 1.0, seeds: tuple[int, ...] = (0, 1)) -> None:
     """``{(seed or "pooled", rate): (reduction, gap closed, discordant collisions)}`` of
     ``<family>_crowdmac_tracks`` against ``<family>_past`` with ``<family>_oracle`` for the gap, seed
-    for seed (seeds 0-1) and pooled; each with McNemar's p below ``max_p``."""
+    for seed and pooled over ``seeds``; each with McNemar's p below ``max_p``."""
     def seed_for_seed(seed: int, rate: str) -> dict:
         return compare(*(episodes_from_records(PLAN_DAGGER, f"{family}_{fc}_s{seed}:{rate}")
                          for fc in ("crowdmac_tracks", "past", "oracle")))
 
     for (seed, rate), want in quoted.items():
-        res = pooled([seed_for_seed(s, rate) for s in (0, 1)]) if seed == "pooled" else seed_for_seed(seed, rate)
+        res = pooled([seed_for_seed(s, rate) for s in seeds]) if seed == "pooled" else seed_for_seed(seed, rate)
         assert res["collision_reduction"] == pytest.approx(want[0], abs=5e-4)
         assert res["gap_closed"] == pytest.approx(want[1], abs=5e-4)
         assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want[2]
@@ -172,7 +172,7 @@ def assert_gains(family: str, quoted: dict, max_p: float = 1.0) -> dict:
 
 
 def test_the_dagger_ppo_records_give_the_quoted_numbers():
-    """docs/navigation.md, "Imitation, then PPO": the DAgger students trained on by PPO, seeds 0-1."""
+    """docs/navigation.md, "Imitation, then PPO": the DAgger students trained on by PPO, seeds 0-2."""
     by_key = {k: r for k, r in records_by_key("plan_dagger_fp32").items() if k.startswith("dagger_ppo_")}
     quoted = {"dagger_ppo_plan_past_s0:0": (0.604, 0.282, 0.114), "dagger_ppo_plan_past_s0:0.3": (0.808, 0.182, 0.010),
               "dagger_ppo_plan_past_s1:0": (0.772, 0.214, 0.014), "dagger_ppo_plan_past_s1:0.3": (0.860, 0.140, 0.0),
@@ -181,10 +181,14 @@ def test_the_dagger_ppo_records_give_the_quoted_numbers():
               "dagger_ppo_plan_crowdmac_tracks_s1:0": (0.098, 0.748, 0.154),
               "dagger_ppo_plan_crowdmac_tracks_s1:0.3": (0.372, 0.526, 0.102),
               "dagger_ppo_plan_oracle_s0:0": (0.042, 0.958, 0.0), "dagger_ppo_plan_oracle_s0:0.3": (0.048, 0.952, 0.0),
-              "dagger_ppo_plan_oracle_s1:0": (0.024, 0.972, 0.004), "dagger_ppo_plan_oracle_s1:0.3": (0.032, 0.960, 0.008)}
+              "dagger_ppo_plan_oracle_s1:0": (0.024, 0.972, 0.004), "dagger_ppo_plan_oracle_s1:0.3": (0.032, 0.960, 0.008),
+              "dagger_ppo_plan_past_s2:0": (0.744, 0.206, 0.050), "dagger_ppo_plan_past_s2:0.3": (0.812, 0.178, 0.010),
+              "dagger_ppo_plan_crowdmac_tracks_s2:0": (0.144, 0.810, 0.046),
+              "dagger_ppo_plan_crowdmac_tracks_s2:0.3": (0.410, 0.562, 0.028),
+              "dagger_ppo_plan_oracle_s2:0": (0.042, 0.954, 0.004), "dagger_ppo_plan_oracle_s2:0.3": (0.046, 0.950, 0.004)}
     assert_rates(by_key, quoted)
     assert by_key["dagger_ppo_plan_oracle_s1:0"]["success_rate_ci"][0] > 0.95
-    cm = {s: f"dagger_ppo_plan_crowdmac_tracks_s{s}" for s in (0, 1)}
+    cm = {s: f"dagger_ppo_plan_crowdmac_tracks_s{s}" for s in (0, 1, 2)}
     pairs = {
         cm[0]: {("ppo_plan_crowdmac_tracks_s0", PLAN_POLICY): {"0": ((161, 30), (26, 101)), "0.3": ((168, 57), (77, 136))},
                 ("dagger_plan_crowdmac_tracks_s0", PLAN_DAGGER): {"0": ((183, 49), (22, 217)), "0.3": ((180, 50), (33, 217))},
@@ -196,16 +200,22 @@ def test_the_dagger_ppo_records_give_the_quoted_numbers():
                 ("forecast_mpc_crowdmac_tracks", RECORDS): {"0": ((56, 94), (44, 26)), "0.3": ((81, 114), (109, 80))},
                 ("ppo_past_s1", RECORDS): {"0": ((366, 5), (14, 310)), "0.3": ((255, 2), (27, 261))},
                 ("reactive", RECORDS): {"0": ((275, 38), (17, 303)), "0.3": ((234, 23), (20, 279))}},
+        cm[2]: {("ppo_plan_crowdmac_tracks_s2", PLAN_POLICY): {"0": ((168, 42), (44, 117)), "0.3": ((123, 71), (96, 93))},
+                ("forecast_mpc_crowdmac_tracks", RECORDS): {"0": ((58, 65), (63, 22)), "0.3": ((99, 114), (128, 80))},
+                ("ppo_past_s2", RECORDS): {"0": ((401, 0), (13, 340)), "0.3": ((279, 1), (19, 262))},
+                ("reactive", RECORDS): {"0": ((284, 16), (15, 278)), "0.3": ((243, 14), (15, 255))}},
         "dagger_ppo_plan_past_s0": {("dagger_plan_past_s0", PLAN_DAGGER): {"0": ((135, 20), (18, 190)), "0.3": ((86, 14), (14, 91))}},
         "dagger_ppo_plan_past_s1": {("dagger_plan_past_s1", PLAN_DAGGER): {"0": ((104, 17), (16, 110)), "0.3": ((69, 17), (17, 69))}},
         "dagger_ppo_plan_oracle_s0": {("dagger_plan_oracle_s0", PLAN_DAGGER): {"0": ((16, 17), (18, 15)), "0.3": ((20, 19), (20, 19))},
                                       ("forecast_mpc_oracle", RECORDS): {"0": ((12, 18), (20, 3)), "0.3": ((13, 21), (23, 4))}},
         "dagger_ppo_plan_oracle_s1": {("dagger_plan_oracle_s1", PLAN_DAGGER): {"0": ((26, 9), (8, 25)), "0.3": ((29, 15), (13, 28))},
-                                      ("forecast_mpc_oracle", RECORDS): {"0": ((13, 12), (12, 4)), "0.3": ((13, 17), (15, 4))}}}
+                                      ("forecast_mpc_oracle", RECORDS): {"0": ((13, 12), (12, 4)), "0.3": ((13, 17), (15, 4))}},
+        "dagger_ppo_plan_oracle_s2": {("forecast_mpc_oracle", RECORDS): {"0": ((13, 21), (21, 4)), "0.3": ((15, 24), (23, 5))}}}
     assert_pair_table(PLAN_DAGGER, pairs)
 
     # (seed or "pooled", rate) -> (collision reduction, gap closed, discordant collisions): the issue's check
     assert_gains("dagger_ppo_plan", {(0, "0"): (0.851, 0.915, (21, 278)), (0, "0.3"): (0.626, 0.666, (20, 273)),
                                      (1, "0"): (0.873, 0.901, (10, 347)), (1, "0.3"): (0.567, 0.589, (27, 271)),
-                                     ("pooled", "0"): (0.863, 0.907, (31, 625)),
-                                     ("pooled", "0.3"): (0.596, 0.626, (47, 544))}, max_p=1e-50)
+                                     (2, "0"): (0.8065, 0.8547, (22, 322)), (2, "0.3"): (0.4951, 0.5248, (35, 236)),
+                                     ("pooled", "0"): (0.8434, 0.8887, (53, 947)),
+                                     ("pooled", "0.3"): (0.5629, 0.5930, (82, 780))}, max_p=1e-30, seeds=(0, 1, 2))
