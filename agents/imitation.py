@@ -6,7 +6,11 @@ CADRL/SARL agents are initialised by imitating ORCA demonstrations. The teacher 
 ``forecast_mpc_oracle`` (the sampling MPC on the true future: 0% collisions on validation). It
 sees the true future; the student sees only its own observation (past crops, or past + forecast
 crops from *its* forecaster), so how much of the teacher it can copy is limited by what its input
-reveals -- which is the comparison of interest.
+reveals -- which is the comparison of interest. ``DaggerConfig.teacher`` may instead name a planner
+that reads what the student reads (``forecast_mpc_<the student's forecaster>``, or with past
+observations ``forecast_mpc_persistence``): such a teacher gets the env's own forecast, so every
+label comes from the forecast the student sees too (the teacher reads the whole map, the student its
+crops), and a student's shortfall is no longer information it never had.
 
 DAgger (Ross et al., 2011): round 0 runs the teacher; round r > 0 runs the student with
 probability 1 - beta**r per step; every visited state is labelled with the teacher's action and
@@ -40,6 +44,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from crowdnav_env.env import CrowdNavEnv
+from crowdnav_env.forecasters import MemoForecaster
 
 from .observation import ObsConfig, adapt_single
 from .planners import make_planner
@@ -64,9 +69,31 @@ class DaggerConfig:
     teacher: str = "forecast_mpc_oracle"
 
 
-def _teacher_obs(env: CrowdNavEnv, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """The teacher's view: the env's obs with the true future as its forecast."""
-    return {**obs, "forecast": env.true_future()}
+def _teacher_obs(env: CrowdNavEnv, obs: dict[str, np.ndarray], teacher: Any) -> dict[str, np.ndarray]:
+    """The teacher's view: the env's obs, with the true future as its forecast for an oracle teacher."""
+    return {**obs, "forecast": env.true_future()} if getattr(teacher, "forecaster", None) == "oracle" else obs
+
+
+def check_teacher(teacher: str, obs_mode: str, forecaster: str | None) -> None:
+    """Raise ValueError unless planner ``teacher`` can label a student on ``obs_mode`` observations
+    from ``forecaster`` (a name of ``crowdnav_env.forecasters.FORECASTERS``): a teacher on the true
+    future or on the current map alone always can; one on another learned forecast must read the
+    student's own, since the DAgger env supplies only that."""
+    fc = make_planner(teacher).forecaster  # ValueError for an unknown planner
+    if fc in (None, "oracle") or obs_mode != "forecast" or fc == forecaster:
+        return
+    raise ValueError(f"teacher {teacher!r} reads {fc!r} forecasts, the student's are {forecaster!r}: "
+                     f"use forecast_mpc_{forecaster} (its own forecast) or forecast_mpc_oracle")
+
+
+def dagger_env_forecaster(mode: str, forecaster: Any, teacher: Any) -> Any:
+    """What the DAgger env forecasts with: the student's forecaster for forecast observations
+    (unwrapped from a memo: DAgger's fresh seeds never repeat, and their answers would fill the memory
+    that validation's are kept in), else what a non-oracle teacher reads (None for an oracle one)."""
+    if mode == "forecast":
+        return forecaster.inner if isinstance(forecaster, MemoForecaster) else forecaster
+    fc = getattr(teacher, "forecaster", None)
+    return None if fc == "oracle" else fc
 
 
 def _student_view(obs: dict[str, np.ndarray], cfg: ObsConfig, plans: PlanFeatures | None) -> dict[str, np.ndarray]:
@@ -103,10 +130,10 @@ def collect(policy_predict: Any, cfg: ObsConfig, env: CrowdNavEnv, teacher: Any,
         while True:
             s_obs = _student_view(obs, cfg, plans)
             if plans is None:
-                a_teacher = teacher.predict(_teacher_obs(env, obs))
+                a_teacher = teacher.predict(_teacher_obs(env, obs, teacher))
                 actions.append(a_teacher)
             else:
-                k_teacher, a_teacher = teacher.choose(_teacher_obs(env, obs))
+                k_teacher, a_teacher = teacher.choose(_teacher_obs(env, obs, teacher))
                 actions.append(k_teacher)
             for k, v in s_obs.items():
                 obs_rows.setdefault(k, []).append(v)
@@ -186,13 +213,15 @@ def dagger(model: Any, cfg: ObsConfig, forecaster: Any, env_kwargs: dict[str, An
     """DAgger-initialise ``model`` (an SB3 PPO on ``cfg`` observations) in place; per-round log.
 
     ``forecaster`` is what the student's forecast observations come from (a name, an object, or
-    None for ``past``/``state``); ``env_kwargs`` the CrowdNav-v0 settings of the training run;
+    None for ``past``/``state``); a teacher that is not an oracle reads the same forecast (the
+    caller checks that it names the same forecaster, :func:`check_teacher`: ``agents.train`` does);
+    ``env_kwargs`` the CrowdNav-v0 settings of the training run;
     ``plans``: ``model`` is a plan policy (agents/plan_policy.py), taught the teacher's plan index.
     """
     import torch
 
-    env = CrowdNavEnv(forecaster=forecaster if cfg.mode == "forecast" else None, **env_kwargs)
     teacher = make_planner(dc.teacher)
+    env = CrowdNavEnv(forecaster=dagger_env_forecaster(cfg.mode, forecaster, teacher), **env_kwargs)
     features = None
     if plans:
         from .plan_policy import PlanFeatures, _candidates, plan_velocities
@@ -226,8 +255,8 @@ def dagger(model: Any, cfg: ObsConfig, forecaster: Any, env_kwargs: dict[str, An
         data["ret"].append(ret)
         all_obs = {k: np.concatenate([o[k] for o in data["obs"]]) for k in obs}
         loss = fit(model.policy, all_obs, np.concatenate(data["act"]), np.concatenate(data["ret"]), dc, gen)
-        row = {"round": r, "p_student": p_student, "samples": int(len(np.concatenate(data["act"]))),
-               "loss": loss, **agreement, **{f"executed_{k}": v for k, v in outcomes.items()}}
+        row = {"round": r, "teacher": dc.teacher, "p_student": p_student,
+               "samples": int(len(np.concatenate(data["act"]))), "loss": loss, **agreement, **{f"executed_{k}": v for k, v in outcomes.items()}}
         log.append(row)
         print(f"dagger {row}", file=sys.stderr, flush=True)  # a log line per round, progress bar or not
     if features is None:  # a categorical policy over plans has no std to set
@@ -237,4 +266,4 @@ def dagger(model: Any, cfg: ObsConfig, forecaster: Any, env_kwargs: dict[str, An
     return log
 
 
-__all__ = ["DaggerConfig", "dagger", "collect", "fit", "plan_agreement"]
+__all__ = ["DaggerConfig", "check_teacher", "dagger", "dagger_env_forecaster", "collect", "fit", "plan_agreement"]

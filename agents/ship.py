@@ -3,12 +3,14 @@
     nice -n 15 python -m agents.ship --timesteps 300000 --seeds 0 1 --agents ppo_past ppo_oracle ppo_crowdmac
     python -m agents.ship --seeds 0 1 --agents dagger_plan_past dagger_plan_oracle dagger_plan_crowdmac_tracks
     python -m agents.ship --seeds 0 1 --timesteps 40000 --crowd-pool 40 --agents dagger_ppo_plan_crowdmac_tracks
+    python -m agents.ship --seeds 0 --timesteps 40000 --crowd-pool 40 --agents dagger_own_ppo_plan_crowdmac_tracks
 
 Each (agent, seed) trains in ``runs/agents/<agent>_s<seed>`` with :mod:`agents.train` (a rerun
 resumes every unfinished run from its checkpoint and skips finished ones), then its ``best.zip``
 (best validation success) is copied to ``agents/trained/<agent>_s<seed>.zip`` with the ``.json``
-sidecar that records the command. A ``dagger_ppo_*`` agent first trains (or reuses) its
-``dagger_*`` run, then PPO continues from that run's checkpoint (``agents.train --init-from``).
+sidecar that records the command. A ``dagger[_own]_ppo_*`` agent first trains (or reuses) its
+``dagger[_own]_*`` run, then PPO continues from that run's checkpoint (``agents.train --init-from``);
+``dagger_own_*`` runs have a teacher on the student's own input (:func:`teacher_of`).
 ``agents.load("ppo_past")`` loads the lowest seed;
 ``agents.seeds_of("ppo_past")`` lists them all, for reporting across seeds.
 """
@@ -42,18 +44,33 @@ SHIPPED = {
     "dagger_ppo_plan_past": ("past", "persistence"),
     "dagger_ppo_plan_crowdmac_tracks": ("forecast", "crowdmac_tracks"),
     "dagger_ppo_plan_oracle": ("forecast", "oracle"),
+    # the same two stages with a teacher that reads the student's own input (forecast_mpc_<forecaster>;
+    # for past, forecast_mpc_persistence); trained and evaluated at seed 0, not shipped (docs/navigation.md)
+    "dagger_own_plan_past": ("past", "persistence"),
+    "dagger_own_plan_crowdmac_tracks": ("forecast", "crowdmac_tracks"),
+    "dagger_own_ppo_plan_past": ("past", "persistence"),
+    "dagger_own_ppo_plan_crowdmac_tracks": ("forecast", "crowdmac_tracks"),
 }
 
 
 def policy_of(name: str) -> str:
     """The --policy of a shipped agent: ``plans`` for the ``*_plan_*`` agents, else ``cnn``."""
-    return "plans" if name.startswith(("ppo_plan_", "dagger_plan_", "dagger_ppo_plan_")) else "cnn"
+    return "plans" if "plan_" in name else "cnn"
 
 
 def imitation_stage(name: str) -> str | None:
-    """The DAgger agent a ``dagger_ppo_*`` agent starts from (``dagger_ppo_plan_x`` -> ``dagger_plan_x``);
-    None for the others."""
-    return "dagger_" + name.removeprefix("dagger_ppo_") if name.startswith("dagger_ppo_") else None
+    """The DAgger agent a ``dagger[_own]_ppo_*`` agent starts from (``dagger_ppo_plan_x`` ->
+    ``dagger_plan_x``, ``dagger_own_ppo_plan_x`` -> ``dagger_own_plan_x``); None for the others."""
+    for head in ("dagger_ppo_", "dagger_own_ppo_"):
+        if name.startswith(head):
+            return head.removesuffix("ppo_") + name.removeprefix(head)
+    return None
+
+
+def teacher_of(name: str) -> str:
+    """The DAgger teacher of a ``dagger_*`` agent: the oracle MPC, or for ``dagger_own_*`` the MPC on
+    the student's own forecaster."""
+    return f"forecast_mpc_{SHIPPED[name][1]}" if name.startswith("dagger_own_") else "forecast_mpc_oracle"
 
 
 def dagger_args(name: str, rounds: int, episodes: int) -> list[str]:
@@ -61,7 +78,7 @@ def dagger_args(name: str, rounds: int, episodes: int) -> list[str]:
     only, no PPO); none for the others (a ``dagger_ppo_*`` agent's PPO stage included)."""
     if not name.startswith("dagger_") or imitation_stage(name):
         return []
-    return ["--dagger-rounds", str(rounds), "--dagger-episodes", str(episodes)]
+    return ["--dagger-rounds", str(rounds), "--dagger-episodes", str(episodes), "--dagger-teacher", teacher_of(name)]
 
 
 def slim_copy(src: Path, dst: Path) -> None:

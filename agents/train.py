@@ -77,10 +77,13 @@ class Args:
     pool: int = 1
     """average-pool the crop by this factor (e.g. --crop-px 64 --pool 2: 12.8 m seen at 0.4 m/px)"""
     dagger_rounds: int = 0
-    """DAgger rounds from the forecast_mpc_oracle teacher before PPO (0: PPO from scratch; see agents/imitation.py;
+    """DAgger rounds from the --dagger-teacher planner before PPO (0: PPO from scratch; see agents/imitation.py;
     with --policy plans the teacher's plan index is imitated)"""
     dagger_episodes: int = 40
     """teacher/student episodes per DAgger round"""
+    dagger_teacher: str = "forecast_mpc_oracle"
+    """the DAgger teacher, a planner: forecast_mpc_oracle (the true future) or one on the student's own input
+    (forecast_mpc_<--forecaster>; with --obs past, forecast_mpc_persistence)"""
     init_from: str = ""
     """start from this saved agent (e.g. a DAgger run's checkpoint.zip) when --out has no checkpoint yet; it must have
     the same --policy and observation; its DAgger log is carried into every sidecar of the new run"""
@@ -123,6 +126,13 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
         raise SystemExit("--policy plans needs --algo ppo and --obs past or forecast")
     if args.init_from and args.dagger_rounds:
         raise SystemExit("--init-from and --dagger-rounds: choose one start (the --init-from agent's own DAgger log is kept)")
+    if args.dagger_rounds:
+        from .imitation import check_teacher
+
+        try:
+            check_teacher(args.dagger_teacher, args.obs, args.forecaster)
+        except ValueError as e:
+            raise SystemExit(f"--dagger-teacher: {e}") from None
     if not 0 <= args.crowd_pool <= 1000:
         raise SystemExit(f"--crowd-pool {args.crowd_pool}: need 0..1000 (a seed's training crowds are 1000 seeds wide)")
     return args
@@ -296,7 +306,8 @@ def imitate(args: Args, model: Any, cfg: Any, fc: Any, out: Path, meta: dict[str
 
     if args.algo != "ppo":
         raise SystemExit("--dagger-rounds needs --algo ppo (it fits PPO's policy: the action mean or the plan logits)")
-    dc = DaggerConfig(rounds=args.dagger_rounds, episodes_per_round=args.dagger_episodes, gamma=args.gamma)
+    dc = DaggerConfig(rounds=args.dagger_rounds, episodes_per_round=args.dagger_episodes, gamma=args.gamma,
+                      teacher=args.dagger_teacher)
     env_kwargs = dict(scenario=args.scenario, miss_rate=args.miss_rate, miss_mode=args.miss_mode,
                       collision_penalty=args.collision_penalty)
     log = dagger(model, cfg, fc, env_kwargs, 2000 + 1000 * args.seed + 500_000, dc, args.seed, args.progress,

@@ -30,14 +30,19 @@ PLAN_COMPARISON = ("ppo_plan_crowdmac_tracks", "ppo_plan_past", "ppo_plan_oracle
 DAGGER_COMPARISON = ("dagger_plan_crowdmac_tracks", "dagger_plan_past", "dagger_plan_oracle")
 # Those students, each then trained by PPO on the pool of 40 crowds (agents.train --init-from)
 DAGGER_PPO_COMPARISON = ("dagger_ppo_plan_crowdmac_tracks", "dagger_ppo_plan_past", "dagger_ppo_plan_oracle")
+# The same two stages with a teacher on the student's own input (the MPC on its forecast; for past, on the
+# current map held still); the oracle agents are the ones above: their teacher already reads their input
+DAGGER_OWN_COMPARISON = ("dagger_own_plan_crowdmac_tracks", "dagger_own_plan_past", "dagger_plan_oracle")
+DAGGER_OWN_PPO_COMPARISON = ("dagger_own_ppo_plan_crowdmac_tracks", "dagger_own_ppo_plan_past", "dagger_ppo_plan_oracle")
 # (policy, baseline, oracle) triples of ppo_comparison, each seed for seed
 PPO_COMPARISONS = (*((name, "ppo_past", "ppo_oracle") for name in FORECAST_POLICIES),
                    (LAYOUT_CONTROL, "ppo_past", "ppo_oracle"),
                    *((name, LAYOUT_CONTROL, "ppo_oracle") for name in FORECAST_POLICIES), PLAN_COMPARISON,
-                   DAGGER_COMPARISON, DAGGER_PPO_COMPARISON)
+                   DAGGER_COMPARISON, DAGGER_PPO_COMPARISON, DAGGER_OWN_COMPARISON, DAGGER_OWN_PPO_COMPARISON)
 # every shipped seed of these is evaluated
 POLICY_SEEDS_COMPARED = ("ppo_past", *FORECAST_POLICIES, LAYOUT_CONTROL, "ppo_oracle", *PLAN_COMPARISON,
-                         *DAGGER_COMPARISON, *DAGGER_PPO_COMPARISON)
+                         *DAGGER_COMPARISON, *DAGGER_PPO_COMPARISON, *DAGGER_OWN_COMPARISON[:2],
+                         *DAGGER_OWN_PPO_COMPARISON[:2])
 DEFAULT_EPISODES = 4  # per (agent, miss rate) in the default run, sized to fit 5 minutes on the slowest 2-core
 # machine measured (docs/speed.md); docs/results: 20; --episodes 500 for the protocol
 
@@ -207,8 +212,8 @@ def ppo_comparison(per_episode: dict, rates) -> str:
     (:data:`FORECAST_POLICIES`) collide less than ``ppo_past``, and than :data:`LAYOUT_CONTROL`,
     which sees the same crops without any knowledge of the future? And the plan policy's forecast
     agent than its past-only one (:data:`PLAN_COMPARISON`, taught by DAgger :data:`DAGGER_COMPARISON`, then
-    also by PPO :data:`DAGGER_PPO_COMPARISON`,
-    each with its own oracle agent)? McNemar on the
+    also by PPO :data:`DAGGER_PPO_COMPARISON`; the same with a teacher on the student's own input,
+    :data:`DAGGER_OWN_COMPARISON`, :data:`DAGGER_OWN_PPO_COMPARISON`; each with its own oracle agent)? McNemar on the
     paired episodes, the relative reduction, and the share of the gap to the oracle agent that is closed:
     (baseline - policy) / (baseline - oracle) (:func:`agents.compare.compare`). Absolute rates stand
     beside both. Where a pair has several seeds, a last row per rate pools them

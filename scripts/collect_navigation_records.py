@@ -222,15 +222,19 @@ def sources_plan_dagger_fp32() -> list[Source]:
     0.3 (``runs/s33/eval``, ``agents.evaluate --workers 2``, the seed-1 past and oracle agents ``--workers 1``);
     and ``dagger_ppo_plan_*``, each of those students then trained by PPO for 40k steps on the pool of 40
     crowds (CrowdMAC seed 0 in ``runs/s33/eval``, seeds 0-1 of the rest in ``runs/s34/eval``), and their
-    seed 2 (``python -m agents.ship --seeds 2``, ``runs/s35/eval``; its DAgger student is not shipped)."""
+    seed 2 (``python -m agents.ship --seeds 2``, ``runs/s35/eval``; its DAgger student is not shipped);
+    and seed 0 of ``dagger_own_plan_*`` / ``dagger_own_ppo_plan_*`` (past, CrowdMAC), the same two stages
+    with a teacher on the student's own input (``runs/s36/eval``, 24 Dec; not shipped)."""
     def session(fc: str, seed: int) -> str:
         return "s35" if seed == 2 else "s33" if (fc, seed) == ("crowdmac_tracks", 0) else "s34"
 
+    own = [f"dagger_own_{stage}_{fc}" for stage in ("plan", "ppo_plan") for fc in ("past", "crowdmac_tracks")]
     return [*((f"dagger_plan_{fc}", seed, True, {r: _pair(f"s33/eval/dag8_{fc}_s{seed}_m{r:g}") for r in (0.0, 0.3)})
               for fc in DAGGER_FORECASTS for seed in (0, 1)),
             *((f"dagger_ppo_plan_{fc}", seed, True,
                {r: _pair(f"{session(fc, seed)}/eval/dag8ppo_{fc}_s{seed}_m{r:g}") for r in (0.0, 0.3)})
-              for fc in DAGGER_FORECASTS for seed in (0, 1, 2))]
+              for fc in DAGGER_FORECASTS for seed in (0, 1, 2)),
+            *((name, 0, False, {r: _pair(f"s36/eval/{name}_s0_m{r:g}") for r in (0.0, 0.3)}) for name in own)]
 
 
 SETS = {
@@ -301,7 +305,10 @@ SETS = {
                          "crowdmac_tracks forecasts (dagger_plan_crowdmac_tracks) and the true future "
                          "(dagger_plan_oracle); training seeds 0 and 1 of each; and dagger_ppo_plan_* (seeds 0 and "
                          "1, 22 Dec 2026), each student then trained by PPO for 40k steps on the CrowdMAC agents' "
-                         "pool of 40 crowds (agents.train --init-from its DAgger checkpoint)."),
+                         "pool of 40 crowds (agents.train --init-from its DAgger checkpoint); seed 2 of those (23 Dec); "
+                         "dagger_own_plan_* and dagger_own_ppo_plan_* (seed 0, past and crowdmac_tracks, 24 Dec), "
+                         "the same two stages with a teacher on the student's own input (forecast_mpc_persistence, "
+                         "forecast_mpc_crowdmac_tracks; not shipped)."),
     "dropouts_head_track_fp32": (sources_dropouts_head_track_fp32, "docs/records/dropouts_head_track_fp32.json",
                                  "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
                                  "(miss_mode track, rate 0.3, mean 5 frames), 2-core fp32 machine (AMD EPYC, AVX2), "

@@ -3,9 +3,11 @@
 import json
 
 import numpy as np
+import pytest
 import torch
 
-from agents.imitation import DaggerConfig, collect, fit, plan_agreement
+from agents.imitation import (DaggerConfig, _teacher_obs, check_teacher, collect, dagger_env_forecaster, fit,
+                              plan_agreement)
 from agents.observation import ObsConfig
 from agents.planners import make_planner
 from agents.train import main as train_main
@@ -135,3 +137,48 @@ def test_train_cli_plan_policy_with_dagger(tmp_path):
     assert all(0.0 <= r["agree_plan"] <= r["agree_velocity"] <= 1.0 for r in log)
     assert json.loads((out / "final.json").read_text())["policy"] == "plans"
     assert (out / "best.zip").exists()
+
+
+def test_a_teacher_on_the_students_own_input_reads_the_env_forecast():
+    from crowdnav_env.forecasters import MemoForecaster, resolve_forecaster
+
+    env = CrowdNavEnv(forecaster="persistence", miss_rate=0.3)
+    own, oracle = make_planner("forecast_mpc_persistence"), make_planner("forecast_mpc_oracle")
+    obs, _ = env.reset(seed=2001)
+    np.testing.assert_array_equal(_teacher_obs(env, obs, own)["forecast"], obs["forecast"])
+    np.testing.assert_array_equal(_teacher_obs(env, obs, oracle)["forecast"], env.true_future())
+    assert not np.array_equal(obs["forecast"], env.true_future())
+    # round 0 labels with the own-input teacher are its choices on the env's own observation
+    _, labels, _, _ = collect(None, ObsConfig(mode="past"), env, own, [2001], 0.0, np.random.default_rng(0), 0.99,
+                              progress=False)
+    np.testing.assert_array_equal(labels[0], make_planner("forecast_mpc_persistence").predict(obs))
+    memo = MemoForecaster(resolve_forecaster("persistence"))
+    assert dagger_env_forecaster("forecast", memo, oracle) is memo.inner  # DAgger's seeds stay out of the memo
+    assert dagger_env_forecaster("forecast", "oracle", own) == "oracle"
+    assert dagger_env_forecaster("past", None, own) == "persistence" and dagger_env_forecaster("past", None, oracle) is None
+
+
+def test_check_teacher_names_the_forecaster_that_does_not_match():
+    check_teacher("forecast_mpc_crowdmac_tracks", "forecast", "crowdmac_tracks")
+    check_teacher("forecast_mpc_oracle", "forecast", "crowdmac")
+    check_teacher("reactive", "forecast", "crowdmac")
+    check_teacher("forecast_mpc_persistence", "past", "persistence")
+    with pytest.raises(ValueError, match="reads 'crowdmac_tracks' forecasts, the student's are 'crowdmac_refined'"):
+        check_teacher("forecast_mpc_crowdmac_tracks", "forecast", "crowdmac_refined")
+    with pytest.raises(ValueError, match="unknown forecaster 'nonsense'"):
+        check_teacher("forecast_mpc_nonsense", "past", "persistence")
+    with pytest.raises(ValueError, match="unknown planner 'mpc'"):
+        check_teacher("mpc", "past", "persistence")
+    with pytest.raises(SystemExit, match="--dagger-teacher"):
+        train_main(["--obs", "forecast", "--forecaster", "persistence", "--dagger-rounds", "1",
+                    "--dagger-teacher", "forecast_mpc_constant_velocity", "--timesteps", "0"])
+
+
+def test_train_cli_with_an_own_input_teacher(tmp_path):
+    out = tmp_path / "own"
+    train_main(["--obs", "past", "--policy", "plans", "--miss-rate", "0.3", "--timesteps", "0", "--n-envs", "1",
+                "--out", str(out), "--eval-freq", "0", "--dagger-rounds", "1", "--dagger-episodes", "1",
+                "--dagger-teacher", "forecast_mpc_persistence", "--no-progress"])
+    meta = json.loads((out / "final.json").read_text())
+    assert meta["dagger"][0]["teacher"] == "forecast_mpc_persistence"
+    assert "--dagger-teacher forecast_mpc_persistence" in meta["command"]

@@ -152,6 +152,10 @@ def test_ship_trains_dagger_then_ppo_from_the_dagger_checkpoint(tmp_path, monkey
     monkeypatch.setattr(ship, "TRAINED_DIR", trained)
     assert ship.imitation_stage("dagger_ppo_plan_oracle") == "dagger_plan_oracle" and ship.imitation_stage("ppo_past") is None
     assert ship.dagger_args("dagger_ppo_plan_oracle", 8, 80) == [] and ship.policy_of("dagger_ppo_plan_past") == "plans"
+    assert ship.imitation_stage("dagger_own_ppo_plan_past") == "dagger_own_plan_past"
+    assert ship.dagger_args("dagger_own_plan_past", 8, 80)[-2:] == ["--dagger-teacher", "forecast_mpc_persistence"]
+    assert ship.teacher_of("dagger_own_plan_crowdmac_tracks") == "forecast_mpc_crowdmac_tracks"
+    assert ship.teacher_of("dagger_plan_crowdmac_tracks") == "forecast_mpc_oracle"
     runs = tmp_path / "runs"
     ship.main(["--agents", "dagger_ppo_plan_oracle", "--seeds", "0", "--dagger-rounds", "1", "--dagger-episodes", "1",
                "--timesteps", "256", "--eval-freq", "0", "--runs", str(runs)])

@@ -115,7 +115,7 @@ def test_the_plan_policy_records_give_the_quoted_numbers():
 
 def test_the_plan_dagger_records_give_the_quoted_numbers():
     """docs/navigation.md, "The plan policy taught by the oracle planner": rates, paired tests, gains."""
-    by_key = {k: r for k, r in records_by_key("plan_dagger_fp32").items() if not k.startswith("dagger_ppo_")}
+    by_key = {k: r for k, r in records_by_key("plan_dagger_fp32").items() if k.startswith("dagger_plan_")}
     quoted = {"dagger_plan_past_s0:0": (0.948, 0.052, 0.0), "dagger_plan_past_s0:0.3": (0.962, 0.038, 0.0),
               "dagger_plan_past_s1:0": (0.960, 0.040, 0.0), "dagger_plan_past_s1:0.3": (0.964, 0.036, 0.0),
               "dagger_plan_crowdmac_tracks_s0:0": (0.480, 0.518, 0.002),
@@ -219,3 +219,41 @@ def test_the_dagger_ppo_records_give_the_quoted_numbers():
                                      (2, "0"): (0.8065, 0.8547, (22, 322)), (2, "0.3"): (0.4951, 0.5248, (35, 236)),
                                      ("pooled", "0"): (0.8434, 0.8887, (53, 947)),
                                      ("pooled", "0.3"): (0.5629, 0.5930, (82, 780))}, max_p=1e-30, seeds=(0, 1, 2))
+
+
+def test_the_own_teacher_records_give_the_quoted_numbers():
+    """docs/navigation.md, "A teacher that reads the student's own input": ``dagger_own_*`` (seed 0, not
+    shipped), DAgger only and then PPO, against their own past agent and the oracle-taught recipe."""
+    by_key = {k: r for k, r in records_by_key("plan_dagger_fp32").items() if k.startswith("dagger_own_")}
+    assert all(not r["shipped"] for r in by_key.values())
+    assert_rates(by_key, {"dagger_own_plan_past_s0:0": (0.932, 0.068, 0.0), "dagger_own_plan_past_s0:0.3": (0.966, 0.034, 0.0),
+                          "dagger_own_plan_crowdmac_tracks_s0:0": (0.174, 0.800, 0.026),
+                          "dagger_own_plan_crowdmac_tracks_s0:0.3": (0.436, 0.546, 0.018),
+                          "dagger_own_ppo_plan_past_s0:0": (0.932, 0.068, 0.0),
+                          "dagger_own_ppo_plan_past_s0:0.3": (0.942, 0.058, 0.0),
+                          "dagger_own_ppo_plan_crowdmac_tracks_s0:0": (0.086, 0.762, 0.152),
+                          "dagger_own_ppo_plan_crowdmac_tracks_s0:0.3": (0.362, 0.534, 0.104)})
+    student, tuned = "dagger_own_plan_crowdmac_tracks_s0", "dagger_own_ppo_plan_crowdmac_tracks_s0"
+    planner = ("forecast_mpc_crowdmac_tracks", RECORDS)
+    assert_pair_table(PLAN_DAGGER, {
+        student: {planner: {"0": ((46, 58), (70, 14)), "0.3": ((81, 104), (123, 62))},
+                  ("dagger_plan_crowdmac_tracks_s0", PLAN_DAGGER): {"0": ((180, 39), (34, 187)), "0.3": ((169, 61), (59, 176))}},
+        tuned: {(student, PLAN_DAGGER): {"0": ((54, 73), (30, 74)), "0.3": ((92, 98), (81, 118))},
+                ("dagger_ppo_plan_crowdmac_tracks_s0", PLAN_DAGGER): {"0": ((59, 71), (36, 38)), "0.3": ((93, 121), (120, 90))},
+                planner: {"0": ((51, 82), (35, 23)), "0.3": ((86, 115), (108, 84))}},
+        "dagger_own_plan_past_s0": {("forecast_mpc_persistence", RECORDS): {"0": ((23, 23), (24, 23)), "0.3": ((12, 14), (14, 12))}},
+        "dagger_own_ppo_plan_past_s0": {("dagger_ppo_plan_past_s0", PLAN_DAGGER): {"0": ((22, 129), (182, 18)),
+                                                                                   "0.3": ((26, 88), (92, 25))}}})
+    # (policy, baseline, oracle) -> {rate: (collision reduction, gap closed, discordant collisions)}
+    gains = {(tuned, "dagger_own_ppo_plan_past_s0", "dagger_ppo_plan_oracle_s0"):
+             {"0": (0.9077, 0.9506, (1, 424)), "0.3": (0.6157, 0.6488, (7, 297))},
+             (tuned, "dagger_ppo_plan_past_s0", "dagger_ppo_plan_oracle_s0"):
+             {"0": (0.8576, 0.9217, (19, 278)), "0.3": (0.5520, 0.5868, (35, 258))},
+             (student, "dagger_own_plan_past_s0", "dagger_plan_oracle_s0"):
+             {"0": (0.8133, 0.8460, (5, 384)), "0.3": (0.5487, 0.5761, (8, 273))}}
+    for agents_, by_rate in gains.items():
+        for rate, want in by_rate.items():
+            res = compare(*(episodes_from_records(PLAN_DAGGER, f"{a}:{rate}") for a in agents_))
+            assert (res["collision_reduction"], res["gap_closed"]) == pytest.approx(want[:2], abs=5e-4)
+            assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want[2]
+            assert res["collisions"]["p_value"] < 1e-30
