@@ -160,15 +160,24 @@ def assert_gains(family: str, quoted: dict, max_p: float = 1.0, seeds: tuple[int
     ``<family>_crowdmac_tracks`` against ``<family>_past`` with ``<family>_oracle`` for the gap, seed
     for seed and pooled over ``seeds``; each with McNemar's p below ``max_p``."""
     def seed_for_seed(seed: int, rate: str) -> dict:
-        return compare(*(episodes_from_records(PLAN_DAGGER, f"{family}_{fc}_s{seed}:{rate}")
-                         for fc in ("crowdmac_tracks", "past", "oracle")))
+        return compare_specs(*(f"{family}_{fc}_s{seed}:{rate}" for fc in ("crowdmac_tracks", "past", "oracle")))
 
     for (seed, rate), want in quoted.items():
         res = pooled([seed_for_seed(s, rate) for s in seeds]) if seed == "pooled" else seed_for_seed(seed, rate)
-        assert res["collision_reduction"] == pytest.approx(want[0], abs=5e-4)
-        assert res["gap_closed"] == pytest.approx(want[1], abs=5e-4)
-        assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want[2]
-        assert res["collisions"]["p_value"] < max_p
+        assert_gain(res, want, max_p)
+
+
+def compare_specs(*specs: str) -> dict:
+    """:func:`agents.compare.compare` of the plan_dagger_fp32 records named "AGENT_sSEED:RATE"."""
+    return compare(*(episodes_from_records(PLAN_DAGGER, spec) for spec in specs))
+
+
+def assert_gain(res: dict, want: tuple, max_p: float) -> None:
+    """``res`` (a :func:`compare` result) has the quoted (reduction, gap closed, discordant collisions), p < ``max_p``."""
+    assert res["collision_reduction"] == pytest.approx(want[0], abs=5e-4)
+    assert res["gap_closed"] == pytest.approx(want[1], abs=5e-4)
+    assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want[2]
+    assert res["collisions"]["p_value"] < max_p
 
 
 def test_the_dagger_ppo_records_give_the_quoted_numbers():
@@ -251,9 +260,6 @@ def test_the_own_teacher_records_give_the_quoted_numbers():
              {"0": (0.8576, 0.9217, (19, 278)), "0.3": (0.5520, 0.5868, (35, 258))},
              (student, "dagger_own_plan_past_s0", "dagger_plan_oracle_s0"):
              {"0": (0.8133, 0.8460, (5, 384)), "0.3": (0.5487, 0.5761, (8, 273))}}
-    for agents_, by_rate in gains.items():
+    for triple, by_rate in gains.items():
         for rate, want in by_rate.items():
-            res = compare(*(episodes_from_records(PLAN_DAGGER, f"{a}:{rate}") for a in agents_))
-            assert (res["collision_reduction"], res["gap_closed"]) == pytest.approx(want[:2], abs=5e-4)
-            assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want[2]
-            assert res["collisions"]["p_value"] < 1e-30
+            assert_gain(compare_specs(*(f"{a}:{rate}" for a in triple)), want, max_p=1e-30)
