@@ -134,15 +134,36 @@ def resolve_agent(agent: Any) -> Any:
     return agent
 
 
+def forecast_every_of(agent: Any, override: int | None = None) -> int:
+    """How often the env runs ``agent``'s forecaster: ``override``, else what the agent was trained
+    with (a policy's sidecar), else every step."""
+    return int(override) if override is not None else int(getattr(agent, "forecast_every", 1))
+
+
+def forecast_between_of(agent: Any, override: str | None = None, every: int | None = None) -> str | None:
+    """The cheaper forecaster the env fuses in between ``agent``'s forecaster runs: ``override``, else
+    the agent's own (a policy trained with one) unless ``every`` (:func:`forecast_every_of`'s
+    override) makes it forecast every step, else none."""
+    if override is not None:
+        return override
+    return getattr(agent, "forecast_between", None) if forecast_every_of(agent, every) > 1 else None
+
+
 def run_episodes(agent: Any, seeds: Iterable[int], miss_rate: float, miss_mode: str = "iid",
                  scenario: str = "crossing", forecaster: Any = None, progress: bool = True,
-                 video: str | Path | None = None, video_episodes: int = 3) -> list[dict[str, Any]]:
-    """One dict per episode: seed, outcome, steps, path length, min gap, discomfort steps."""
+                 video: str | Path | None = None, video_episodes: int = 3,
+                 forecast_every: int | None = None, forecast_between: str | None = None) -> list[dict[str, Any]]:
+    """One dict per episode: seed, outcome, steps, path length, min gap, discomfort steps.
+    ``forecast_every``: the env's (CrowdNavEnv); None: the agent's own (a policy trained with one), else 1.
+    ``forecast_between``: CrowdNavEnv's (the cheaper forecaster fused in at the steps between);
+    None: the agent's own, else none."""
     agent = resolve_agent(agent)
     fc = getattr(agent, "forecaster", None)
     if forecaster is not None and fc is not None:
         fc = forecaster  # the agent uses forecasts: --forecaster chooses which
     env = CrowdNavEnv(scenario=scenario, miss_rate=miss_rate, miss_mode=miss_mode, forecaster=fc,
+                      forecast_every=forecast_every_of(agent, forecast_every),
+                      forecast_between=forecast_between_of(agent, forecast_between, forecast_every),
                       render_mode="rgb_array" if video else None)
     seeds = list(seeds)
     it = seeds
@@ -208,7 +229,8 @@ def seed_chunks(seeds: Sequence[int], workers: int) -> list[list[int]]:
 
 def run_episodes_parallel(agent: Any, seeds: Sequence[int], workers: int, miss_rate: float, miss_mode: str = "iid",
                           scenario: str = "crossing", forecaster: Any = None, progress: bool = True,
-                          threads: int | None = 1) -> list[dict[str, Any]]:
+                          threads: int | None = 1, forecast_every: int | None = None,
+                          forecast_between: str | None = None) -> list[dict[str, Any]]:
     """:func:`run_episodes` split over ``workers`` processes, in seed order: the same episodes.
 
     Why: an episode depends only on its seed (the env is reset with it, the robot is the same
@@ -224,7 +246,8 @@ def run_episodes_parallel(agent: Any, seeds: Sequence[int], workers: int, miss_r
     seeds = [int(s) for s in seeds]
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
-    kwargs = {"miss_rate": miss_rate, "miss_mode": miss_mode, "scenario": scenario, "forecaster": forecaster}
+    kwargs = {"miss_rate": miss_rate, "miss_mode": miss_mode, "scenario": scenario, "forecaster": forecaster,
+              "forecast_every": forecast_every, "forecast_between": forecast_between}
     parts = spawn_map(_worker_chunk, seed_chunks(seeds, workers), workers, _init_worker, (agent, kwargs, threads),
                       desc=f"{getattr(agent, 'name', agent)} miss={miss_rate}", unit="episode", total=len(seeds),
                       count=len, progress=progress)
@@ -257,13 +280,17 @@ def summarise(episodes: list[dict[str, Any]], agent: str, miss_rate: float, miss
 def evaluate(agent_name_or_obj: Any, episodes: int = 500, miss_rate: float = 0.0, miss_mode: str = "iid",
              scenario: str = "crossing", seeds: Sequence[int] | None = None, forecaster: Any = None,
              progress: bool = True, return_episodes: bool = False, video: str | Path | None = None,
-             threads: int | None = 1, workers: int = 1):
+             threads: int | None = 1, workers: int = 1, forecast_every: int | None = None,
+             forecast_between: str | None = None):
     """Run ``episodes`` episodes (the first of ``seeds``, default test seeds 1000-1499) -> record.
 
     With ``return_episodes=True`` returns ``(record, per_episode_list)`` for paired tests.
     ``threads``: torch intra-op threads to use (process-wide; None leaves them alone), see
     :func:`set_threads`. ``workers`` > 1 spreads the episodes over that many processes, each
     with ``threads`` threads; the episodes are the same (:func:`run_episodes_parallel`).
+    ``forecast_every``: run the forecaster every this many steps (:func:`forecast_every_of`); a
+    value other than the agent's own is named in the record's agent (``name@every3``).
+    ``forecast_between``: the cheaper forecaster fused in at the steps between (``name@every3+coast``).
     """
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
@@ -278,13 +305,18 @@ def evaluate(agent_name_or_obj: Any, episodes: int = 500, miss_rate: float = 0.0
     if workers > 1:  # each worker loads the agent itself from its name or path
         source = agent_name_or_obj if isinstance(agent_name_or_obj, (str, Path)) else agent
         eps = run_episodes_parallel(source, seeds[:episodes], workers, miss_rate, miss_mode, scenario, forecaster,
-                                    progress, threads)
+                                    progress, threads, forecast_every, forecast_between)
     else:
-        eps = run_episodes(agent, seeds[:episodes], miss_rate, miss_mode, scenario, forecaster, progress, video)
+        eps = run_episodes(agent, seeds[:episodes], miss_rate, miss_mode, scenario, forecaster, progress, video,
+                           forecast_every=forecast_every, forecast_between=forecast_between)
     name = agent_name_or_obj if isinstance(agent_name_or_obj, str) else getattr(agent, "name", type(agent).__name__)
     if forecaster is not None and getattr(agent, "forecaster", None) is not None and isinstance(forecaster, str):
         base = name.split("/")[-1]
         name = base if base.endswith(forecaster) else f"{base}[{forecaster}]"
+    if forecast_every is not None and forecast_every != getattr(agent, "forecast_every", 1):
+        name = f"{name}@every{forecast_every}"
+    if forecast_between is not None and forecast_between != getattr(agent, "forecast_between", None):
+        name = f"{name}+{forecast_between}"
     rec = summarise(eps, str(name), miss_rate, miss_mode)
     return (rec, eps) if return_episodes else rec
 
@@ -307,6 +339,12 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any] | list[dict[str, A
     ap.add_argument("--scenario", default="crossing")
     ap.add_argument("--seeds", default=None, help="A-B inclusive (default 1000-1499, the test seeds)")
     ap.add_argument("--forecaster", default=None, help="override the forecaster of an agent that uses one")
+    ap.add_argument("--forecast-every", type=int, default=None,
+                    help="run the forecaster every K env steps, the last forecast moved on in between "
+                         "(CrowdNavEnv forecast_every; default: the agent's own, 1 for planners)")
+    ap.add_argument("--forecast-between", default=None,
+                    help="with --forecast-every: a cheaper forecaster run at the steps between, fused cell-wise (max) "
+                         "with the moved-on forecast (CrowdNavEnv forecast_between), e.g. constant_velocity_coast")
     ap.add_argument("--json", default=None, help="write the record here ({agent} in the path: one file per agent)")
     ap.add_argument("--per-episode", default=None,
                     help="write per-episode outcomes here, for paired tests ({agent} in the path: one file per agent)")
@@ -327,7 +365,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any] | list[dict[str, A
         for flag, path in (("--json", a.json), ("--per-episode", a.per_episode)):
             if path and "{agent}" not in path:
                 ap.error(f"{flag} {path!r} with several agents: put {{agent}} in the path (one file per agent)")
-        for flag, value in (("--forecaster", a.forecaster), ("--video", a.video)):
+        for flag, value in (("--forecaster", a.forecaster), ("--video", a.video), ("--forecast-every", a.forecast_every),
+                            ("--forecast-between", a.forecast_between)):
             if value is not None:
                 ap.error(f"{flag} takes one agent")
         labels = [_file_label(n) for n in a.agent]
@@ -340,7 +379,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any] | list[dict[str, A
     else:
         results = [evaluate(a.agent[0], a.episodes, a.miss_rate, a.miss_mode, a.scenario, seeds, a.forecaster,
                             progress=not a.no_progress, return_episodes=True, video=a.video, threads=a.threads,
-                            workers=a.workers)]
+                            workers=a.workers, forecast_every=a.forecast_every,
+                            forecast_between=a.forecast_between)]
     print(json.dumps([rec for rec, _ in results] if many else results[0][0], indent=2))
     for rec, eps in results:
         for path, obj in ((a.json, rec), (a.per_episode, eps)):

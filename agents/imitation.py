@@ -36,9 +36,11 @@ seeds ``2000 + 1000 * seed + i``), never a validation or test seed.
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -50,6 +52,7 @@ from .observation import ObsConfig, adapt_single
 from .planners import make_planner
 
 if TYPE_CHECKING:
+    from .train import Args
     from .plan_policy import PlanFeatures
 
 
@@ -267,3 +270,22 @@ def dagger(model: Any, cfg: ObsConfig, forecaster: Any, env_kwargs: dict[str, An
 
 
 __all__ = ["DaggerConfig", "check_teacher", "dagger", "dagger_env_forecaster", "collect", "fit", "plan_agreement"]
+
+
+def imitate(args: "Args", model: Any, cfg: Any, fc: Any, out: Path, meta: dict[str, Any],
+            env_kwargs: dict[str, Any]) -> list[dict[str, Any]]:
+    """``agents.train``'s DAgger stage: :func:`dagger` as ``args`` say on envs made with
+    ``env_kwargs``; writes ``dagger.jsonl`` and the resume checkpoint; returns the per-round log."""
+    from .policy_agent import save_agent
+
+    if args.algo != "ppo":
+        raise SystemExit("--dagger-rounds needs --algo ppo (it fits PPO's policy: the action mean or the plan logits)")
+    dc = DaggerConfig(rounds=args.dagger_rounds, episodes_per_round=args.dagger_episodes, gamma=args.gamma,
+                      teacher=args.dagger_teacher)
+    log = dagger(model, cfg, fc, env_kwargs, 2000 + 1000 * args.seed + 500_000, dc, args.seed, args.progress,
+                 plans=args.policy == "plans")
+    with open(out / "dagger.jsonl", "w") as fh:
+        fh.writelines(json.dumps(row) + "\n" for row in log)
+    save_agent(model, out / "checkpoint.zip", {**meta, "num_timesteps": 0, "dagger": log})
+    return log
+

@@ -11,6 +11,7 @@ Only load files shipped in this package (``agents/trained/``) or ones you create
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -27,11 +28,28 @@ def meta_path(zip_path: str | Path) -> Path:
     return p.with_suffix(".json")
 
 
+def save_agent(model: Any, path: str | Path, meta: dict[str, Any]) -> None:
+    """Write ``path`` (.zip) and its JSON sidecar atomically (temp file + rename), sidecar first, so
+    a run killed mid-write leaves the previous checkpoint whole."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    side = meta_path(path)
+    tmp_side = side.with_suffix(".json.tmp")
+    tmp_side.write_text(json.dumps(meta, indent=2))
+    os.replace(tmp_side, side)
+    tmp = path.with_name(path.stem + ".tmp.zip")
+    model.save(str(tmp))
+    os.replace(tmp, path)
+
+
 class PolicyAgent:
     """SB3 model + obs config. ``predict`` takes the env's raw obs and returns a deterministic action."""
 
-    def __init__(self, model: Any, cfg: ObsConfig, forecaster: str | None, name: str = "policy", plans: bool = False):
+    def __init__(self, model: Any, cfg: ObsConfig, forecaster: str | None, name: str = "policy", plans: bool = False,
+                 forecast_every: int = 1, forecast_between: str | None = None):
         self.model, self.cfg, self.name = model, cfg, name
+        self.forecast_every = int(forecast_every)  # env steps between forecaster runs, as in training
+        self.forecast_between = forecast_between  # the cheaper forecaster fused in between, as in training
         self.plans = None  # the plan policy's feature geometry (agents/plan_policy.py), when it is one
         if plans:
             from .plan_policy import PlanFeatures
@@ -75,4 +93,5 @@ class PolicyAgent:
         torch.set_num_threads(1)  # batch-1 inference: threads only add overhead
         model = (PPO if algo == "ppo" else SAC).load(str(path), device="cpu")
         return cls(model, ObsConfig.from_dict(meta["obs"]), meta.get("forecaster"), name or path.stem,
-                   plans=policy == "plans")
+                   plans=policy == "plans", forecast_every=meta.get("forecast_every", 1),
+                   forecast_between=meta.get("forecast_between"))

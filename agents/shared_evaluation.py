@@ -26,7 +26,7 @@ from typing import Any, Sequence
 from crowdnav_env.env import CrowdNavEnv
 from crowdnav_env.forecasters import MemoForecaster, is_oracle, resolve_forecaster
 
-from .evaluate import TEST_SEEDS, resolve_agent, run_episode, set_threads, summarise
+from .evaluate import TEST_SEEDS, forecast_between_of, forecast_every_of, resolve_agent, run_episode, set_threads, summarise
 
 
 def shares_forecasts(spec: Any) -> bool:
@@ -50,16 +50,20 @@ def evaluate_sharing_forecasts(agents: Sequence[str | Path | Any], episodes: int
         set_threads(threads)
     names = [a if isinstance(a, str) else getattr(obj, "name", type(obj).__name__)  # as evaluate() names them
              for a, obj in zip(agents, loaded)]
-    envs: dict[Any, CrowdNavEnv] = {}  # forecaster spec -> an env whose forecaster is its memo
+    def rate(obj: Any) -> tuple[int, str | None]:  # how often the agent's env forecasts (CrowdNavEnv)
+        return forecast_every_of(obj), forecast_between_of(obj)
+
+    envs: dict[Any, CrowdNavEnv] = {}  # (forecaster spec, rate) -> an env whose forecaster is its memo
     for name, obj in zip(names, loaded):
         spec = getattr(obj, "forecaster", None)
         if spec is None:
             raise ValueError(f"agent {name!r} reads no forecaster: evaluate it with agents.evaluate.evaluate")
         if not shares_forecasts(spec):
             raise ValueError(f"agent {name!r} reads {spec!r}, which needs the simulator and cannot be shared")
-        if spec not in envs:
-            envs[spec] = CrowdNavEnv(scenario=scenario, miss_rate=miss_rate, miss_mode=miss_mode,
-                                     forecaster=MemoForecaster(resolve_forecaster(spec)))
+        if (spec, rate(obj)) not in envs:
+            envs[spec, rate(obj)] = CrowdNavEnv(scenario=scenario, miss_rate=miss_rate, miss_mode=miss_mode,
+                                                forecaster=MemoForecaster(resolve_forecaster(spec)),
+                                                forecast_every=rate(obj)[0], forecast_between=rate(obj)[1])
     seeds = list(TEST_SEEDS if seeds is None else seeds)
     if episodes > len(seeds):
         raise ValueError(f"{episodes} episodes requested but only {len(seeds)} seeds given")
@@ -71,7 +75,7 @@ def evaluate_sharing_forecasts(agents: Sequence[str | Path | Any], episodes: int
     runs: list[list[dict[str, Any]]] = [[] for _ in loaded]
     for seed in it:
         for agent, eps in zip(loaded, runs):
-            eps.append(run_episode(envs[agent.forecaster], agent, int(seed)))
+            eps.append(run_episode(envs[agent.forecaster, rate(agent)], agent, int(seed)))
         for env in envs.values():
             env.forecaster.forget()  # the next seed's maps differ from this one's
     return [(summarise(eps, name, miss_rate, miss_mode), eps) for name, eps in zip(names, runs)]

@@ -86,7 +86,7 @@ def slim_copy(src: Path, dst: Path) -> None:
     file). The shipped file is for evaluation; resume training from the run's checkpoint instead."""
     from .policy_agent import PolicyAgent
 
-    from .train import save_agent
+    from .policy_agent import save_agent
 
     model = PolicyAgent.load(src).model
     pol = model.policy

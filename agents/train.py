@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import shlex
 import sys
 import time
@@ -30,6 +29,9 @@ from typing import Any, Sequence
 import numpy as np
 
 from crowdnav_env.cli import parse_dataclass
+
+from .imitation import check_teacher, imitate
+from .policy_agent import meta_path, save_agent
 
 
 @dataclass
@@ -95,6 +97,12 @@ class Args:
     """checkpoint every this many env steps"""
     threads: int = 1
     """torch threads (leave 1 on a shared 2-core machine)"""
+    forecast_every: int = 1
+    """run the forecaster every K env steps; in between the policy sees the last forecast moved on (CrowdNavEnv
+    forecast_every; evaluation uses the same K, from the sidecar)"""
+    forecast_between: str = ""
+    """with --forecast-every K > 1: a cheaper forecaster (e.g. constant_velocity_coast) run at the steps between,
+    fused cell-wise (max) into the moved-on forecast (CrowdNavEnv forecast_between; saved in the sidecar)"""
     forecast_threads: int = 2
     """torch threads for the training envs' forecasts only (the env subprocesses wait then; 0: as --threads)"""
     progress: bool = True
@@ -124,11 +132,16 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
         raise SystemExit(f"--policy {args.policy!r}; valid: cnn, plans")
     if args.policy == "plans" and (args.algo != "ppo" or args.obs == "state"):
         raise SystemExit("--policy plans needs --algo ppo and --obs past or forecast")
+    if not 1 <= args.forecast_every <= 12:
+        raise SystemExit(f"--forecast-every {args.forecast_every}: valid 1-12 env steps (the forecast's 12 frames)")
+    if args.forecast_between and (args.forecast_every == 1 or args.obs != "forecast" or args.forecaster == "oracle"):
+        raise SystemExit(f"--forecast-between {args.forecast_between}: needs --obs forecast with a learned or "
+                         "classical --forecaster and --forecast-every > 1")
+    if args.forecast_every > 1 and args.prefill_pool:
+        raise SystemExit("--prefill-pool forecasts every step of the pool: not with --forecast-every > 1")
     if args.init_from and args.dagger_rounds:
         raise SystemExit("--init-from and --dagger-rounds: choose one start (the --init-from agent's own DAgger log is kept)")
     if args.dagger_rounds:
-        from .imitation import check_teacher
-
         try:
             check_teacher(args.dagger_teacher, args.obs, args.forecaster)
         except ValueError as e:
@@ -153,18 +166,6 @@ def command_line(args: Args) -> str:
         else:
             parts.append(f"--{flag} {shlex.quote(str(value))}")
     return "python -m agents.train " + " ".join(parts)
-
-
-def save_agent(model: Any, path: Path, meta: dict[str, Any]) -> None:
-    """Write ``path`` (.zip) and its JSON sidecar atomically (temp file + rename), sidecar first."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    side = path.with_suffix(".json")
-    tmp_side = side.with_suffix(".json.tmp")
-    tmp_side.write_text(json.dumps(meta, indent=2))
-    os.replace(tmp_side, side)
-    tmp = path.with_name(path.stem + ".tmp.zip")
-    model.save(str(tmp))
-    os.replace(tmp, path)
 
 
 def build(args: Args, forecaster_obj: Any = None):
@@ -201,7 +202,8 @@ def build(args: Args, forecaster_obj: Any = None):
 def env_kwargs(args: Args) -> dict[str, Any]:
     """The CrowdNav-v0 arguments of the training envs."""
     return dict(scenario=args.scenario, miss_rate=args.miss_rate, miss_mode=args.miss_mode,
-                collision_penalty=args.collision_penalty)
+                collision_penalty=args.collision_penalty, forecast_every=args.forecast_every,
+                forecast_between=args.forecast_between or None)
 
 
 def prefill(args: Args, venv: Any) -> dict[str, Any] | None:
@@ -280,7 +282,8 @@ def make_callbacks(args: Args, cfg: Any, fc: Any, meta: dict[str, Any], out: Pat
 
     def validate(model: Any, timesteps: int, best: tuple[float, float], logger: Any = None) -> tuple[float, float]:
         """Validation episodes -> evaluations.jsonl; keeps best.zip. Returns the new best."""
-        agent = PolicyAgent(model, cfg, fc, name="validation", plans=args.policy == "plans")
+        agent = PolicyAgent(model, cfg, fc, name="validation", plans=args.policy == "plans",
+                            forecast_every=args.forecast_every, forecast_between=args.forecast_between or None)
         rec = evaluate(agent, args.eval_episodes, args.miss_rate, args.miss_mode, args.scenario,
                        seeds=range(args.eval_episodes), progress=False, threads=args.threads)
         if logger is not None:
@@ -299,28 +302,10 @@ def make_callbacks(args: Args, cfg: Any, fc: Any, meta: dict[str, Any], out: Pat
     return [Checkpoint(), Validation()], validate
 
 
-def imitate(args: Args, model: Any, cfg: Any, fc: Any, out: Path, meta: dict[str, Any]) -> list[dict[str, Any]]:
-    """DAgger initialisation (agents/imitation.py); writes dagger.jsonl and the resume checkpoint;
-    returns the per-round log."""
-    from .imitation import DaggerConfig, dagger
-
-    if args.algo != "ppo":
-        raise SystemExit("--dagger-rounds needs --algo ppo (it fits PPO's policy: the action mean or the plan logits)")
-    dc = DaggerConfig(rounds=args.dagger_rounds, episodes_per_round=args.dagger_episodes, gamma=args.gamma,
-                      teacher=args.dagger_teacher)
-    env_kwargs = dict(scenario=args.scenario, miss_rate=args.miss_rate, miss_mode=args.miss_mode,
-                      collision_penalty=args.collision_penalty)
-    log = dagger(model, cfg, fc, env_kwargs, 2000 + 1000 * args.seed + 500_000, dc, args.seed, args.progress,
-                 plans=args.policy == "plans")
-    with open(out / "dagger.jsonl", "w") as fh:
-        fh.writelines(json.dumps(row) + "\n" for row in log)
-    save_agent(model, out / "checkpoint.zip", {**meta, "num_timesteps": 0, "dagger": log})
-    return log
-
-
 def initial_agent(args: Args, meta: dict[str, Any]) -> Path:
     """The ``--init-from`` agent's path, after checking that it is one this run can continue."""
-    path, side = Path(args.init_from), Path(args.init_from).with_suffix(".json")
+    path = Path(args.init_from)
+    side = meta_path(path)
     if path.suffix != ".zip" or not path.exists() or not side.exists():
         raise SystemExit(f"--init-from {path}: need a saved agent (.zip) with its .json sidecar")
     try:
@@ -352,7 +337,8 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
     cmd = command_line(args)
     meta = {"algo": args.algo, "policy": args.policy, "obs": cfg.to_dict(), "forecaster": args.forecaster if args.obs == "forecast" else None,
             "miss_rate": args.miss_rate, "miss_mode": args.miss_mode, "scenario": args.scenario, "seed": args.seed,
-            "timesteps": args.timesteps, "command": cmd, **({"init_from": args.init_from} if args.init_from else {})}
+            "timesteps": args.timesteps, "forecast_every": args.forecast_every,
+            "forecast_between": args.forecast_between or None, "command": cmd, **({"init_from": args.init_from} if args.init_from else {})}
     algo = PPO if args.algo == "ppo" else SAC
     ckpt = out / "checkpoint.zip"
     start = ckpt if ckpt.exists() else (initial_agent(args, meta) if args.init_from else None)
@@ -378,7 +364,7 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
         else:
             model = SAC("MultiInputPolicy", venv, buffer_size=100_000, learning_starts=1000, **common)
     if not ckpt.exists() and args.dagger_rounds > 0:
-        meta = {**meta, "dagger": imitate(args, model, cfg, fc, out, meta)}  # in every sidecar from here on
+        meta = {**meta, "dagger": imitate(args, model, cfg, fc, out, meta, env_kwargs(args))}  # in every sidecar from here on
         if args.eval_freq > 0:  # the imitated policy is the first candidate for best.zip
             make_callbacks(args, cfg, fc, meta, out)[1](model, 0, NO_SCORE)
     callbacks, _ = make_callbacks(args, cfg, fc, meta, out)  # reads the validation log so far

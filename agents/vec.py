@@ -52,8 +52,8 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecEnvWrapper, VecMonitor
 
 from crowdnav_env.env import CrowdNavEnv
-from crowdnav_env.forecasters import (T_OBS, Forecaster, MemoForecaster, is_oracle, map_digest, resolve_forecaster,
-                                      run_forecast, uses_points)
+from crowdnav_env.forecasters import (T_OBS, T_PRED, Forecaster, MemoForecaster, is_oracle, map_digest,
+                                      resolve_forecaster, run_forecast, shift_forecast, uses_points)
 
 from .observation import ObsConfig, ego_maps, robot_features
 
@@ -85,6 +85,9 @@ class SubprocAdapter(gym.Wrapper):
         sp: dict[str, spaces.Space] = {"robot": spaces.Box(-np.inf, np.inf, (7,), dtype=np.float32)}
         if n_maps:
             sp["maps"] = spaces.Box(0.0, np.inf, (n_maps, s, s), dtype=np.float32)
+        self.forecast_every = int(env.unwrapped.config["forecast_every"])
+        if send_density and self.forecast_every > 1:
+            sp["age"] = spaces.Box(0, self.forecast_every - 1, (1,), dtype=np.int64)  # steps since a forecast was due
         if send_density:
             m = env.unwrapped.grid.size_px
             if self.maps_on_request:
@@ -106,6 +109,8 @@ class SubprocAdapter(gym.Wrapper):
         out["maps"] = ego_maps(maps[None], uv, cfg)[0]
         if self.send_density:
             out["uv"] = uv[0]
+            if self.forecast_every > 1:
+                out["age"] = np.array([env.steps % self.forecast_every], dtype=np.int64)
             if self.maps_on_request:
                 key = map_digest(obs["density"])
                 self._recent.pop(key, None)
@@ -131,7 +136,9 @@ class SubprocAdapter(gym.Wrapper):
         if env.config["robot_visible"]:
             self._cache.clear()  # the future is re-simulated every step
         out = []
+        age = env.steps % self.forecast_every  # forecast_every > 1: the true future as of `age` steps ago
         for k in frames:
+            k = min(k, T_PRED - 1 - age)  # past that answer's horizon: its last frame (CrowdNavEnv's shift)
             key = env.steps + k + 1  # absolute frame index
             if key not in self._cache:
                 self._cache[key] = env.grid.rasterize(fut[k])
@@ -181,10 +188,13 @@ class ForecastVecWrapper(VecEnvWrapper):
         forecaster: a learned/map forecaster (name or object), or None (past/state/oracle).
         forecast_threads: torch threads for the forecast call only (module docstring); 0 leaves
             the process's setting.
+        between: with envs that run the forecaster every K > 1 steps, a cheaper forecaster for the
+            steps between, fused cell-wise (max) into the moved-on answer (CrowdNavEnv's
+            ``forecast_between``); remembered like ``forecaster`` when that is a memo.
     """
 
     def __init__(self, venv: VecEnv, cfg: ObsConfig, forecaster: str | Forecaster | None = None,
-                 forecast_threads: int = 0):
+                 forecast_threads: int = 0, between: str | Forecaster | None = None):
         super().__init__(venv, observation_space=cfg.observation_space())
         self.cfg = cfg
         if forecast_threads < 0:
@@ -203,14 +213,24 @@ class ForecastVecWrapper(VecEnvWrapper):
         if "digest" in sent and not isinstance(self.forecaster, MemoForecaster):
             raise ValueError("envs that send map digests (maps_on_request) need a MemoForecaster, "
                              f"got {type(self.forecaster).__name__}")
-        self.forecast_calls = 0  # one per reset/step: tests check the batching
+        self.between = resolve_forecaster(between) if self.forecaster is not None else None
+        if self.between is not None:
+            if is_oracle(self.between):
+                raise ValueError("the oracle cannot be the forecaster between runs")
+            if "age" not in sent:
+                raise ValueError("a forecaster between runs needs envs with forecast_every > 1")
+            if isinstance(self.forecaster, MemoForecaster) and not isinstance(self.between, MemoForecaster):
+                self.between = MemoForecaster(self.between, self.forecaster.max_bytes)
+        self._fresh: dict[int, np.ndarray] = {}  # env -> its last forecast (envs with forecast_every > 1)
+        self.forecast_calls = 0  # one per reset/step that forecasts: tests check the batching
         self.maps_fetched = 0  # map stacks fetched from the envs (maps_on_request)
         self.pool_seeds: range = range(0)  # the episode seeds of the crowd pool (make_vec_env sets them)
 
-    def _forecast(self, batch: dict[str, np.ndarray], owners: list[int]) -> np.ndarray:
-        """Forecasts for the batch; ``owners[i]``: the env that sent row i."""
+    def _forecast(self, batch: dict[str, np.ndarray], owners: list[int], forecaster: Any = None) -> np.ndarray:
+        """``forecaster``'s (default: the wrapper's) forecasts for the batch; ``owners[i]``: the env that sent row i."""
+        forecaster = self.forecaster if forecaster is None else forecaster
         if "density" in batch:
-            return run_forecast(self.forecaster, batch["density"])  # maps only: points stay in the subprocesses
+            return run_forecast(forecaster, batch["density"])  # maps only: points stay in the subprocesses
         keys = [d.tobytes() for d in batch["digest"]]
 
         def fetch(missing: list[bytes]) -> np.ndarray:
@@ -224,11 +244,49 @@ class ForecastVecWrapper(VecEnvWrapper):
                 raise RuntimeError(f"envs {envs} no longer hold the maps of digests {lost}")
             self.maps_fetched += len(missing)
             rows = [got[k] for k in missing]
-            if self.forecaster.needs_points:  # (maps, detections) pairs
-                return np.stack([r[0] for r in rows]), [r[1] for r in rows]
-            return np.stack(rows)
+            if not isinstance(rows[0], tuple):  # maps only: the envs send no points
+                if forecaster.needs_points:
+                    raise RuntimeError(f"{forecaster.name!r} reads detections, but the envs send maps only "
+                                       "(make_vec_env sets send_points for the forecasters it is given)")
+                return np.stack(rows)
+            maps = np.stack([r[0] for r in rows])  # (maps, detections) pairs
+            return (maps, [r[1] for r in rows]) if forecaster.needs_points else maps
 
-        return self.forecaster.forecast_keys(keys, fetch)
+        return forecaster.forecast_keys(keys, fetch)
+
+    def _forecasts(self, batch: dict[str, np.ndarray], owners: list[int], n: int) -> np.ndarray:
+        """Every row's forecast: the forecaster's, for the rows whose env is due one (all rows unless
+        the envs run with ``forecast_every`` > 1), and for the others their env's last answer
+        moved on by the steps since (``CrowdNavEnv``'s rule), fused with ``between``'s answer when
+        there is one. Rows ``< n`` are the envs' current observations, which alone renew an env's
+        last answer (a terminal observation belongs to the episode that just ended)."""
+        ages = batch["age"][:, 0] if "age" in batch else np.zeros(len(owners), dtype=np.int64)
+        due = np.flatnonzero(ages == 0)
+        fc: np.ndarray | None = None
+        if len(due):
+            with torch_threads(self.forecast_threads):
+                got = self._forecast({k: v[due] for k, v in batch.items()} if len(due) < len(owners) else batch,
+                                     [owners[i] for i in due])
+            self.forecast_calls += 1
+            if len(due) == len(owners):
+                fc = got
+            else:
+                fc = np.empty((len(owners),) + got.shape[1:], dtype=got.dtype)
+                fc[due] = got
+        late = np.flatnonzero(ages > 0)
+        cheap = None
+        if self.between is not None and len(late):
+            cheap = self._forecast({k: v[late] for k, v in batch.items()}, [owners[i] for i in late], self.between)
+        for j, i in enumerate(late):
+            last = self._fresh.get(owners[i])
+            if last is None:
+                raise RuntimeError(f"env {owners[i]} is {ages[i]} steps past a forecast this wrapper never made")
+            if fc is None:
+                fc = np.empty((len(owners),) + last.shape, dtype=last.dtype)
+            fc[i] = shift_forecast(last, int(ages[i]), None if cheap is None else cheap[j])
+        for i in due[due < n]:
+            self._fresh[owners[i]] = fc[i]
+        return fc
 
     def _adapt(self, obs: dict[str, np.ndarray], extra: list[dict[str, np.ndarray]], extra_env: list[int] = ()
                ) -> tuple[dict[str, np.ndarray], list[dict[str, np.ndarray]]]:
@@ -240,9 +298,7 @@ class ForecastVecWrapper(VecEnvWrapper):
         if "maps" in batch:
             out["maps"] = batch["maps"]
         if self.forecaster is not None:
-            with torch_threads(self.forecast_threads):
-                fc = self._forecast(batch, list(range(n)) + list(extra_env))
-            self.forecast_calls += 1
+            fc = self._forecasts(batch, list(range(n)) + list(extra_env), n)
             crops = ego_maps(fc[:, list(self.cfg.forecast_frames)], batch["uv"].astype(np.float64), self.cfg)
             out["maps"] = np.concatenate([out["maps"], crops], axis=1)
         main = {k: v[:n] for k, v in out.items()}
@@ -276,12 +332,15 @@ def env_factory(cfg: ObsConfig, oracle: bool, send_density: bool, env_kwargs: di
 
 def make_vec_env(cfg: ObsConfig, n_envs: int, seed: int, forecaster: str | Forecaster | None = None,
                  subprocess: bool = True, monitor: bool = True, pool: int = 0, pool_base: int | None = None,
-                 forecast_threads: int = 0, **env_kwargs: Any) -> ForecastVecWrapper:
+                 forecast_threads: int = 0, forecast_between: str | Forecaster | None = None,
+                 **env_kwargs: Any) -> ForecastVecWrapper:
     """N CrowdNav-v0 envs -> VecMonitor -> ForecastVecWrapper (policy obs), seeded ``seed + i``.
 
     ``pool`` > 0: episodes replay the crowds ``pool_base .. pool_base + pool - 1`` (``pool_base``
     defaults to ``seed``; module docstring). A :class:`MemoForecaster` gets its maps (and
-    detections, when it reads them) on request (module docstring). ``forecast_threads``: see :class:`ForecastVecWrapper`. Episode statistics
+    detections, when it reads them) on request (module docstring). ``forecast_threads``, and
+    ``forecast_between`` (CrowdNavEnv's, run here: the envs have no forecaster): see
+    :class:`ForecastVecWrapper`. Episode statistics
     are taken *below* the adapter so they are the env's own rewards/lengths.
     """
     fc = forecaster if cfg.mode == "forecast" else None
@@ -290,14 +349,18 @@ def make_vec_env(cfg: ObsConfig, n_envs: int, seed: int, forecaster: str | Forec
         fc = None
     base = seed if pool_base is None else pool_base
     on_request = isinstance(fc, MemoForecaster)
-    points = on_request and fc.needs_points
+    if forecast_between is not None and fc is None:
+        raise ValueError(f"forecast_between={forecast_between!r} needs a learned or classical forecaster "
+                         "(the oracle's future is exact at every step)")
+    between = resolve_forecaster(forecast_between)
+    points = on_request and (fc.needs_points or uses_points(between))
     SubprocAdapter(CrowdNavEnv(**env_kwargs), cfg, oracle, fc is not None, pool, base)  # errors here, not in a subprocess
     fns = [env_factory(cfg, oracle, fc is not None, env_kwargs, pool, base, on_request, points) for _ in range(n_envs)]
     venv: VecEnv = SubprocVecEnv(fns, start_method="fork") if subprocess and n_envs > 1 else DummyVecEnv(fns)
     venv.seed(seed)
     if monitor:
         venv = VecMonitor(venv, info_keywords=("is_success", "collision", "timeout"))
-    wrapped = ForecastVecWrapper(venv, cfg, fc, forecast_threads)
+    wrapped = ForecastVecWrapper(venv, cfg, fc, forecast_threads, between)
     wrapped.pool_seeds = range(base, base + pool)
     return wrapped
 

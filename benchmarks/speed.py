@@ -149,6 +149,14 @@ def main(argv: list[str] | None = None) -> None:
                    help="which policies the ppo part trains: the CNN, the plan policy, or both")
     p.add_argument("--plan-repeats", type=int, default=3,
                    help="rounds of past-obs / pooled forecast-obs runs of the plan policy (the median overhead)")
+    p.add_argument("--plan-forecast-every", type=int, nargs="+", default=[1],
+                   help="with the plan policy, time the pooled forecast-obs runs with the forecaster run every K env "
+                        "steps, for each K given (agents.train --forecast-every)")
+    p.add_argument("--plan-forecast-between", default=None,
+                   help="with --plan-forecast-every K > 1: also time each such K with this cheaper forecaster fused in "
+                        "at the steps between (agents.train --forecast-between), e.g. constant_velocity_coast")
+    p.add_argument("--plan-pools", type=int, nargs="+", default=[0, 4],
+                   help="crowd pools of the plan policy's forecast-obs runs (0: a new crowd every episode)")
     args = p.parse_args(argv)
     out = {"load_average_1min": os.getloadavg()[0], "cpu_count": os.cpu_count()}
     if args.part in ("env", "all"):
@@ -168,7 +176,9 @@ def main(argv: list[str] | None = None) -> None:
         else:
             from benchmarks.speed_forecast import ppo_part
             out["ppo"] = ppo_part(policies=("cnn", "plans") if args.ppo_policy == "both" else (args.ppo_policy,),
-                                  plan_repeats=args.plan_repeats)
+                                  plan_repeats=args.plan_repeats, plan_forecast_every=tuple(args.plan_forecast_every),
+                                  plan_forecast_between=args.plan_forecast_between,
+                                  plan_pools=tuple(args.plan_pools))
     print(f"(load average at start: {out['load_average_1min']:.2f} on {out['cpu_count']} cores)")
     if args.json:
         with open(args.json, "w") as f:

@@ -98,7 +98,8 @@ def throughput(modes: Sequence[str] = ("past", "forecast"), forecaster: str = "p
 
 def ppo_part(timesteps: int = 4096, n_envs: int = 2, forecasters: tuple[str, ...] = ("crowdmac", "crowdmac_refined"),
              pools: tuple[int, ...] = (2, 8), prefill_threads: int = 2, policies: tuple[str, ...] = ("cnn", "plans"),
-             plan_forecaster: str = "crowdmac_tracks", plan_pools: tuple[int, ...] = (0, 4), plan_repeats: int = 3) -> dict:
+             plan_forecaster: str = "crowdmac_tracks", plan_pools: tuple[int, ...] = (0, 4), plan_repeats: int = 3,
+             plan_forecast_every: tuple[int, ...] = (1,), plan_forecast_between: str | None = None) -> dict:
     """PPO training env-steps/s with ``forecast`` observations against ``past`` ones, back to back in
     one process (:func:`throughput`); forecasting overhead = past / forecast - 1. The CNN policy's
     rows: :func:`cnn_rows`; the plan policy's (agents/plan_policy.py): :func:`plan_rows`."""
@@ -110,7 +111,8 @@ def ppo_part(timesteps: int = 4096, n_envs: int = 2, forecasters: tuple[str, ...
     print(f"PPO training, {n_envs} envs, {timesteps} steps after a warm-up rollout")
     for policy in policies:
         res.update(cnn_rows(timesteps, n_envs, forecasters, pools, prefill_threads) if policy == "cnn"
-                   else plan_rows(timesteps, n_envs, plan_forecaster, plan_pools, plan_repeats))
+                   else plan_rows(timesteps, n_envs, plan_forecaster, plan_pools, plan_repeats, plan_forecast_every,
+                                  plan_forecast_between))
     return res
 
 
@@ -143,7 +145,8 @@ def cnn_rows(timesteps: int, n_envs: int, forecasters: tuple[str, ...], pools: t
     return res
 
 
-def plan_rows(timesteps: int, n_envs: int, forecaster: str, pools: tuple[int, ...], repeats: int) -> dict:
+def plan_rows(timesteps: int, n_envs: int, forecaster: str, pools: tuple[int, ...], repeats: int,
+              forecast_every: tuple[int, ...] = (1,), between: str | None = None) -> dict:
     """The plan policy's PPO env-steps/s with past obs against ``forecaster`` (the shipped
     ``ppo_plan_crowdmac_tracks``'s) on each crowd pool of ``pools`` (0: a new crowd every episode).
 
@@ -152,20 +155,30 @@ def plan_rows(timesteps: int, n_envs: int, forecaster: str, pools: tuple[int, ..
     runs a minute apart: this shared machine's speed drifts between runs (188 against 271 past-obs
     env-steps/s in two runs 5 minutes apart, 22 Dec 2026). Every round's figures and the median
     overhead are reported. The pool of 4 over 4,096 steps has the shipped agents' 1,024 steps per
-    crowd (40,000 steps on a pool of 40), so its overhead is theirs."""
+    crowd (40,000 steps on a pool of 40), so its overhead is theirs. Each pooled run is repeated for
+    every K of ``forecast_every`` (``agents.train --forecast-every K``: the forecaster runs every K
+    steps, the policy sees the last forecast moved on in between; keys ``..._everyK``), and at each
+    K > 1 once more with ``between`` fused in at the steps between (``--forecast-between``; keys
+    ``..._everyK+NAME``); the new-crowd run only at K = 1."""
     res: dict = {"plans_past_steps_per_s": []}
     for i in range(repeats):
         past = throughput(("past",), timesteps=timesteps, n_envs=n_envs, policy="plans")["past"]
         res["plans_past_steps_per_s"].append(past)
         print(f"  plans policy, round {i + 1}/{repeats}, past obs: {past:.0f} env-steps/s")
-        for pool in pools if i == 0 else [p for p in pools if p]:
+        runs = [(pool, k, b) for pool in pools for k in forecast_every if pool or (k == 1 and i == 0)
+                for b in ((None, between) if k > 1 and between else (None,))]
+        for pool, k, b in runs:
             steps = throughput(("forecast",), forecaster=forecaster, timesteps=timesteps, n_envs=n_envs,
-                               crowd_pool=pool, policy="plans")["forecast"]
-            key = f"plans_{forecaster}" + (f"_pool{pool}" if pool else "")
-            row = res.setdefault(key, {"forecast_steps_per_s": [], "overhead": [], "crowd_pool": pool, "policy": "plans"})
+                               crowd_pool=pool, policy="plans", forecast_every=k, forecast_between=b or "")["forecast"]
+            key = (f"plans_{forecaster}" + (f"_pool{pool}" if pool else "") + (f"_every{k}" if k > 1 else "")
+                   + (f"+{b}" if b else ""))
+            row = res.setdefault(key, {"forecast_steps_per_s": [], "overhead": [], "crowd_pool": pool, "policy": "plans",
+                                       "forecast_every": k, "forecast_between": b})
             row["forecast_steps_per_s"].append(steps)
             row["overhead"].append(past / steps - 1.0)
             where = f"crowd pool of {pool} ({timesteps // pool} steps per crowd)" if pool else "new crowd every episode"
+            where += f", forecast every {k} steps" if k > 1 else ""
+            where += f", {b} in between" if b else ""
             print(f"  plans policy, round {i + 1}/{repeats}, {forecaster} forecast obs, {where}: {steps:.0f} "
                   f"env-steps/s -> forecasting overhead {row['overhead'][-1]:.0%}")
     for key, row in res.items():

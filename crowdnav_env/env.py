@@ -10,7 +10,8 @@ import numpy as np
 from gymnasium import spaces
 
 from .density import WorldGrid
-from .forecasters import MAX_DENSITY, T_OBS, T_PRED, is_oracle, resolve_forecaster, run_forecast, uses_points
+from .forecasters import (MAX_DENSITY, T_OBS, T_PRED, is_oracle, resolve_forecaster, run_forecast, shift_forecast,
+                          uses_points)
 from .perception import DetectionConfig, DetectionModel
 from .replay import REPLAY_SCENES, ReplayCrowd
 from .scenarios import ARENA_HALF_M, SCENARIOS, make_scenario
@@ -33,6 +34,8 @@ def default_config() -> dict[str, Any]:
         "false_positive_rate": 0.0,  # mean spurious detections per frame
         "robot_visible": False,  # pedestrians see (and are pushed by) the robot
         "forecaster": None,  # None | name | object with the Forecaster protocol
+        "forecast_every": 1,  # env steps between forecaster runs; in between the last forecast, moved on
+        "forecast_between": None,  # None | a cheaper forecaster run at the steps between (cell-wise max with it)
         "render_mode": None,  # None | "rgb_array"
         "kinematics": "holonomic",  # holonomic | unicycle
         "replay_scene": "zara1",  # eth_ucy scenario: which recording
@@ -67,7 +70,13 @@ class CrowdNavEnv(gym.Env):
     * ``"robot"``: float32 ``(8,)`` = goal offset x, y (m), velocity x, y (m/s), position x, y (m),
       heading cos, sin (world frame, x right, y up);
     * ``"density"``: float32 ``(8, 80, 80)``, observed density maps, oldest first, one per 0.4 s;
-    * ``"forecast"``: float32 ``(12, 80, 80)``, only when ``forecaster`` is set.
+    * ``"forecast"``: float32 ``(12, 80, 80)``, only when ``forecaster`` is set. With
+      ``forecast_every=k`` > 1 the forecaster runs at steps 0, k, 2k, ... of the episode; at the
+      steps between, the last forecast is moved on by the steps since (frame j shows the frame
+      j + age of that answer, the last one repeated), as a robot whose forecaster runs at a lower
+      rate than its control loop would use it. With ``forecast_between`` set as well, those steps
+      show the cell-wise larger of that moved-on forecast and the cheaper forecaster's fresh one,
+      so the newest detections are not lost between runs.
 
     ## Rewards
     +1 on success, -0.25 on collision, ``(gap - 0.2) * 0.5 * 0.4`` when the robot's gap to the
@@ -83,7 +92,8 @@ class CrowdNavEnv(gym.Env):
     (``miss_rate``, ``miss_mode``, ``position_noise``, ``false_positive_rate``) for the episode.
 
     ## Version History
-    * v0: initial release.
+    * v0: initial release; ``forecast_every`` and ``forecast_between`` added 24 Dec 2026 (defaults 1
+      and None: every step, as before).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 1.0 / FRAME_S}
@@ -124,6 +134,13 @@ class CrowdNavEnv(gym.Env):
             raise ValueError(f"robot_visible={cfg['robot_visible']!r}; valid choices: [True, False]")
         self.detection_config = self._detection_config(cfg)
         self.forecaster = resolve_forecaster(cfg["forecaster"])
+        k = cfg["forecast_every"]
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= T_PRED:
+            raise ValueError(f"forecast_every={k!r} is out of range; valid: an integer in [1, {T_PRED}]")
+        self.between_forecaster = resolve_forecaster(cfg["forecast_between"])
+        if self.between_forecaster is not None and (self.forecaster is None or k == 1 or is_oracle(self.between_forecaster)):
+            raise ValueError(f"forecast_between={cfg['forecast_between']!r} needs a forecaster and forecast_every > 1, "
+                             "and cannot be the oracle")
         self.render_mode = cfg["render_mode"]
         self.grid = WorldGrid()
         self.max_steps = int(round(cfg["time_limit_s"] / FRAME_S))
@@ -184,6 +201,7 @@ class CrowdNavEnv(gym.Env):
         self._goal_dist_m = float(np.hypot(*(self.robot_goal - self.robot_pos)))
         self.robot_trail = [self.robot_pos.copy()]
         self._last_forecast = None
+        self._fresh_forecast = None  # the forecaster's last answer (forecast_every > 1 moves it on)
         self._outcome = {"is_success": False, "collision": False, "timeout": False}
         return self._observation(), self._info()
 
@@ -264,11 +282,20 @@ class CrowdNavEnv(gym.Env):
                           np.cos(self.robot_heading), np.sin(self.robot_heading)], dtype=np.float32)
         obs = {"robot": robot, "density": np.stack(self._obs_maps)}
         if self.forecaster is not None:
-            if is_oracle(self.forecaster):
+            age = self.steps % self.config["forecast_every"]
+            if age:
+                fresh = None
+                if self.between_forecaster is not None:
+                    points = [self.detections_px()] if uses_points(self.between_forecaster) else None
+                    fresh = run_forecast(self.between_forecaster, obs["density"][None], points)[0]
+                forecast = shift_forecast(self._fresh_forecast, age, fresh)
+            elif is_oracle(self.forecaster):
                 forecast = self.true_future(T_PRED)
             else:
                 points = [self.detections_px()] if uses_points(self.forecaster) else None
                 forecast = run_forecast(self.forecaster, obs["density"][None], points)[0]
+            if not age:
+                self._fresh_forecast = forecast
             self._last_forecast = forecast
             obs["forecast"] = forecast
         return obs

@@ -40,6 +40,18 @@ def check_past(past: np.ndarray, t_obs: int = T_OBS) -> np.ndarray:
     return arr.astype(np.float32, copy=False)
 
 
+def shift_forecast(forecast: np.ndarray, age: int, fresh: np.ndarray | None = None) -> np.ndarray:
+    """A forecast ``(..., T, H, W)`` made ``age`` steps ago, as of now: frame j is its frame
+    j + age, and the frames past its horizon repeat its last one (``CrowdNavEnv(forecast_every=k)``).
+    With ``fresh`` (a cheaper forecaster's answer of now, same shape), the cell-wise larger of the
+    two (``CrowdNavEnv(forecast_between=...)``)."""
+    if age < 0:
+        raise ValueError(f"age must be >= 0 steps, got {age}")
+    t = forecast.shape[-3]
+    moved = forecast[..., np.minimum(np.arange(t) + age, t - 1), :, :]
+    return moved if fresh is None else np.maximum(moved, fresh, out=moved)
+
+
 class _StaticForecaster:
     """One map made from the past, repeated for every future frame."""
 

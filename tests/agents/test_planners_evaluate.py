@@ -357,3 +357,18 @@ def test_tune_grid_on_validation_seeds(tmp_path, monkeypatch):
         tune_main(["--grid", "{not json"])
     with pytest.raises(SystemExit, match="non-empty lists"):
         tune_main(["--grid", '{"threshold": 0.3}'])
+
+
+def test_forecast_rate_options_reach_the_env_and_name_the_record():
+    """--forecast-every / --forecast-between: the planner's env runs its forecaster every K steps,
+    the cheaper one fused in between; the record says so, and several agents refuse them."""
+    kw = dict(seeds=range(1000, 1002), progress=False, return_episodes=True)
+    every = evaluate("forecast_mpc_persistence", 2, 0.3, forecast_every=3, **kw)
+    fused = evaluate("forecast_mpc_persistence", 2, 0.3, forecast_every=3, forecast_between="constant_velocity_coast", **kw)
+    two = evaluate("forecast_mpc_persistence", 2, 0.3, forecast_every=3, forecast_between="constant_velocity_coast",
+                   workers=2, **kw)
+    assert every[0]["agent"] == "forecast_mpc_persistence@every3"
+    assert fused[0]["agent"] == "forecast_mpc_persistence@every3+constant_velocity_coast"
+    assert [(e["outcome"], e["steps"]) for e in two[1]] == [(e["outcome"], e["steps"]) for e in fused[1]]
+    with pytest.raises(SystemExit):
+        evaluate_main(["--agent", "straight", "reactive", "--episodes", "1", "--forecast-between", "constant_velocity"])

@@ -133,3 +133,19 @@ def test_evaluate_cli_with_several_agents_writes_one_file_each(tmp_path, capsys)
     mixed = main(["--agent", "straight", names[0], "forecast_mpc_oracle", *common])  # those that cannot share run alone
     assert [r["agent"] for r in mixed] == ["straight", names[0], "forecast_mpc_oracle"]
     assert json.dumps(mixed[1]) == json.dumps(recs[0])
+
+
+def test_agents_with_their_own_forecast_rate_get_their_own_env_and_their_own_episodes():
+    """An agent trained to forecast every 3 steps with the tracker between (forecast_every /
+    forecast_between on the agent, as PolicyAgent reads them from its sidecar) shares nothing with
+    one that forecasts every step, and gets what evaluate() gives it alone."""
+    def planners():
+        every, fused = two_planners("persistence")
+        fused.forecast_every, fused.forecast_between = 3, "constant_velocity_coast"
+        return [every, fused]
+
+    seeds = [1000, 1001]
+    alone = [evaluate(a, episodes=2, miss_rate=0.3, seeds=seeds, progress=False, return_episodes=True)
+             for a in planners()]
+    shared = evaluate_sharing_forecasts(planners(), episodes=2, miss_rate=0.3, seeds=seeds, progress=False)
+    assert json.dumps(shared) == json.dumps(alone)

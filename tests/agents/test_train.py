@@ -210,3 +210,33 @@ def test_command_line_reproduces_the_arguments_booleans_included():
     started = parse_args(["--obs", "past", "--init-from", "runs/a b/checkpoint.zip"])
     assert "--init-from 'runs/a b/checkpoint.zip'" in command_line(started)
     assert parse_args(shlex.split(command_line(started))[3:]) == started
+
+
+def test_forecast_every_trains_on_a_pool_and_evaluates_with_the_same_rate(tmp_path):
+    """--forecast-every 3 on a pool, the coasting tracker fused in between: fewer forecasts than
+    steps, the sidecar keeps the rate, and the evaluator (and a PolicyAgent loaded from it) runs the
+    env's forecasters at that rate."""
+    from agents.evaluate import forecast_between_of, forecast_every_of
+
+    out = tmp_path / "every3"
+    _train(out, forecaster="constant_velocity", timesteps=256,
+           extra=("--crowd-pool", "2", "--no-subprocess", "--forecast-every", "3", "--eval-freq", "0",
+                  "--forecast-between", "constant_velocity_coast"))
+    meta = json.loads((out / "final.json").read_text())
+    assert meta["forecast_every"] == 3 and "--forecast-every 3" in meta["command"]
+    assert meta["forecast_between"] == "constant_velocity_coast"
+    assert meta["forecast_memo"]["misses"] <= 2 * 26  # steps 0, 3, ..., 75 of two crowds
+    agent = agents.load(str(out / "final.zip"))
+    assert forecast_every_of(agent) == 3 and forecast_every_of(agent, 1) == 1
+    assert forecast_between_of(agent) == "constant_velocity_coast"
+    rec = evaluate(agent, 1, 0.3, seeds=[1000], progress=False)
+    assert rec["agent"] == agent.name
+    assert evaluate(agent, 1, 0.3, seeds=[1000], progress=False, forecast_every=1)["agent"].endswith("@every1")
+    for bad in ("0", "13"):
+        with pytest.raises(SystemExit, match="forecast-every"):
+            parse_args(["--forecast-every", bad])
+    with pytest.raises(SystemExit, match="prefill-pool"):
+        parse_args(["--forecast-every", "2", "--crowd-pool", "2", "--prefill-pool"])
+    for bad in (["--forecast-every", "1"], ["--forecast-every", "3", "--obs", "past"]):
+        with pytest.raises(SystemExit, match="forecast-between"):
+            parse_args([*bad, "--forecast-between", "constant_velocity_coast"])

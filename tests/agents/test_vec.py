@@ -8,6 +8,23 @@ from agents.observation import ObsConfig
 from agents.vec import make_vec_env
 
 
+def assert_first_env_sees_what_env_shows(venv, env, cfg, steps, after_step=None):
+    """The vector env's first env, reset and stepped beside ``env`` (seed 2000, the same actions),
+    gives the policy what :func:`adapt_single` makes of ``env``'s observations, step by step;
+    ``after_step(raw, action)`` sees each new raw observation."""
+    actions = np.array([[-0.7, 0.7], [0.3, 0.2]])
+    vobs = venv.reset()
+    raw, _ = env.reset(seed=2000)
+    for step in range(steps):
+        single = adapt_single(raw, cfg)
+        for k in single:
+            np.testing.assert_allclose(vobs[k][0], single[k], atol=1e-6, err_msg=f"{k} step {step}")
+        vobs, *_ = venv.step(actions)
+        raw, *_ = env.step(actions[0])
+        if after_step is not None:
+            after_step(raw, actions[0])
+
+
 class CountingPersistence:
     """Persistence forecaster that counts its calls and batch sizes."""
 
@@ -185,14 +202,7 @@ def test_a_remembered_detection_forecaster_gets_the_points_in_training_envs(subp
         warnings.simplefilter("error")  # no "maps only" warning on this route
         venv = make_vec_env(cfg, 2, seed=2000, forecaster=memo, subprocess=subprocess, miss_rate=0.3)
     env = CrowdNavEnv(forecaster="constant_velocity", miss_rate=0.3)
-    vobs = venv.reset()
-    raw, _ = env.reset(seed=2000)
-    for step in range(6):
-        single = adapt_single(raw, cfg)
-        for k in single:
-            np.testing.assert_allclose(vobs[k][0], single[k], atol=1e-6, err_msg=f"{k} step {step}")
-        vobs, *_ = venv.step(np.array([[-0.7, 0.7], [0.3, 0.2]]))
-        raw, *_ = env.step(np.array([-0.7, 0.7]))
+    assert_first_env_sees_what_env_shows(venv, env, cfg, steps=6)
     assert venv.maps_fetched == memo.misses > 0
     venv.close()
 
@@ -218,3 +228,75 @@ def test_prefill_of_a_detection_forecaster_answers_training_from_the_points():
         raw, *_ = env.step(np.zeros(2))
     assert venv.maps_fetched == 0 and memo.misses == 76
     venv.close()
+
+
+@pytest.mark.parametrize("forecaster", ["oracle", "persistence", "memo_cv"])
+def test_forecast_every_k_steps_in_training_envs_equals_the_env_and_skips_the_forecaster(forecaster):
+    """forecast_every=3: the vector env shows each env what CrowdNavEnv(forecast_every=3) shows
+    (the last forecast moved on between runs), on all three routes (oracle in the envs, maps in
+    the pipes, maps on request), and asks the forecaster only for the envs due one."""
+    from crowdnav_env.baselines import ConstantVelocityForecaster
+    from crowdnav_env.forecasters import MemoForecaster
+
+    cfg = ObsConfig(mode="forecast")
+    fc = MemoForecaster(ConstantVelocityForecaster()) if forecaster == "memo_cv" else forecaster
+    env_fc = "constant_velocity" if forecaster == "memo_cv" else forecaster
+    venv = make_vec_env(cfg, 2, seed=2000, forecaster=fc, subprocess=False, miss_rate=0.3, forecast_every=3)
+    env = CrowdNavEnv(forecaster=env_fc, miss_rate=0.3, forecast_every=3)
+    assert_first_env_sees_what_env_shows(venv, env, cfg, steps=8)
+    if forecaster == "memo_cv":
+        assert fc.misses + fc.hits == 2 * 3  # steps 0, 3, 6 of two envs
+    venv.close()
+
+
+def test_forecast_every_keeps_terminal_observations_on_their_own_episode():
+    """Episodes end at different steps: a terminal observation between forecasts is its ending
+    episode's last answer moved on, and only the envs due a forecast are in each call."""
+    fc = CountingPersistence()
+    venv = make_vec_env(ObsConfig(mode="forecast"), 3, seed=2000, forecaster=fc, subprocess=False, forecast_every=4)
+    venv.reset()
+    ages = np.zeros(3, dtype=int)  # steps into each env's episode
+    ends = 0
+    for _ in range(40):
+        n_before = len(fc.batches)
+        _, _, dones, infos = venv.step(np.tile([[-1.0, 1.0]], (3, 1)))
+        ages += 1
+        due = int(((ages % 4 == 0) & ~dones).sum()) + int(dones.sum())  # a new episode starts at step 0
+        due += sum(1 for d, a in zip(dones, ages) if d and a % 4 == 0)  # a terminal obs that fell due
+        assert sum(fc.batches[n_before:]) == due
+        for i in np.flatnonzero(dones):
+            ends += 1
+            assert infos[i]["terminal_observation"]["maps"].shape == (10, 32, 32)
+        ages[dones] = 0
+    assert ends > 0
+    venv.close()
+
+
+@pytest.mark.parametrize("forecaster, between", [("persistence", "persistence"), ("memo_cv", "constant_velocity_coast"),
+                                                 ("memo_persistence", "constant_velocity_coast")])
+def test_forecast_between_in_training_envs_equals_the_env(forecaster, between):
+    """forecast_between: the cheaper forecaster fused in between runs gives each env what
+    CrowdNavEnv(forecast_every=3, forecast_between=...) gives, on the maps route and on maps on
+    request (where the envs then send their detections, also for a main forecaster that reads none)."""
+    from crowdnav_env.baselines import ConstantVelocityForecaster
+    from crowdnav_env.forecasters import MemoForecaster, PersistenceForecaster
+
+    cfg = ObsConfig(mode="forecast")
+    fc = {"memo_cv": lambda: MemoForecaster(ConstantVelocityForecaster()),
+          "memo_persistence": lambda: MemoForecaster(PersistenceForecaster())}.get(forecaster, lambda: forecaster)()
+    env_fc = {"memo_cv": "constant_velocity", "memo_persistence": "persistence"}.get(forecaster, forecaster)
+    venv = make_vec_env(cfg, 2, seed=2000, forecaster=fc, subprocess=False, miss_rate=0.3, forecast_every=3,
+                        forecast_between=between)
+    env = CrowdNavEnv(forecaster=env_fc, miss_rate=0.3, forecast_every=3, forecast_between=between)
+    plain = CrowdNavEnv(forecaster=env_fc, miss_rate=0.3, forecast_every=3)
+    plain.reset(seed=2000)
+    fused = []  # whether each step's fused forecast differs from the plain env's
+
+    def also_plain(raw, action):
+        fused.append(not np.array_equal(raw["forecast"], plain.step(action)[0]["forecast"]))
+
+    assert_first_env_sees_what_env_shows(venv, env, cfg, steps=8, after_step=also_plain)
+    assert any(fused)  # the cheaper forecaster changed something
+    venv.close()
+    with pytest.raises(ValueError, match="forecast_every > 1"):
+        make_vec_env(cfg, 1, seed=2000, forecaster="persistence", subprocess=False, forecast_between="persistence")

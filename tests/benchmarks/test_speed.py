@@ -40,3 +40,27 @@ def test_ppo_part_rows_and_overheads(monkeypatch):
     assert pool["overhead"] == pytest.approx([0.25, 0.875])  # each round's past over its own pooled run
     assert pool["overhead_median"] == pytest.approx(0.5625) and pool["policy"] == "plans"
     assert res["plans_crowdmac_tracks"]["overhead"] == pytest.approx([9.0])  # 200 / 20 - 1, first round only
+
+
+def test_plan_rows_time_each_forecast_rate_on_the_pools(monkeypatch):
+    calls = []
+
+    def fake(modes, forecaster="persistence", crowd_pool=0, policy="cnn", forecast_every=1, **kw):
+        (mode,) = modes
+        calls.append((mode, crowd_pool, forecast_every))
+        return {mode: 200.0 if mode == "past" else 100.0 * forecast_every}
+
+    monkeypatch.setattr(speed_forecast, "throughput", fake)
+    res = speed_forecast.plan_rows(4096, 2, "crowdmac_tracks", (0, 4), repeats=2, forecast_every=(1, 3))
+    assert calls == [("past", 0, 1), ("forecast", 0, 1), ("forecast", 4, 1), ("forecast", 4, 3),
+                     ("past", 0, 1), ("forecast", 4, 1), ("forecast", 4, 3)]  # new crowds: once, every step
+    every3 = res["plans_crowdmac_tracks_pool4_every3"]
+    assert every3["forecast_every"] == 3 and every3["overhead_median"] == pytest.approx(200 / 300 - 1)
+    assert res["plans_crowdmac_tracks_pool4"]["overhead_median"] == pytest.approx(1.0)
+
+    calls.clear()  # with a cheaper forecaster between runs: each K > 1 once more with it
+    res = speed_forecast.plan_rows(4096, 2, "crowdmac_tracks", (4,), repeats=1, forecast_every=(1, 3),
+                                   between="constant_velocity_coast")
+    assert calls == [("past", 0, 1), ("forecast", 4, 1), ("forecast", 4, 3), ("forecast", 4, 3)]
+    fused = res["plans_crowdmac_tracks_pool4_every3+constant_velocity_coast"]
+    assert fused["forecast_between"] == "constant_velocity_coast" and res["plans_crowdmac_tracks_pool4_every3"]["forecast_between"] is None

@@ -109,6 +109,10 @@ def test_non_finite_actions_raise(action):
     ({"miss_rate": -0.1}, "miss_rate"), ({"miss_mode": "random"}, "valid choices"),
     ({"num_pedestrians": -3}, "num_pedestrians"), ({"forecaster": "crystal_ball"}, "valid choices"),
     ({"render_mode": "ansi"}, "render_mode"), ({"false_positive_rate": np.nan}, "false_positive_rate"),
+    ({"forecast_every": 0}, "forecast_every"), ({"forecast_every": 2.5}, "forecast_every"),
+    ({"forecast_between": "constant_velocity_coast"}, "forecast_between"),
+    ({"forecaster": "persistence", "forecast_every": 2, "forecast_between": "oracle"}, "forecast_between"),
+    ({"forecaster": "persistence", "forecast_between": "persistence"}, "forecast_between"),
     ({"robot_visible": "yes"}, "robot_visible"), ({"scenario": "eth_ucy", "num_pedestrians": 4}, "num_pedestrians"),
 ])
 def test_bad_arguments_fail_at_make_time(kw, needle):
@@ -311,3 +315,49 @@ def test_same_episode_whether_numba_compiles_or_loads_its_cache(tmp_path):
     assert all(r.returncode == 0 for r in runs), runs[0].stderr + runs[1].stderr
     assert any(tmp_path.rglob("*.nbi")), "the first run wrote no numba cache"
     assert runs[0].stdout == runs[1].stdout
+
+
+@pytest.mark.parametrize("forecaster", ["constant_velocity", "oracle"])
+def test_forecast_every_moves_the_last_forecast_on_between_runs(forecaster):
+    """forecast_every=3: at steps 0, 3, 6 the forecast is the every-step env's; in between it is
+    that answer moved on by the steps since, its last frame repeated. The maps are never stale."""
+    from crowdnav_env.forecasters import shift_forecast
+
+    every, each = (CrowdNavEnv(forecaster=forecaster, miss_rate=0.3, forecast_every=k) for k in (3, 1))
+    o3, _ = every.reset(seed=7)
+    o1, _ = each.reset(seed=7)
+    fresh = o1["forecast"]
+    for t in range(1, 8):
+        o3, *_ = every.step(np.array([0.4, 0.2], np.float32))
+        o1, *_ = each.step(np.array([0.4, 0.2], np.float32))
+        np.testing.assert_array_equal(o3["density"], o1["density"])
+        if t % 3 == 0:
+            fresh = o1["forecast"]
+        np.testing.assert_array_equal(o3["forecast"], shift_forecast(fresh, t % 3))
+        if t % 3:
+            assert not np.array_equal(o3["forecast"], o1["forecast"])
+
+
+def test_forecast_between_fuses_a_fresh_cheap_forecast_into_the_moved_on_one():
+    """forecast_between: at the steps between forecaster runs the forecast is the cell-wise larger
+    of the moved-on answer and the cheaper forecaster's answer on that step's maps and detections;
+    at the forecaster's own steps it is that forecaster's alone."""
+    from crowdnav_env.forecasters import resolve_forecaster, run_forecast
+
+    env = CrowdNavEnv(forecaster="persistence", miss_rate=0.3, forecast_every=3,
+                      forecast_between="constant_velocity_coast")
+    plain = CrowdNavEnv(forecaster="persistence", miss_rate=0.3, forecast_every=3)
+    coast = resolve_forecaster("constant_velocity_coast")
+    obs, _ = env.reset(seed=5)
+    ref, _ = plain.reset(seed=5)
+    fused_any = False
+    for t in range(1, 7):
+        obs, *_ = env.step(np.array([0.3, -0.2], np.float32))
+        ref, *_ = plain.step(np.array([0.3, -0.2], np.float32))
+        if t % 3 == 0:
+            np.testing.assert_array_equal(obs["forecast"], ref["forecast"])
+            continue
+        cheap = run_forecast(coast, obs["density"][None], [env.detections_px()])[0]
+        np.testing.assert_array_equal(obs["forecast"], np.maximum(ref["forecast"], cheap))
+        fused_any |= not np.array_equal(obs["forecast"], ref["forecast"])
+    assert fused_any

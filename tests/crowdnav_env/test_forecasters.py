@@ -141,3 +141,14 @@ def test_max_forecaster_keeps_the_larger_forecast_cell_by_cell_and_routes_the_po
         MaxForecaster("persistence", "nope")
     with pytest.raises(ValueError, match="shape"):
         both(past[0])
+
+
+def test_shift_forecast_moves_frames_on_and_repeats_the_last():
+    from crowdnav_env.forecasters import shift_forecast
+
+    fc = np.arange(12, dtype=np.float32)[:, None, None] * np.ones((1, 2, 2), np.float32)  # frame j holds j
+    np.testing.assert_array_equal(shift_forecast(fc, 0), fc)
+    np.testing.assert_array_equal(shift_forecast(fc, 2)[:, 0, 0], [2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 11, 11])
+    np.testing.assert_array_equal(shift_forecast(fc[None], 5)[0], shift_forecast(fc, 5))  # batched
+    with pytest.raises(ValueError, match="age"):
+        shift_forecast(fc, -1)
