@@ -42,6 +42,9 @@ training seeds each; not shipped, the past and oracle agents on the CrowdMAC age
 ``runs/s31/eval`` (a third session on 22 Dec; ``agents.evaluate``, the CrowdMAC agent with ``--workers 2``)
 and ``runs/s32/eval`` (the next sessions, the same command: the CrowdMAC agent's seed 0 at miss 0,
 every agent's seed 2, the CrowdMAC one's seed 1, the controls and the longer runs);
+``--set forecast_every_fp32``: the forecaster run every 3 steps (``forecast_every=3``), the tracks
+planner and a plan-policy agent trained so, each also with the coasting tracker between the runs,
+``runs/s37/eval`` (24 Dec);
 ``--keep-recorded`` keeps the records whose folder was lost with its machine."""
 
 from __future__ import annotations
@@ -237,6 +240,22 @@ def sources_plan_dagger_fp32() -> list[Source]:
             *((name, 0, False, {r: _pair(f"s36/eval/{name}_s0_m{r:g}") for r in (0.0, 0.3)}) for name in own)]
 
 
+def sources_forecast_every_fp32() -> list[Source]:
+    """The forecaster run every 3 env steps, the last forecast moved on in between (CrowdNavEnv
+    ``forecast_every=3``): the tracks planner evaluated so (``agents.evaluate --forecast-every 3``) and
+    the plan policy trained and evaluated so (``ppo_plan_crowdmac_tracks_every3``, seed 0, the shipped
+    recipe plus ``--forecast-every 3``); each also with the coasting tracker fused in at the steps
+    between (``forecast_between``: ``..._every3+constant_velocity_coast``, ``..._every3_coast`` with seeds 0-2);
+    ``runs/s37/eval`` (24 Dec, ``--workers 2``; not shipped)."""
+    return [("forecast_mpc_crowdmac_tracks@every3", None, False,
+             {r: _pair(f"s37/eval/mpc_tracks_every3_m{r:.1f}") for r in (0.0, 0.3)}),
+            ("forecast_mpc_crowdmac_tracks@every3+constant_velocity_coast", None, False,
+             {r: _pair(f"s37/eval/mpc_tracks_every3_coast_m{r:.1f}") for r in (0.0, 0.3)}),
+            ("ppo_plan_crowdmac_tracks_every3", 0, False,
+             {r: _pair(f"s37/eval/ppo_plan_every3_s0_m{r:.1f}") for r in (0.0, 0.3)}),
+            *(("ppo_plan_crowdmac_tracks_every3_coast", seed, False,
+               {r: _pair(f"s37/eval/ppo_plan_every3_coast_s{seed}_m{r:.1f}") for r in (0.0, 0.3)}) for seed in (0, 1, 2))]
+
 SETS = {
     "fp32": (sources, "docs/records/navigation_500.json",
              "500-episode test records (seeds 1000-1499, crossing, iid misses), 2-core fp32 machine, 16-17 Dec 2026."),
@@ -309,6 +328,14 @@ SETS = {
                          "dagger_own_plan_* and dagger_own_ppo_plan_* (seed 0, past and crowdmac_tracks, 24 Dec), "
                          "the same two stages with a teacher on the student's own input (forecast_mpc_persistence, "
                          "forecast_mpc_crowdmac_tracks; not shipped)."),
+    "forecast_every_fp32": (sources_forecast_every_fp32, "docs/records/forecast_every_fp32.json",
+                            "500-episode test records (seeds 1000-1499, crossing, iid misses at 0 and 0.3), 2-core fp32 "
+                            "machine (AMD EPYC, AVX2), 24 Dec 2026: the forecaster run every 3 env steps and its last "
+                            "forecast moved on in between (CrowdNavEnv forecast_every=3): forecast_mpc_crowdmac_tracks "
+                            "evaluated so (@every3), and ppo_plan_crowdmac_tracks_every3 (seed 0; not shipped), the "
+                            "plan policy trained by PPO for 40k steps on the pool of 40 crowds with --forecast-every 3 "
+                            "and evaluated with it; each also with the coasting tracker fused in at the steps between "
+                            "(forecast_between: @every3+constant_velocity_coast, ppo_plan_crowdmac_tracks_every3_coast, seeds 0-2)."),
     "dropouts_head_track_fp32": (sources_dropouts_head_track_fp32, "docs/records/dropouts_head_track_fp32.json",
                                  "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
                                  "(miss_mode track, rate 0.3, mean 5 frames), 2-core fp32 machine (AMD EPYC, AVX2), "

@@ -1,0 +1,72 @@
+"""The forecast-every-3-steps records (docs/records/forecast_every_fp32.json): every number that
+docs/navigation.md, docs/speed.md and the README quote from them."""
+
+import pytest
+
+from .test_navigation_records import FORECAST_EVERY as EVERY, PLAN_POLICY, RECORDS, assert_pairs, assert_rates, records
+from .test_plan_records import assert_gain
+
+
+def test_the_forecast_every_records_give_the_quoted_numbers():
+    from agents.compare import compare, episodes_from_records, pooled, record_key
+    from scripts.collect_navigation_records import ROOT, SETS
+
+    list_sources, out, _ = SETS["forecast_every_fp32"]
+    assert ROOT / out == EVERY
+    by_key = {record_key(r): r for r in records(EVERY)}
+    assert {k: r["source"] for k, r in by_key.items()} == {
+        f"{agent}{'' if seed is None else f'_s{seed}'}:{rate:g}": f"runs/{files[0]}"
+        for agent, seed, _, by_rate in list_sources() for rate, files in by_rate.items()}
+    assert not any(r["shipped"] for r in by_key.values())
+    planner, agent = "forecast_mpc_crowdmac_tracks@every3", "ppo_plan_crowdmac_tracks_every3_s0"
+    fused, fused_agent = f"{planner}+constant_velocity_coast", "ppo_plan_crowdmac_tracks_every3_coast_s0"
+    assert_rates(by_key, {f"{planner}:0": (0.210, 0.702, 0.088), f"{planner}:0.3": (0.534, 0.412, 0.054),
+                          f"{agent}:0": (0.378, 0.574, 0.048), f"{agent}:0.3": (0.614, 0.366, 0.020),
+                          f"{fused}:0": (0.062, 0.764, 0.174), f"{fused}:0.3": (0.334, 0.490, 0.176),
+                          f"{fused_agent}:0": (0.278, 0.454, 0.268), f"{fused_agent}:0.3": (0.478, 0.342, 0.180),
+                          "ppo_plan_crowdmac_tracks_every3_coast_s1:0": (0.266, 0.636, 0.098),
+                          "ppo_plan_crowdmac_tracks_every3_coast_s1:0.3": (0.432, 0.478, 0.090),
+                          "ppo_plan_crowdmac_tracks_every3_coast_s2:0": (0.238, 0.684, 0.078),
+                          "ppo_plan_crowdmac_tracks_every3_coast_s2:0.3": (0.454, 0.470, 0.076)})
+    # (successes, collisions) only here / only there, paired by seed
+    assert_pairs(EVERY, f"{planner}:0", {("forecast_mpc_crowdmac_tracks", RECORDS): ((35, 96), (90, 16))})
+    assert_pairs(EVERY, f"{planner}:0.3", {("forecast_mpc_crowdmac_tracks", RECORDS): ((43, 133), (154, 44))})
+    assert_pairs(EVERY, f"{agent}:0", {("ppo_plan_crowdmac_tracks_s0", PLAN_POLICY): ((106, 81), (119, 50)),
+                                       (planner, EVERY): ((74, 138), (145, 61))})
+    assert_pairs(EVERY, f"{agent}:0.3", {("ppo_plan_crowdmac_tracks_s0", PLAN_POLICY): ((87, 88), (157, 60)),
+                                         (planner, EVERY): ((79, 102), (115, 75))})
+    # the coasting tracker between the runs (docs/navigation.md, "The coasting tracker between the runs")
+    every_step, coast = ("forecast_mpc_crowdmac_tracks", RECORDS), ("forecast_mpc_constant_velocity_coast", RECORDS)
+    assert_pairs(EVERY, f"{fused}:0", {every_step: ((34, 64), (26, 26)), (planner, EVERY): ((80, 49), (12, 86)),
+                                       coast: ((26, 84), (25, 27))})
+    assert_pairs(EVERY, f"{fused}:0.3", {every_step: ((54, 105), (86, 76)), (planner, EVERY): ((110, 71), (54, 154)),
+                                         coast: ((91, 116), (85, 108))})
+    assert_pairs(EVERY, f"{fused_agent}:0", {("ppo_plan_crowdmac_tracks_s0", PLAN_POLICY): ((70, 105), (94, 75)),
+                                             (agent, EVERY): ((68, 128), (66, 116))})
+    assert_pairs(EVERY, f"{fused_agent}:0.3", {("ppo_plan_crowdmac_tracks_s0", PLAN_POLICY): ((74, 87), (116, 87)),
+                                               (agent, EVERY): ((84, 96), (69, 137))})
+    for seed, by_rate in {1: {"0": ((62, 69), (70, 65)), "0.3": ((74, 72), (76, 83))},
+                          2: {"0": ((125, 62), (71, 97)), "0.3": ((106, 100), (117, 92))}}.items():
+        for rate, want in by_rate.items():
+            assert_pairs(EVERY, f"ppo_plan_crowdmac_tracks_every3_coast_s{seed}:{rate}",
+                         {(f"ppo_plan_crowdmac_tracks_s{seed}", PLAN_POLICY): want})
+
+    def against(name: str, seed: int, rate: str, *others: str) -> dict:
+        """``name`` (this file) against the K = 1 agents ``others`` of the same seed (plan_policy_fp32)."""
+        return compare(episodes_from_records(EVERY, f"{name}_s{seed}:{rate}"),
+                       *(episodes_from_records(PLAN_POLICY, f"ppo_plan_{o}_s{seed}:{rate}") for o in others))
+
+    # the issue's check against the K = 1 past and oracle agents of the same seed, then pooled over seeds
+    agent, fused_agent = agent.removesuffix("_s0"), fused_agent.removesuffix("_s0")
+    gains = {(agent, 0): {"0": (0.5987, 0.7344, (9, 291)), "0.3": (0.3670, 0.4541, (7, 185))},
+             (fused_agent, 0): {"0": (0.7049, 0.8646, (7, 339)), "0.3": (0.5072, 0.6276, (6, 252))},
+             (fused_agent, 1): {"0": (0.7252, 0.9046, (4, 355)), "0.3": (0.5556, 0.6959, (6, 276))},
+             (fused_agent, 2): {"0": (0.7419, 0.8444, (5, 347)), "0.3": (0.5231, 0.5971, (10, 259))}}
+    for (name, seed), by_rate in gains.items():
+        for rate, want in by_rate.items():
+            assert_gain(against(name, seed, rate, "past", "oracle"), want, max_p=1e-40)
+    for rate, want, level in (("0", (0.7239, 0.8709, (16, 1041)), (235, 237)), ("0.3", (0.5287, 0.6391, (22, 787)), (309, 262))):
+        assert_gain(pooled([against(fused_agent, s, rate, "past", "oracle") for s in (0, 1, 2)]), want, max_p=1e-40)
+        k1 = pooled([against(fused_agent, s, rate, "crowdmac_tracks") for s in (0, 1, 2)])
+        assert (k1["collisions"]["a_only"], k1["collisions"]["b_only"]) == level
+    assert by_key[f"{planner}:0.3"]["collision_rate_ci"] == pytest.approx([0.4902, 0.5773], abs=5e-5)
