@@ -157,6 +157,9 @@ def main(argv: list[str] | None = None) -> None:
                         "at the steps between (agents.train --forecast-between), e.g. constant_velocity_coast")
     p.add_argument("--plan-pools", type=int, nargs="+", default=[0, 4],
                    help="crowd pools of the plan policy's forecast-obs runs (0: a new crowd every episode)")
+    p.add_argument("--plan-prefill", action="store_true",
+                   help="also time each pool of the plan policy with its forecasts computed up front in batches "
+                        "(agents.train --prefill-pool; the prefill's seconds count)")
     args = p.parse_args(argv)
     out = {"load_average_1min": os.getloadavg()[0], "cpu_count": os.cpu_count()}
     if args.part in ("env", "all"):
@@ -178,7 +181,7 @@ def main(argv: list[str] | None = None) -> None:
             out["ppo"] = ppo_part(policies=("cnn", "plans") if args.ppo_policy == "both" else (args.ppo_policy,),
                                   plan_repeats=args.plan_repeats, plan_forecast_every=tuple(args.plan_forecast_every),
                                   plan_forecast_between=args.plan_forecast_between,
-                                  plan_pools=tuple(args.plan_pools))
+                                  plan_pools=tuple(args.plan_pools), plan_prefill=args.plan_prefill)
     print(f"(load average at start: {out['load_average_1min']:.2f} on {out['cpu_count']} cores)")
     if args.json:
         with open(args.json, "w") as f:

@@ -99,7 +99,8 @@ def throughput(modes: Sequence[str] = ("past", "forecast"), forecaster: str = "p
 def ppo_part(timesteps: int = 4096, n_envs: int = 2, forecasters: tuple[str, ...] = ("crowdmac", "crowdmac_refined"),
              pools: tuple[int, ...] = (2, 8), prefill_threads: int = 2, policies: tuple[str, ...] = ("cnn", "plans"),
              plan_forecaster: str = "crowdmac_tracks", plan_pools: tuple[int, ...] = (0, 4), plan_repeats: int = 3,
-             plan_forecast_every: tuple[int, ...] = (1,), plan_forecast_between: str | None = None) -> dict:
+             plan_forecast_every: tuple[int, ...] = (1,), plan_forecast_between: str | None = None,
+             plan_prefill: bool = False) -> dict:
     """PPO training env-steps/s with ``forecast`` observations against ``past`` ones, back to back in
     one process (:func:`throughput`); forecasting overhead = past / forecast - 1. The CNN policy's
     rows: :func:`cnn_rows`; the plan policy's (agents/plan_policy.py): :func:`plan_rows`."""
@@ -112,7 +113,7 @@ def ppo_part(timesteps: int = 4096, n_envs: int = 2, forecasters: tuple[str, ...
     for policy in policies:
         res.update(cnn_rows(timesteps, n_envs, forecasters, pools, prefill_threads) if policy == "cnn"
                    else plan_rows(timesteps, n_envs, plan_forecaster, plan_pools, plan_repeats, plan_forecast_every,
-                                  plan_forecast_between))
+                                  plan_forecast_between, plan_prefill, prefill_threads))
     return res
 
 
@@ -146,7 +147,8 @@ def cnn_rows(timesteps: int, n_envs: int, forecasters: tuple[str, ...], pools: t
 
 
 def plan_rows(timesteps: int, n_envs: int, forecaster: str, pools: tuple[int, ...], repeats: int,
-              forecast_every: tuple[int, ...] = (1,), between: str | None = None) -> dict:
+              forecast_every: tuple[int, ...] = (1,), between: str | None = None, prefill: bool = False,
+              prefill_threads: int = 2) -> dict:
     """The plan policy's PPO env-steps/s with past obs against ``forecaster`` (the shipped
     ``ppo_plan_crowdmac_tracks``'s) on each crowd pool of ``pools`` (0: a new crowd every episode).
 
@@ -159,26 +161,32 @@ def plan_rows(timesteps: int, n_envs: int, forecaster: str, pools: tuple[int, ..
     every K of ``forecast_every`` (``agents.train --forecast-every K``: the forecaster runs every K
     steps, the policy sees the last forecast moved on in between; keys ``..._everyK``), and at each
     K > 1 once more with ``between`` fused in at the steps between (``--forecast-between``; keys
-    ``..._everyK+NAME``); the new-crowd run only at K = 1."""
+    ``..._everyK+NAME``); the new-crowd run only at K = 1. ``prefill``: each pool once more at K = 1
+    with its forecasts computed up front in batches (``agents.train --prefill-pool`` with
+    ``prefill_threads``; keys ``..._prefilled``), the prefill's seconds inside the measured run."""
     res: dict = {"plans_past_steps_per_s": []}
     for i in range(repeats):
         past = throughput(("past",), timesteps=timesteps, n_envs=n_envs, policy="plans")["past"]
         res["plans_past_steps_per_s"].append(past)
         print(f"  plans policy, round {i + 1}/{repeats}, past obs: {past:.0f} env-steps/s")
-        runs = [(pool, k, b) for pool in pools for k in forecast_every if pool or (k == 1 and i == 0)
+        runs = [(pool, k, b, False) for pool in pools for k in forecast_every if pool or (k == 1 and i == 0)
                 for b in ((None, between) if k > 1 and between else (None,))]
-        for pool, k, b in runs:
+        runs += [(pool, 1, None, True) for pool in pools if pool and prefill]  # (pool, K, between, prefilled)
+        for pool, k, b, filled in runs:
+            extra = {"prefill_pool": True, "prefill_threads": prefill_threads} if filled else {}
             steps = throughput(("forecast",), forecaster=forecaster, timesteps=timesteps, n_envs=n_envs,
-                               crowd_pool=pool, policy="plans", forecast_every=k, forecast_between=b or "")["forecast"]
+                               crowd_pool=pool, policy="plans", forecast_every=k, forecast_between=b or "",
+                               **extra)["forecast"]
             key = (f"plans_{forecaster}" + (f"_pool{pool}" if pool else "") + (f"_every{k}" if k > 1 else "")
-                   + (f"+{b}" if b else ""))
+                   + (f"+{b}" if b else "") + ("_prefilled" if filled else ""))
             row = res.setdefault(key, {"forecast_steps_per_s": [], "overhead": [], "crowd_pool": pool, "policy": "plans",
-                                       "forecast_every": k, "forecast_between": b})
+                                       "forecast_every": k, "forecast_between": b, "prefill": filled})
             row["forecast_steps_per_s"].append(steps)
             row["overhead"].append(past / steps - 1.0)
             where = f"crowd pool of {pool} ({timesteps // pool} steps per crowd)" if pool else "new crowd every episode"
             where += f", forecast every {k} steps" if k > 1 else ""
             where += f", {b} in between" if b else ""
+            where += f", forecast up front ({prefill_threads} thread(s))" if filled else ""
             print(f"  plans policy, round {i + 1}/{repeats}, {forecaster} forecast obs, {where}: {steps:.0f} "
                   f"env-steps/s -> forecasting overhead {row['overhead'][-1]:.0%}")
     for key, row in res.items():

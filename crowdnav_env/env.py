@@ -14,7 +14,7 @@ from .forecasters import (MAX_DENSITY, T_OBS, T_PRED, is_oracle, resolve_forecas
                           uses_points)
 from .perception import DetectionConfig, DetectionModel
 from .replay import REPLAY_SCENES, ReplayCrowd
-from .scenarios import ARENA_HALF_M, SCENARIOS, make_scenario
+from .scenarios import ARENA_HALF_M, make_scenario
 from .simulation import FRAME_S, SUBSTEP_S, SUBSTEPS_PER_FRAME, CrowdSimulation
 from .social_force import robot_gaps, robot_path_kernel
 

@@ -64,3 +64,20 @@ def test_plan_rows_time_each_forecast_rate_on_the_pools(monkeypatch):
     assert calls == [("past", 0, 1), ("forecast", 4, 1), ("forecast", 4, 3), ("forecast", 4, 3)]
     fused = res["plans_crowdmac_tracks_pool4_every3+constant_velocity_coast"]
     assert fused["forecast_between"] == "constant_velocity_coast" and res["plans_crowdmac_tracks_pool4_every3"]["forecast_between"] is None
+
+
+def test_plan_rows_time_each_pool_prefilled_too(monkeypatch):
+    calls = []
+
+    def fake(modes, crowd_pool=0, forecast_every=1, prefill_pool=False, prefill_threads=None, **kw):
+        (mode,) = modes
+        calls.append((mode, crowd_pool, prefill_pool, prefill_threads))
+        return {mode: 200.0 if mode == "past" else (160.0 if prefill_pool else 100.0)}
+
+    monkeypatch.setattr(speed_forecast, "throughput", fake)
+    res = speed_forecast.plan_rows(4096, 2, "crowdmac_tracks", (0, 4), repeats=1, prefill=True, prefill_threads=1)
+    assert calls == [("past", 0, False, None), ("forecast", 0, False, None), ("forecast", 4, False, None),
+                     ("forecast", 4, True, 1)]  # new crowds are never prefilled
+    filled = res["plans_crowdmac_tracks_pool4_prefilled"]
+    assert filled["prefill"] and filled["overhead_median"] == pytest.approx(0.25)
+    assert not res["plans_crowdmac_tracks_pool4"]["prefill"]
