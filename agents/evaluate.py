@@ -359,6 +359,11 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any] | list[dict[str, A
     a = ap.parse_args(argv)
     if a.workers < 1:
         ap.error(f"--workers must be >= 1, got {a.workers}")
+    if a.forecast_every is not None and not 1 <= a.forecast_every <= 12:
+        ap.error(f"--forecast-every {a.forecast_every}: valid 1-12 env steps (the forecast's 12 frames)")
+    if a.forecast_between is not None and a.forecast_every == 1:
+        ap.error(f"--forecast-between {a.forecast_between} runs at the steps between forecasts: "
+                 "not with --forecast-every 1")
     seeds = parse_seeds(a.seeds) if a.seeds else None
     many = len(a.agent) > 1
     if many:

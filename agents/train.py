@@ -137,6 +137,15 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
     if args.forecast_between and (args.forecast_every == 1 or args.obs != "forecast" or args.forecaster == "oracle"):
         raise SystemExit(f"--forecast-between {args.forecast_between}: needs --obs forecast with a learned or "
                          "classical --forecaster and --forecast-every > 1")
+    if args.forecast_every > 1 and args.obs != "forecast":
+        raise SystemExit(f"--forecast-every {args.forecast_every} with --obs {args.obs}: only forecast obs have a "
+                         "forecaster to run less often")
+    if args.forecast_between:
+        from crowdnav_env.forecasters import FORECASTERS
+
+        if args.forecast_between not in FORECASTERS or args.forecast_between == "oracle":
+            valid = sorted(set(FORECASTERS) - {"oracle"})
+            raise SystemExit(f"--forecast-between {args.forecast_between!r}; valid: {valid}")
     if args.forecast_every > 1 and args.prefill_pool:
         raise SystemExit("--prefill-pool forecasts every step of the pool: not with --forecast-every > 1")
     if args.init_from and args.dagger_rounds:

@@ -86,6 +86,11 @@ class SubprocAdapter(gym.Wrapper):
         if n_maps:
             sp["maps"] = spaces.Box(0.0, np.inf, (n_maps, s, s), dtype=np.float32)
         self.forecast_every = int(env.unwrapped.config["forecast_every"])
+        if oracle and self.forecast_every > 1 and env.unwrapped.config["robot_visible"]:
+            # _oracle_maps moves on the future simulated now; CrowdNavEnv shows the one simulated at
+            # the last forecast, and with a visible robot the two differ (the crowd reacts to it)
+            raise ValueError("oracle forecasts with forecast_every > 1 and robot_visible=True are not supported "
+                             "in the training envs")
         if send_density and self.forecast_every > 1:
             sp["age"] = spaces.Box(0, self.forecast_every - 1, (1,), dtype=np.int64)  # steps since a forecast was due
         if send_density:
@@ -350,9 +355,15 @@ def make_vec_env(cfg: ObsConfig, n_envs: int, seed: int, forecaster: str | Forec
     base = seed if pool_base is None else pool_base
     on_request = isinstance(fc, MemoForecaster)
     if forecast_between is not None and fc is None:
-        raise ValueError(f"forecast_between={forecast_between!r} needs a learned or classical forecaster "
-                         "(the oracle's future is exact at every step)")
+        why = (f"obs mode {cfg.mode!r} shows no forecast" if cfg.mode != "forecast"
+               else "the oracle's future is exact at every step" if oracle else "no forecaster was given")
+        raise ValueError(f"forecast_between={forecast_between!r} needs forecast obs from a learned or classical "
+                         f"forecaster: {why}")
     between = resolve_forecaster(forecast_between)
+    if fc is not None and not on_request and uses_points(between):
+        # a between forecaster that reads detections needs the envs to send them, as CrowdNavEnv hands
+        # them over: only the memo route does; a memo of 1 byte remembers nothing but takes that route
+        fc, on_request = MemoForecaster(resolve_forecaster(fc), max_bytes=1), True
     points = on_request and (fc.needs_points or uses_points(between))
     SubprocAdapter(CrowdNavEnv(**env_kwargs), cfg, oracle, fc is not None, pool, base)  # errors here, not in a subprocess
     fns = [env_factory(cfg, oracle, fc is not None, env_kwargs, pool, base, on_request, points) for _ in range(n_envs)]

@@ -161,6 +161,12 @@ def main(argv: list[str] | None = None) -> None:
                    help="also time each pool of the plan policy with its forecasts computed up front in batches "
                         "(agents.train --prefill-pool; the prefill's seconds count)")
     args = p.parse_args(argv)
+    if not all(1 <= k <= 12 for k in args.plan_forecast_every):
+        p.error(f"--plan-forecast-every {args.plan_forecast_every}: each K must be 1-12 env steps")
+    if args.plan_forecast_between and max(args.plan_forecast_every) == 1:
+        p.error("--plan-forecast-between is fused in at the steps between forecasts: give a --plan-forecast-every K > 1")
+    if args.plan_prefill and not any(args.plan_pools):
+        p.error("--plan-prefill forecasts a crowd pool up front: give a --plan-pools size > 0")
     out = {"load_average_1min": os.getloadavg()[0], "cpu_count": os.cpu_count()}
     if args.part in ("env", "all"):
         out["env"] = env_part(args.seconds)

@@ -370,5 +370,10 @@ def test_forecast_rate_options_reach_the_env_and_name_the_record():
     assert every[0]["agent"] == "forecast_mpc_persistence@every3"
     assert fused[0]["agent"] == "forecast_mpc_persistence@every3+constant_velocity_coast"
     assert [(e["outcome"], e["steps"]) for e in two[1]] == [(e["outcome"], e["steps"]) for e in fused[1]]
+    plain = evaluate("forecast_mpc_persistence", 2, 0.3, **kw)  # the rate reached the env: other episodes
+    assert [e["min_gap_m"] for e in plain[1]] != [e["min_gap_m"] for e in every[1]]
+    for bad in (["--forecast-every", "0"], ["--forecast-every", "1", "--forecast-between", "constant_velocity"]):
+        with pytest.raises(SystemExit):
+            evaluate_main(["--agent", "straight", "--episodes", "1", *bad])
     with pytest.raises(SystemExit):
         evaluate_main(["--agent", "straight", "reactive", "--episodes", "1", "--forecast-between", "constant_velocity"])

@@ -240,3 +240,9 @@ def test_forecast_every_trains_on_a_pool_and_evaluates_with_the_same_rate(tmp_pa
     for bad in (["--forecast-every", "1"], ["--forecast-every", "3", "--obs", "past"]):
         with pytest.raises(SystemExit, match="forecast-between"):
             parse_args([*bad, "--forecast-between", "constant_velocity_coast"])
+    with pytest.raises(SystemExit, match="only forecast obs"):
+        parse_args(["--forecast-every", "3", "--obs", "past"])
+    for name in ("nope", "oracle"):
+        with pytest.raises(SystemExit, match="valid"):
+            parse_args(["--obs", "forecast", "--forecaster", "persistence", "--forecast-every", "3",
+                        "--forecast-between", name])

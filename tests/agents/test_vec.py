@@ -253,13 +253,24 @@ def test_forecast_every_keeps_terminal_observations_on_their_own_episode():
     """Episodes end at different steps: a terminal observation between forecasts is its ending
     episode's last answer moved on, and only the envs due a forecast are in each call."""
     fc = CountingPersistence()
-    venv = make_vec_env(ObsConfig(mode="forecast"), 3, seed=2000, forecaster=fc, subprocess=False, forecast_every=4)
+    cfg = ObsConfig(mode="forecast")
+    venv = make_vec_env(cfg, 3, seed=2000, forecaster=fc, subprocess=False, forecast_every=4)
     venv.reset()
+    env = CrowdNavEnv(forecaster="persistence", forecast_every=4)  # env 0's twin: what its terminal obs must be
+    env.reset(seed=2000)
     ages = np.zeros(3, dtype=int)  # steps into each env's episode
-    ends = 0
+    ends = twin_ends = 0
     for _ in range(40):
         n_before = len(fc.batches)
-        _, _, dones, infos = venv.step(np.tile([[-1.0, 1.0]], (3, 1)))
+        action = np.array([-1.0, 1.0])
+        _, _, dones, infos = venv.step(np.tile(action, (3, 1)))
+        raw, _, term, trunc, _ = env.step(action)
+        assert dones[0] == (term or trunc)
+        if dones[0]:
+            twin_ends += 1
+            want = adapt_single(raw, cfg)["maps"]  # the ending episode's last forecast, moved on
+            np.testing.assert_allclose(infos[0]["terminal_observation"]["maps"], want, atol=1e-6)
+            env.reset()
         ages += 1
         due = int(((ages % 4 == 0) & ~dones).sum()) + int(dones.sum())  # a new episode starts at step 0
         due += sum(1 for d, a in zip(dones, ages) if d and a % 4 == 0)  # a terminal obs that fell due
@@ -268,16 +279,18 @@ def test_forecast_every_keeps_terminal_observations_on_their_own_episode():
             ends += 1
             assert infos[i]["terminal_observation"]["maps"].shape == (10, 32, 32)
         ages[dones] = 0
-    assert ends > 0
+    assert ends > 0 and twin_ends > 0
     venv.close()
 
 
 @pytest.mark.parametrize("forecaster, between", [("persistence", "persistence"), ("memo_cv", "constant_velocity_coast"),
-                                                 ("memo_persistence", "constant_velocity_coast")])
+                                                 ("memo_persistence", "constant_velocity_coast"),
+                                                 ("persistence", "constant_velocity_coast")])
 def test_forecast_between_in_training_envs_equals_the_env(forecaster, between):
     """forecast_between: the cheaper forecaster fused in between runs gives each env what
     CrowdNavEnv(forecast_every=3, forecast_between=...) gives, on the maps route and on maps on
-    request (where the envs then send their detections, also for a main forecaster that reads none)."""
+    request (where the envs then send their detections, also for a main forecaster that reads none, and
+    for a plain one whose between forecaster reads them: make_vec_env routes it through a memo)."""
     from crowdnav_env.baselines import ConstantVelocityForecaster
     from crowdnav_env.forecasters import MemoForecaster, PersistenceForecaster
 
@@ -300,3 +313,11 @@ def test_forecast_between_in_training_envs_equals_the_env(forecaster, between):
     venv.close()
     with pytest.raises(ValueError, match="forecast_every > 1"):
         make_vec_env(cfg, 1, seed=2000, forecaster="persistence", subprocess=False, forecast_between="persistence")
+
+
+def test_oracle_every_k_steps_with_a_visible_robot_is_refused():
+    """The training envs' oracle moves on the future simulated now, which only equals
+    CrowdNavEnv's (the one simulated at the last forecast) while the crowd ignores the robot."""
+    with pytest.raises(ValueError, match="robot_visible"):
+        make_vec_env(ObsConfig(mode="forecast"), 1, seed=2000, forecaster="oracle", subprocess=False,
+                     forecast_every=3, robot_visible=True)

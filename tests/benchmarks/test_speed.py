@@ -81,3 +81,12 @@ def test_plan_rows_time_each_pool_prefilled_too(monkeypatch):
     filled = res["plans_crowdmac_tracks_pool4_prefilled"]
     assert filled["prefill"] and filled["overhead_median"] == pytest.approx(0.25)
     assert not res["plans_crowdmac_tracks_pool4"]["prefill"]
+
+
+def test_speed_cli_refuses_plan_options_that_would_time_nothing():
+    from benchmarks.speed import main
+
+    for bad in (["--plan-forecast-every", "13"], ["--plan-forecast-between", "constant_velocity_coast"],
+                ["--plan-prefill", "--plan-pools", "0"]):
+        with pytest.raises(SystemExit):
+            main(["--part", "ppo", *bad])
