@@ -26,12 +26,15 @@ from .planners import SamplingMPC, make_planner, with_params
 
 
 def tune(planner: str, grid: dict[str, list], episodes: int = 100, miss_rates=(0.0, 0.3),
-         out: str | None = None, memo_gb: float = 8.0) -> tuple[dict, list[dict]]:
+         out: str | None = None, memo_gb: float = 8.0, forecast_every: int | None = None,
+         forecast_between: str | None = None) -> tuple[dict, list[dict]]:
     """Every setting of ``grid`` x miss rate on seeds 0..episodes-1 -> (best setting, all rows).
 
     A map forecaster is loaded once and remembered (:class:`MemoForecaster`, up to ``memo_gb``):
     the maps of a seed do not depend on the robot, so every setting after the first reuses the
-    forecasts of the seeds' steps that an earlier setting reached."""
+    forecasts of the seeds' steps that an earlier setting reached. ``forecast_every`` /
+    ``forecast_between``: the env's (:func:`agents.evaluate.evaluate`), so that a planner is tuned
+    for the forecasts it will be run on; they are written into each row."""
     from crowdnav_env.forecasters import remembered, resolve_forecaster
 
     base = make_planner(planner)
@@ -48,8 +51,10 @@ def tune(planner: str, grid: dict[str, list], episodes: int = 100, miss_rates=(0
         per_rate = []
         for rate in miss_rates:
             t0 = time.perf_counter()
-            r = evaluate(p, episodes, rate, seeds=range(episodes), forecaster=fc, progress=False)
-            row = {"planner": planner, "miss_rate": rate, **change, "success_rate": r["success_rate"],
+            r = evaluate(p, episodes, rate, seeds=range(episodes), forecaster=fc, progress=False,
+                         forecast_every=forecast_every, forecast_between=forecast_between)
+            rate_of = {"forecast_every": forecast_every, "forecast_between": forecast_between} if forecast_every else {}
+            row = {"planner": planner, "miss_rate": rate, **rate_of, **change, "success_rate": r["success_rate"],
                    "collision_rate": r["collision_rate"], "timeout_rate": r["timeout_rate"],
                    "nav_time_s": r["nav_time_s"], "wall_s": round(time.perf_counter() - t0, 2)}
             rows.append(row)
@@ -114,14 +119,23 @@ def main(argv=None) -> None:
     ap.add_argument("--miss-rates", default="0,0.3")
     ap.add_argument("--out", default=None, help="append one JSON line per (setting, miss rate)")
     ap.add_argument("--memo-gb", type=float, default=8.0, help="memory for remembered forecasts (0: off)")
+    ap.add_argument("--forecast-every", type=int, default=None,
+                    help="run the planner's forecaster every this many env steps (agents.evaluate --forecast-every)")
+    ap.add_argument("--forecast-between", default=None,
+                    help="with --forecast-every K > 1: the cheaper forecaster fused in at the steps between")
     a = ap.parse_args(argv)
+    if a.forecast_every is not None and not 1 <= a.forecast_every <= 12:
+        ap.error(f"--forecast-every {a.forecast_every}: valid 1-12 env steps")
+    if a.forecast_between and (a.forecast_every or 1) == 1:
+        ap.error("--forecast-between needs --forecast-every K > 1")
     try:
         grid = json.loads(a.grid)
     except json.JSONDecodeError as e:
         raise SystemExit(f"--grid is not valid JSON: {e}") from None
     if not isinstance(grid, dict) or not all(isinstance(v, list) and v for v in grid.values()):
         raise SystemExit('--grid must be a JSON object of non-empty lists, e.g. {"threshold": [0.3, 0.5]}')
-    best, _ = tune(a.planner, grid, a.episodes, tuple(float(x) for x in a.miss_rates.split(",")), a.out, a.memo_gb)
+    best, _ = tune(a.planner, grid, a.episodes, tuple(float(x) for x in a.miss_rates.split(",")), a.out, a.memo_gb,
+                   a.forecast_every, a.forecast_between)
     print("best", json.dumps(best))
 
 

@@ -44,7 +44,9 @@ and ``runs/s32/eval`` (the next sessions, the same command: the CrowdMAC agent's
 every agent's seed 2, the CrowdMAC one's seed 1, the controls and the longer runs);
 ``--set forecast_every_fp32``: the forecaster run every 3 steps (``forecast_every=3``), the tracks
 planner and a plan-policy agent trained so, each also with the coasting tracker between the runs,
-``runs/s37/eval`` (24 Dec);
+``runs/s37/eval`` (24 Dec); ``--set forecast_every_tuned_fp32``: the same tracks planner with its
+coasting tracker between, at the caution tuned for it (``forecast_mpc_crowdmac_tracks_tuned``),
+``runs/s38/eval`` (a second session on 24 Dec, ``CROWDMAC_DTYPE=fp32``);
 ``--keep-recorded`` keeps the records whose folder was lost with its machine."""
 
 from __future__ import annotations
@@ -256,6 +258,15 @@ def sources_forecast_every_fp32() -> list[Source]:
             *(("ppo_plan_crowdmac_tracks_every3_coast", seed, False,
                {r: _pair(f"s37/eval/ppo_plan_every3_coast_s{seed}_m{r:.1f}") for r in (0.0, 0.3)}) for seed in (0, 1, 2))]
 
+def sources_forecast_every_tuned_fp32() -> list[Source]:
+    """The tracks planner at every 3 steps with the coasting tracker between, at the caution that
+    ``agents.tune --forecast-every 3 --forecast-between constant_velocity_coast`` picked on seeds
+    0-199 at both miss rates (TRACKS_TUNED, i.e. ``forecast_mpc_crowdmac_tracks_tuned``);
+    ``runs/s38/eval`` (24 Dec, ``CROWDMAC_DTYPE=fp32``, ``--workers 2``; not shipped)."""
+    return [("forecast_mpc_crowdmac_tracks_tuned@every3+constant_velocity_coast", None, False,
+             {r: _pair(f"s38/eval/mpc_tracks_tuned_every3_coast_m{r:g}") for r in (0.0, 0.3)})]
+
+
 SETS = {
     "fp32": (sources, "docs/records/navigation_500.json",
              "500-episode test records (seeds 1000-1499, crossing, iid misses), 2-core fp32 machine, 16-17 Dec 2026."),
@@ -336,6 +347,12 @@ SETS = {
                             "plan policy trained by PPO for 40k steps on the pool of 40 crowds with --forecast-every 3 "
                             "and evaluated with it; each also with the coasting tracker fused in at the steps between "
                             "(forecast_between: @every3+constant_velocity_coast, ppo_plan_crowdmac_tracks_every3_coast, seeds 0-2)."),
+    "forecast_every_tuned_fp32": (sources_forecast_every_tuned_fp32, "docs/records/forecast_every_tuned_fp32.json",
+                                  "500-episode test records (seeds 1000-1499, crossing, iid misses at 0 and 0.3), "
+                                  "2-core AMD EPYC with AVX512-BF16, CrowdMAC forced to fp32 (CROWDMAC_DTYPE=fp32), "
+                                  "24 Dec 2026: forecast_mpc_crowdmac_tracks_tuned (TRACKS_TUNED, the caution "
+                                  "agents.tune picked for it at forecast_every=3 with the coasting tracker between) "
+                                  "evaluated so (@every3+constant_velocity_coast; not shipped)."),
     "dropouts_head_track_fp32": (sources_dropouts_head_track_fp32, "docs/records/dropouts_head_track_fp32.json",
                                  "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
                                  "(miss_mode track, rate 0.3, mean 5 frames), 2-core fp32 machine (AMD EPYC, AVX2), "

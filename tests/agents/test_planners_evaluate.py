@@ -357,6 +357,23 @@ def test_tune_grid_on_validation_seeds(tmp_path, monkeypatch):
         tune_main(["--grid", "{not json"])
     with pytest.raises(SystemExit, match="non-empty lists"):
         tune_main(["--grid", '{"threshold": 0.3}'])
+    with pytest.raises(SystemExit):
+        tune_main(["--grid", '{"threshold": [0.3]}', "--forecast-between", "constant_velocity_coast"])
+
+
+def test_tune_runs_the_planner_at_the_forecast_rate_it_is_given():
+    """--forecast-every / --forecast-between reach the tuning episodes: the rows say so and are those
+    of the evaluator at that rate."""
+    from agents.planners import make_planner, with_params
+    from agents.tune import tune
+
+    kw = dict(forecast_every=3, forecast_between="constant_velocity_coast")
+    _, rows = tune("forecast_mpc_persistence", {"threshold": [0.5]}, episodes=2, miss_rates=(0.3,), **kw)
+    assert rows[0]["forecast_every"] == 3 and rows[0]["forecast_between"] == "constant_velocity_coast"
+    p = with_params(make_planner("forecast_mpc_persistence"), threshold=0.5)
+    at_rate = evaluate(p, 2, 0.3, seeds=range(2), progress=False, **kw)
+    assert rows[0]["nav_time_s"] == pytest.approx(at_rate["nav_time_s"], nan_ok=True)
+    assert rows[0]["collision_rate"] == at_rate["collision_rate"]
 
 
 def test_forecast_rate_options_reach_the_env_and_name_the_record():

@@ -3,7 +3,8 @@ docs/navigation.md, docs/speed.md and the README quote from them."""
 
 import pytest
 
-from .test_navigation_records import FORECAST_EVERY as EVERY, PLAN_POLICY, RECORDS, assert_pairs, assert_rates, records
+from .test_navigation_records import FORECAST_EVERY as EVERY, FORECAST_EVERY_TUNED, PLAN_POLICY, RECORDS, TRACKERS_FP32, \
+    TUNED_FP32, assert_pairs, assert_rates, records, records_of_set
 from .test_plan_records import assert_gain
 
 
@@ -70,3 +71,24 @@ def test_the_forecast_every_records_give_the_quoted_numbers():
         k1 = pooled([against(fused_agent, s, rate, "crowdmac_tracks") for s in (0, 1, 2)])
         assert (k1["collisions"]["a_only"], k1["collisions"]["b_only"]) == level
     assert by_key[f"{planner}:0.3"]["collision_rate_ci"] == pytest.approx([0.4902, 0.5773], abs=5e-5)
+
+
+def test_the_tuned_fused_planner_records_give_the_quoted_numbers():
+    """The tracks planner every 3 steps with the coasting tracker between, at the caution agents.tune
+    picked for it (docs/navigation.md, "... at its own caution")."""
+    path, recs = records_of_set("forecast_every_tuned_fp32")
+    assert path == FORECAST_EVERY_TUNED and not any(r["shipped"] for r in recs.values())
+    name = "forecast_mpc_crowdmac_tracks_tuned@every3+constant_velocity_coast"
+    assert_rates({f"{a}:{rate:g}": r for (a, rate), r in recs.items()},
+                 {f"{name}:0": (0.086, 0.856, 0.058), f"{name}:0.3": (0.284, 0.622, 0.094)})
+    fused_shared = ("forecast_mpc_crowdmac_tracks@every3+constant_velocity_coast", EVERY)
+    tuned_every_step = ("forecast_mpc_crowdmac_tracks_tuned", TUNED_FP32)
+    coast, coast_tuned = ("forecast_mpc_constant_velocity_coast", RECORDS), ("forecast_mpc_constant_velocity_coast_tuned", TRACKERS_FP32)
+    # ((successes), (collisions)) only this one / only the other, paired by seed
+    assert_pairs(path, f"{name}:0", {("forecast_mpc_crowdmac_tracks", RECORDS): ((57, 41), (36, 24)),
+                                     tuned_every_step: ((32, 43), (29, 31)), fused_shared: ((74, 28), (33, 21)),
+                                     coast: ((35, 47), (36, 26)), coast_tuned: ((34, 54), (33, 37))})
+    assert_pairs(path, f"{name}:0.3", {("forecast_mpc_crowdmac_tracks", RECORDS): ((78, 63), (62, 77)),
+                                       tuned_every_step: ((59, 74), (57, 80)), fused_shared: ((105, 39), (60, 85)),
+                                       coast: ((112, 71), (61, 109)), coast_tuned: ((86, 87), (64, 100))})
+    assert recs[(name, 0.3)]["collision_rate_ci"] == pytest.approx([0.2462, 0.3251], abs=5e-5)

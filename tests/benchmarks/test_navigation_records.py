@@ -22,6 +22,7 @@ SOCIAL_FORCE_FIT = RECORDS.with_name("social_force_fit_fp32.json")
 PLAN_POLICY = RECORDS.with_name("plan_policy_fp32.json")
 PLAN_DAGGER = RECORDS.with_name("plan_dagger_fp32.json")
 FORECAST_EVERY = RECORDS.with_name("forecast_every_fp32.json")
+FORECAST_EVERY_TUNED = RECORDS.with_name("forecast_every_tuned_fp32.json")
 KEYS = {"agent", "miss_mode", "miss_rate", "episodes", "success_rate", "collision_rate", "timeout_rate",
         "nav_time_s", "path_length_m", "min_distance_m", "discomfort_freq"}
 
@@ -68,7 +69,8 @@ def assert_rates(by_key: dict, quoted: dict) -> None:
 
 @pytest.mark.parametrize("path", [RECORDS, TUNED_BF16, TUNED_FP32, TRACKERS_FP32, TRACK_MISSES, DROPOUTS_IID,
                                   DROPOUTS_TRACK, DROPOUTS_RETUNED, MAX_COAST, SOCIAL_FORCE,
-                                  SOCIAL_FORCE_FIT, PLAN_POLICY, PLAN_DAGGER, FORECAST_EVERY], ids=lambda p: p.name)
+                                  SOCIAL_FORCE_FIT, PLAN_POLICY, PLAN_DAGGER, FORECAST_EVERY,
+                                  FORECAST_EVERY_TUNED], ids=lambda p: p.name)
 def test_every_record_agrees_with_its_own_episodes(path):
     recs = records(path)
     assert len({(r["agent"], r["training_seed"], r["miss_rate"]) for r in recs}) == len(recs)
