@@ -299,6 +299,14 @@ DROPOUTS_TUNED = MPCParams(w_progress=2.0, w_hard=3.0)  # threshold 0.5, discoun
 # so the margin moved up: at threshold 0.5 (DROPOUTS_TUNED) it timed out 9% (84.5% success); at 0.7,
 # past the 0.61 of contact distance, it collided 31-33%. On the test seeds: docs/navigation.md.
 MAX_COAST_TUNED = MPCParams(threshold=0.6, w_progress=2.0, w_hard=3.0)  # discount 0.8, the candidates: as FORECAST_TUNED
+# The tracks head (not the dropouts one) and the coasting tracker fused the same way at every step
+# (``forecast_mpc_crowdmac_tracks_max_coast_tuned``): what forecast_every=3 with the tracker between
+# fuses, without the forecast's age. 24 Dec, AVX512-BF16 AMD EPYC (bf16): agents.tune --episodes 200
+# (seeds 0-199), one process per miss rate, grid threshold {0.5, 0.6} x w_progress {2, 3} x w_hard {3, 6}
+# (the one the every-3-steps planner was tuned on), joined by best mean success: 89.5 / 60.5% success,
+# 5.5 / 32.0% collisions at miss 0 / 0.3 (miss 0 alone picked TRACKS_TUNED's point, 91.0 / 56.0%; three
+# points within 1.5 points of mean success). On the test seeds: docs/navigation.md.
+TRACKS_MAX_COAST_TUNED = MPCParams(threshold=0.6, w_progress=2.0, w_hard=6.0)  # discount 0.8, the candidates: as FORECAST_TUNED
 
 # The social-force rollout of the coasting tracks (``forecast_mpc_social_force_tuned``): the trackers'
 # grid and rule (CV_TUNED above), 22 Dec, AMD fp32 machine: agents.tune --planner forecast_mpc_social_force
@@ -327,6 +335,8 @@ NAMED_PLANNERS: dict[str, tuple[MPCParams, str | None]] = {
     "forecast_mpc_crowdmac_tracks_dropouts_retuned": (DROPOUTS_TUNED, "crowdmac_tracks_dropouts"),  # its own
     # that head and the coasting tracker, the larger forecast of the two in every cell, its own caution
     "forecast_mpc_crowdmac_tracks_dropouts_max_coast_tuned": (MAX_COAST_TUNED, "crowdmac_tracks_dropouts_max_coast"),
+    # the tracks head and the coasting tracker fused so at every step, its own caution (not in the default run)
+    "forecast_mpc_crowdmac_tracks_max_coast_tuned": (TRACKS_MAX_COAST_TUNED, "crowdmac_tracks_max_coast"),
     # the trackers with the same re-tuning, for a comparison with the line above on equal terms
     "forecast_mpc_constant_velocity_tuned": (CV_TUNED, "constant_velocity"),
     "forecast_mpc_constant_velocity_coast_tuned": (CV_TUNED, "constant_velocity_coast"),

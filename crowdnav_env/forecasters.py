@@ -269,6 +269,10 @@ FORECASTERS: dict[str, Callable[[], Forecaster]] = {
     # the larger of that head's and the coasting tracker's forecast, cell by cell (MaxForecaster)
     "crowdmac_tracks_dropouts_max_coast": lambda: MaxForecaster("crowdmac_tracks_dropouts", "constant_velocity_coast",
                                                                 name="crowdmac_tracks_dropouts_max_coast"),
+    # the tracks head's and the coasting tracker's forecast, the larger in each cell, at every step: what
+    # forecast_every=3 with forecast_between="constant_velocity_coast" fuses, without the forecast's age
+    "crowdmac_tracks_max_coast": lambda: MaxForecaster("crowdmac_tracks", "constant_velocity_coast",
+                                                       name="crowdmac_tracks_max_coast"),
     "flow": _lazy("crowdnav_env.baselines", "FlowForecaster"),
     "constant_velocity": _lazy("crowdnav_env.baselines", "ConstantVelocityForecaster"),
     "constant_velocity_coast": _lazy("crowdnav_env.baselines", "CoastingCVForecaster"),

@@ -261,10 +261,13 @@ def sources_forecast_every_fp32() -> list[Source]:
 def sources_forecast_every_tuned_fp32() -> list[Source]:
     """The tracks planner at every 3 steps with the coasting tracker between, at the caution that
     ``agents.tune --forecast-every 3 --forecast-between constant_velocity_coast`` picked on seeds
-    0-199 at both miss rates (TRACKS_TUNED, i.e. ``forecast_mpc_crowdmac_tracks_tuned``);
+    0-199 at both miss rates (TRACKS_TUNED, i.e. ``forecast_mpc_crowdmac_tracks_tuned``), and the same
+    two forecasts fused at every step at the caution tuned for that (``forecast_mpc_crowdmac_tracks_max_coast_tuned``);
     ``runs/s38/eval`` (24 Dec, ``CROWDMAC_DTYPE=fp32``, ``--workers 2``; not shipped)."""
     return [("forecast_mpc_crowdmac_tracks_tuned@every3+constant_velocity_coast", None, False,
-             {r: _pair(f"s38/eval/mpc_tracks_tuned_every3_coast_m{r:g}") for r in (0.0, 0.3)})]
+             {r: _pair(f"s38/eval/mpc_tracks_tuned_every3_coast_m{r:g}") for r in (0.0, 0.3)}),
+            ("forecast_mpc_crowdmac_tracks_max_coast_tuned", None, False,
+             {r: _pair(f"s38/eval/mpc_tracks_max_coast_tuned_m{r:g}") for r in (0.0, 0.3)})]
 
 
 SETS = {
@@ -352,7 +355,9 @@ SETS = {
                                   "2-core AMD EPYC with AVX512-BF16, CrowdMAC forced to fp32 (CROWDMAC_DTYPE=fp32), "
                                   "24 Dec 2026: forecast_mpc_crowdmac_tracks_tuned (TRACKS_TUNED, the caution "
                                   "agents.tune picked for it at forecast_every=3 with the coasting tracker between) "
-                                  "evaluated so (@every3+constant_velocity_coast; not shipped)."),
+                                  "evaluated so (@every3+constant_velocity_coast), and the same two forecasts fused at "
+                                  "every step with their own tuned caution (forecast_mpc_crowdmac_tracks_max_coast_tuned, "
+                                  "TRACKS_MAX_COAST_TUNED); not shipped."),
     "dropouts_head_track_fp32": (sources_dropouts_head_track_fp32, "docs/records/dropouts_head_track_fp32.json",
                                  "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
                                  "(miss_mode track, rate 0.3, mean 5 frames), 2-core fp32 machine (AMD EPYC, AVX2), "

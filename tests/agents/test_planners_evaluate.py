@@ -86,6 +86,28 @@ def test_tuned_planners_are_the_exceptions():
         assert no_crowdmac.index(f"forecast_mpc_{fc}_tuned") == no_crowdmac.index(f"forecast_mpc_{fc}") + 1
 
 
+def test_the_every_step_fusion_of_the_tracks_head_and_the_tracker_has_its_own_caution():
+    """forecast_mpc_crowdmac_tracks_max_coast_tuned: at every step the cell-wise max that
+    forecast_every=3 with the coasting tracker between fuses; tuned on seeds 0-199, not in the default run."""
+    from agents.planners import TRACKS_MAX_COAST_TUNED
+    from crowdnav_env.forecasters import MaxForecaster, resolve_forecaster
+
+    p = make_planner("forecast_mpc_crowdmac_tracks_max_coast_tuned")
+    assert p.params == TRACKS_MAX_COAST_TUNED and p.forecaster == "crowdmac_tracks_max_coast"
+    assert (p.params.threshold, p.params.w_progress, p.params.w_hard) == (0.6, 2.0, 6.0)
+    assert p.name not in agents.available(crowdmac=True)
+    fused = resolve_forecaster("crowdmac_tracks_max_coast") if agents.available() and _has_tracks() else None
+    if fused is not None:
+        assert isinstance(fused, MaxForecaster) and fused.needs_points
+        assert [getattr(f, "name", "") for f in fused.parts][1] == "constant_velocity_coast"
+
+
+def _has_tracks() -> bool:
+    import crowdmac
+
+    return crowdmac.weights_path("sim").exists() and crowdmac.refiner_path("sim", tracks=True).exists()
+
+
 @pytest.mark.parametrize("fc, tuned", [("social_force", "SOCIAL_FORCE_TUNED"), ("social_force_fit", "SOCIAL_FORCE_FIT_TUNED")])
 def test_social_force_planners_are_in_the_default_run_with_their_own_caution(fc, tuned):
     from agents import planners

@@ -79,8 +79,10 @@ def test_the_tuned_fused_planner_records_give_the_quoted_numbers():
     path, recs = records_of_set("forecast_every_tuned_fp32")
     assert path == FORECAST_EVERY_TUNED and not any(r["shipped"] for r in recs.values())
     name = "forecast_mpc_crowdmac_tracks_tuned@every3+constant_velocity_coast"
+    every_step_fused = "forecast_mpc_crowdmac_tracks_max_coast_tuned"
     assert_rates({f"{a}:{rate:g}": r for (a, rate), r in recs.items()},
-                 {f"{name}:0": (0.086, 0.856, 0.058), f"{name}:0.3": (0.284, 0.622, 0.094)})
+                 {f"{name}:0": (0.086, 0.856, 0.058), f"{name}:0.3": (0.284, 0.622, 0.094),
+                  f"{every_step_fused}:0": (0.080, 0.874, 0.046), f"{every_step_fused}:0.3": (0.354, 0.556, 0.090)})
     fused_shared = ("forecast_mpc_crowdmac_tracks@every3+constant_velocity_coast", EVERY)
     tuned_every_step = ("forecast_mpc_crowdmac_tracks_tuned", TUNED_FP32)
     coast, coast_tuned = ("forecast_mpc_constant_velocity_coast", RECORDS), ("forecast_mpc_constant_velocity_coast_tuned", TRACKERS_FP32)
@@ -92,3 +94,7 @@ def test_the_tuned_fused_planner_records_give_the_quoted_numbers():
                                        tuned_every_step: ((59, 74), (57, 80)), fused_shared: ((105, 39), (60, 85)),
                                        coast: ((112, 71), (61, 109)), coast_tuned: ((86, 87), (64, 100))})
     assert recs[(name, 0.3)]["collision_rate_ci"] == pytest.approx([0.2462, 0.3251], abs=5e-5)
+    # the same two forecasts fused at every step, at their own caution (the ablation)
+    assert_pairs(path, f"{every_step_fused}:0", {(name, path): ((46, 37), (30, 33)), tuned_every_step: ((43, 45), (33, 38))})
+    assert_pairs(path, f"{every_step_fused}:0.3", {(name, path): ((58, 91), (91, 56)), tuned_every_step: ((56, 104), (84, 72)),
+                                                   coast_tuned: ((63, 97), (83, 84))})
