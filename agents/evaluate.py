@@ -29,6 +29,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from crowdnav_env.env import CrowdNavEnv
+from crowdnav_env.forecasters import check_forecast_every
 from crowdnav_env.simulation import FRAME_S
 
 TEST_SEEDS = range(1000, 1500)
@@ -359,8 +360,11 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any] | list[dict[str, A
     a = ap.parse_args(argv)
     if a.workers < 1:
         ap.error(f"--workers must be >= 1, got {a.workers}")
-    if a.forecast_every is not None and not 1 <= a.forecast_every <= 12:
-        ap.error(f"--forecast-every {a.forecast_every}: valid 1-12 env steps (the forecast's 12 frames)")
+    if a.forecast_every is not None:
+        try:
+            check_forecast_every(a.forecast_every)
+        except ValueError as e:
+            ap.error(f"--forecast-every: {e}")
     if a.forecast_between is not None and a.forecast_every == 1:
         ap.error(f"--forecast-between {a.forecast_between} runs at the steps between forecasts: "
                  "not with --forecast-every 1")

@@ -84,9 +84,7 @@ def dagger_args(name: str, rounds: int, episodes: int) -> list[str]:
 def slim_copy(src: Path, dst: Path) -> None:
     """Copy a saved agent without its optimiser moments (Adam's two buffers per weight: 2/3 of the
     file). The shipped file is for evaluation; resume training from the run's checkpoint instead."""
-    from .policy_agent import PolicyAgent
-
-    from .policy_agent import save_agent
+    from .policy_agent import PolicyAgent, save_agent
 
     model = PolicyAgent.load(src).model
     pol = model.policy

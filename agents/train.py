@@ -132,8 +132,12 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
         raise SystemExit(f"--policy {args.policy!r}; valid: cnn, plans")
     if args.policy == "plans" and (args.algo != "ppo" or args.obs == "state"):
         raise SystemExit("--policy plans needs --algo ppo and --obs past or forecast")
-    if not 1 <= args.forecast_every <= 12:
-        raise SystemExit(f"--forecast-every {args.forecast_every}: valid 1-12 env steps (the forecast's 12 frames)")
+    from crowdnav_env.forecasters import FORECASTERS, check_forecast_every
+
+    try:
+        check_forecast_every(args.forecast_every)
+    except ValueError as e:
+        raise SystemExit(f"--forecast-every: {e}") from None
     if args.forecast_between and (args.forecast_every == 1 or args.obs != "forecast" or args.forecaster == "oracle"):
         raise SystemExit(f"--forecast-between {args.forecast_between}: needs --obs forecast with a learned or "
                          "classical --forecaster and --forecast-every > 1")
@@ -141,8 +145,6 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
         raise SystemExit(f"--forecast-every {args.forecast_every} with --obs {args.obs}: only forecast obs have a "
                          "forecaster to run less often")
     if args.forecast_between:
-        from crowdnav_env.forecasters import FORECASTERS
-
         if args.forecast_between not in FORECASTERS or args.forecast_between == "oracle":
             valid = sorted(set(FORECASTERS) - {"oracle"})
             raise SystemExit(f"--forecast-between {args.forecast_between!r}; valid: {valid}")

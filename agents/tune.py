@@ -124,8 +124,13 @@ def main(argv=None) -> None:
     ap.add_argument("--forecast-between", default=None,
                     help="with --forecast-every K > 1: the cheaper forecaster fused in at the steps between")
     a = ap.parse_args(argv)
-    if a.forecast_every is not None and not 1 <= a.forecast_every <= 12:
-        ap.error(f"--forecast-every {a.forecast_every}: valid 1-12 env steps")
+    if a.forecast_every is not None:
+        from crowdnav_env.forecasters import check_forecast_every
+
+        try:
+            check_forecast_every(a.forecast_every)
+        except ValueError as e:
+            ap.error(f"--forecast-every: {e}")
     if a.forecast_between and (a.forecast_every or 1) == 1:
         ap.error("--forecast-between needs --forecast-every K > 1")
     try:

@@ -161,8 +161,13 @@ def main(argv: list[str] | None = None) -> None:
                    help="also time each pool of the plan policy with its forecasts computed up front in batches "
                         "(agents.train --prefill-pool; the prefill's seconds count)")
     args = p.parse_args(argv)
-    if not all(1 <= k <= 12 for k in args.plan_forecast_every):
-        p.error(f"--plan-forecast-every {args.plan_forecast_every}: each K must be 1-12 env steps")
+    from crowdnav_env.forecasters import check_forecast_every
+
+    for k in args.plan_forecast_every:
+        try:
+            check_forecast_every(k)
+        except ValueError as e:
+            p.error(f"--plan-forecast-every: {e}")
     if args.plan_forecast_between and max(args.plan_forecast_every) == 1:
         p.error("--plan-forecast-between is fused in at the steps between forecasts: give a --plan-forecast-every K > 1")
     if args.plan_prefill and not any(args.plan_pools):

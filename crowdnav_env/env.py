@@ -10,8 +10,8 @@ import numpy as np
 from gymnasium import spaces
 
 from .density import WorldGrid
-from .forecasters import (MAX_DENSITY, T_OBS, T_PRED, is_oracle, resolve_forecaster, run_forecast, shift_forecast,
-                          uses_points)
+from .forecasters import (MAX_DENSITY, T_OBS, T_PRED, check_forecast_every, is_oracle, resolve_forecaster,
+                          run_forecast, shift_forecast, uses_points)
 from .perception import DetectionConfig, DetectionModel
 from .replay import REPLAY_SCENES, ReplayCrowd
 from .scenarios import ARENA_HALF_M, make_scenario
@@ -134,9 +134,7 @@ class CrowdNavEnv(gym.Env):
             raise ValueError(f"robot_visible={cfg['robot_visible']!r}; valid choices: [True, False]")
         self.detection_config = self._detection_config(cfg)
         self.forecaster = resolve_forecaster(cfg["forecaster"])
-        k = cfg["forecast_every"]
-        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= T_PRED:
-            raise ValueError(f"forecast_every={k!r} is out of range; valid: an integer in [1, {T_PRED}]")
+        k = check_forecast_every(cfg["forecast_every"])
         self.between_forecaster = resolve_forecaster(cfg["forecast_between"])
         if self.between_forecaster is not None and (self.forecaster is None or k == 1 or is_oracle(self.between_forecaster)):
             raise ValueError(f"forecast_between={cfg['forecast_between']!r} needs a forecaster and forecast_every > 1, "

@@ -9,7 +9,7 @@ from ``true_future`` instead of calling it on maps.
 from __future__ import annotations
 
 import hashlib
-from typing import Callable, Protocol, runtime_checkable
+from typing import Any, Callable, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -38,6 +38,15 @@ def check_past(past: np.ndarray, t_obs: int = T_OBS) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise ValueError("past maps contain NaN or infinite values")
     return arr.astype(np.float32, copy=False)
+
+
+def check_forecast_every(k: Any) -> int:
+    """``k`` as a valid ``forecast_every`` (env steps between forecaster runs), else ValueError: an
+    answer moved on past its 12 frames would show nothing but its last one."""
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= T_PRED:
+        raise ValueError(f"forecast_every={k!r} is out of range; valid: an integer in [1, {T_PRED}] env steps "
+                         f"(the forecast's {T_PRED} frames)")
+    return int(k)
 
 
 def shift_forecast(forecast: np.ndarray, age: int, fresh: np.ndarray | None = None) -> np.ndarray:

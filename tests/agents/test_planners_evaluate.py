@@ -96,10 +96,10 @@ def test_the_every_step_fusion_of_the_tracks_head_and_the_tracker_has_its_own_ca
     assert p.params == TRACKS_MAX_COAST_TUNED and p.forecaster == "crowdmac_tracks_max_coast"
     assert (p.params.threshold, p.params.w_progress, p.params.w_hard) == (0.6, 2.0, 6.0)
     assert p.name not in agents.available(crowdmac=True)
-    fused = resolve_forecaster("crowdmac_tracks_max_coast") if agents.available() and _has_tracks() else None
-    if fused is not None:
+    if _has_tracks():
+        fused = resolve_forecaster("crowdmac_tracks_max_coast")
         assert isinstance(fused, MaxForecaster) and fused.needs_points
-        assert [getattr(f, "name", "") for f in fused.parts][1] == "constant_velocity_coast"
+        assert fused.parts[1].name == "constant_velocity_coast"
 
 
 def _has_tracks() -> bool:
