@@ -115,7 +115,8 @@ class Args:
     forecast_memo_gb: float = 4.0
     """memory for remembered forecasts (validation seeds, crowd pool; crowdnav_env.forecasters.MemoForecaster); 0: off"""
     prefill_pool: bool = False
-    """with --crowd-pool, forecast every step of the pool's crowds up front in batches (agents.vec.prefill_pool);
+    """with --crowd-pool, forecast every step of the pool's crowds up front in batches (agents.vec.prefill_pool;
+    with --forecast-every K the forecaster's steps, and --forecast-between's the steps between);
     measured: no faster at 1 thread, 1.04-1.07x the env-steps/s at 2 threads on an idle machine"""
     prefill_threads: int = 2
     """torch threads while prefilling (the training envs wait then; on a busy machine use 1)"""
@@ -148,8 +149,6 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
         if args.forecast_between not in FORECASTERS or args.forecast_between == "oracle":
             valid = sorted(set(FORECASTERS) - {"oracle"})
             raise SystemExit(f"--forecast-between {args.forecast_between!r}; valid: {valid}")
-    if args.forecast_every > 1 and args.prefill_pool:
-        raise SystemExit("--prefill-pool forecasts every step of the pool: not with --forecast-every > 1")
     if args.init_from and args.dagger_rounds:
         raise SystemExit("--init-from and --dagger-rounds: choose one start (the --init-from agent's own DAgger log is kept)")
     if args.dagger_rounds:
@@ -184,10 +183,10 @@ def build(args: Args, forecaster_obj: Any = None):
 
     A forecaster is wrapped in a :class:`MemoForecaster` for validation, whose
     seeds repeat at every check, and for training only with a crowd pool: fresh crowds never
-    repeat, and their answers would push the validation ones out. Without a pool, a forecaster
-    that reads detections is still put behind a memo, one that keeps nothing: the memo's route is
-    the one that brings the detections from the envs (:mod:`agents.vec`)."""
-    from crowdnav_env.forecasters import MemoForecaster, remembered, resolve_forecaster, uses_points
+    repeat, and their answers would push the validation ones out. (Without a pool, make_vec_env
+    puts a forecaster that reads detections behind a memo that keeps nothing, the route that brings
+    the detections from the envs.)"""
+    from crowdnav_env.forecasters import MemoForecaster, remembered, resolve_forecaster
 
     from .observation import ObsConfig
     from .vec import make_vec_env
@@ -202,8 +201,6 @@ def build(args: Args, forecaster_obj: Any = None):
             fc = remembered(fc, args.forecast_memo_gb)
             if args.crowd_pool and isinstance(fc, MemoForecaster):
                 train_fc = fc
-            elif uses_points(train_fc):
-                train_fc = MemoForecaster(train_fc, max_bytes=1)  # remembers nothing; sends the detections
     seed = training_seed(args.seed)  # also the first crowd of a pool, which a resumed run keeps
     venv = make_vec_env(cfg, args.n_envs, seed, train_fc, subprocess=args.subprocess, pool=args.crowd_pool, pool_base=seed,
                         forecast_threads=args.forecast_threads, **env_kwargs(args))
@@ -227,7 +224,9 @@ def prefill(args: Args, venv: Any) -> dict[str, Any] | None:
     if not (args.crowd_pool and args.prefill_pool and isinstance(venv.forecaster, MemoForecaster)):
         return None
     with torch_threads(args.prefill_threads):
-        filled = prefill_pool(venv.forecaster, venv.pool_seeds, env_kwargs(args), progress=args.progress)
+        between = venv.between if isinstance(venv.between, MemoForecaster) else None
+        filled = prefill_pool(venv.forecaster, venv.pool_seeds, env_kwargs(args), progress=args.progress,
+                              between=between)
     if filled["skipped"]:
         print(f"--prefill-pool: nothing prefilled, {filled['skipped']}", file=sys.stderr)
     return filled

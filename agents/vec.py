@@ -52,7 +52,7 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecEnvWrapper, VecMonitor
 
 from crowdnav_env.env import CrowdNavEnv
-from crowdnav_env.forecasters import (T_OBS, T_PRED, Forecaster, MemoForecaster, is_oracle, map_digest,
+from crowdnav_env.forecasters import (T_OBS, T_PRED, Forecaster, MemoForecaster, RollingDigest, is_oracle,
                                       resolve_forecaster, run_forecast, shift_forecast, uses_points)
 
 from .observation import ObsConfig, ego_maps, robot_features
@@ -75,6 +75,7 @@ class SubprocAdapter(gym.Wrapper):
             raise ValueError("send_points needs maps_on_request: detections travel only with fetched maps")
         self.send_points = send_points
         self._recent: dict[bytes, Any] = {}  # digest -> past maps [, detections], the last RECENT obs
+        self._digest = RollingDigest()  # map_digest, each frame hashed once
         if pool < 0:
             raise ValueError(f"pool must be >= 0 crowds, got {pool}")
         self.pool, self.pool_base = pool, pool_base
@@ -117,7 +118,7 @@ class SubprocAdapter(gym.Wrapper):
             if self.forecast_every > 1:
                 out["age"] = np.array([env.steps % self.forecast_every], dtype=np.int64)
             if self.maps_on_request:
-                key = map_digest(obs["density"])
+                key = self._digest(obs["density"])
                 self._recent.pop(key, None)
                 self._recent[key] = (obs["density"], env.detections_px()) if self.send_points else obs["density"]
                 while len(self._recent) > self.RECENT:
@@ -343,7 +344,8 @@ def make_vec_env(cfg: ObsConfig, n_envs: int, seed: int, forecaster: str | Forec
 
     ``pool`` > 0: episodes replay the crowds ``pool_base .. pool_base + pool - 1`` (``pool_base``
     defaults to ``seed``; module docstring). A :class:`MemoForecaster` gets its maps (and
-    detections, when it reads them) on request (module docstring). ``forecast_threads``, and
+    detections, when it reads them) on request (module docstring); so does any forecaster that
+    reads detections, behind a memo of 1 byte, as CrowdNavEnv hands it them. ``forecast_threads``, and
     ``forecast_between`` (CrowdNavEnv's, run here: the envs have no forecaster): see
     :class:`ForecastVecWrapper`. Episode statistics
     are taken *below* the adapter so they are the env's own rewards/lengths.
@@ -360,10 +362,13 @@ def make_vec_env(cfg: ObsConfig, n_envs: int, seed: int, forecaster: str | Forec
         raise ValueError(f"forecast_between={forecast_between!r} needs forecast obs from a learned or classical "
                          f"forecaster: {why}")
     between = resolve_forecaster(forecast_between)
-    if fc is not None and not on_request and uses_points(between):
-        # a between forecaster that reads detections needs the envs to send them, as CrowdNavEnv hands
-        # them over: only the memo route does; a memo of 1 byte remembers nothing but takes that route
-        fc, on_request = MemoForecaster(resolve_forecaster(fc), max_bytes=1), True
+    if fc is not None and not on_request:
+        fc = resolve_forecaster(fc)
+        if uses_points(fc) or uses_points(between):
+            # a forecaster that reads detections (the main one or the one between) needs the envs to send
+            # them, as CrowdNavEnv hands them over: only the memo route does; a memo of 1 byte remembers
+            # nothing but takes that route
+            fc, on_request = MemoForecaster(fc, max_bytes=1), True
     points = on_request and (fc.needs_points or uses_points(between))
     SubprocAdapter(CrowdNavEnv(**env_kwargs), cfg, oracle, fc is not None, pool, base)  # errors here, not in a subprocess
     fns = [env_factory(cfg, oracle, fc is not None, env_kwargs, pool, base, on_request, points) for _ in range(n_envs)]
@@ -377,8 +382,13 @@ def make_vec_env(cfg: ObsConfig, n_envs: int, seed: int, forecaster: str | Forec
 
 
 def prefill_pool(memo: MemoForecaster, seeds: Sequence[int], env_kwargs: dict[str, Any], batch: int = 16,
-                 progress: bool = False) -> dict[str, Any]:
+                 progress: bool = False, between: MemoForecaster | None = None) -> dict[str, Any]:
     """Forecast every step of the pool's crowds up front, in batches of ``batch``, into ``memo``.
+
+    With ``forecast_every`` K > 1 in ``env_kwargs`` only the steps at which the envs run the
+    forecaster (0, K, 2K, ...) go to ``memo``; the steps between go to ``between`` (the
+    ``forecast_between`` forecaster's memo) when there is one, and nowhere otherwise (the last
+    answer is moved on there, nothing is forecast).
 
     Why: during training the first visit of a (crowd, step) is forecast in a batch of one or two
     while the env subprocesses wait; up front the forecaster gets whole batches and, with the envs
@@ -393,15 +403,23 @@ def prefill_pool(memo: MemoForecaster, seeds: Sequence[int], env_kwargs: dict[st
     Returns ``{"samples", "seconds", "skipped"}`` (``skipped``: why nothing was done, else None).
     """
     t0 = time.perf_counter()
-    env = CrowdNavEnv(**env_kwargs)
-    per_answer = memo.t_pred * env.grid.size_px**2 * 4  # bytes of one float32 forecast
-    fits = max(0, (memo.max_bytes - memo.bytes) // per_answer)
-    want = len(seeds) * (env.max_steps + 1)
+    env = CrowdNavEnv(**{k: v for k, v in env_kwargs.items() if k != "forecast_between"})  # the envs forecast nothing
+    every = int(env.config["forecast_every"])
+    if between is not None and every == 1:
+        env.close()
+        raise ValueError("a forecaster between runs needs forecast_every > 1 in env_kwargs")
+    steps = env.max_steps + 1  # the reset obs and every step's, the truncation step's included
+    due = -(-steps // every)  # steps 0, K, 2K, ...: the forecaster's
+    memos = [(memo, due)] + ([(between, steps - due)] if between is not None else [])
     skipped = None
     if env.config["robot_visible"] or env.config["miss_mode"] == "occlusion":
         skipped = "the maps depend on the robot"
-    elif fits < want:
-        skipped = f"the memo holds {fits} more answers, the pool needs {want} (raise --forecast-memo-gb)"
+    for m, n in memos:
+        per_answer = m.t_pred * env.grid.size_px**2 * 4  # bytes of one float32 forecast
+        fits = max(0, (m.max_bytes - m.bytes) // per_answer)
+        if skipped is None and fits < len(seeds) * n:
+            skipped = (f"the memo of {m.name!r} holds {fits} more answers, the pool needs {len(seeds) * n} "
+                       "(raise --forecast-memo-gb)")
     if skipped:
         env.close()
         return {"samples": 0, "seconds": 0.0, "skipped": skipped}
@@ -410,17 +428,22 @@ def prefill_pool(memo: MemoForecaster, seeds: Sequence[int], env_kwargs: dict[st
         from tqdm import tqdm
 
         it = tqdm(seeds, desc="forecasting the crowd pool", unit="crowd", file=sys.stderr)
-    stacks: list[np.ndarray] = []
-    points: list[list[np.ndarray]] = []  # each stack's detections, for a memo that reads them
+    queues = [([], []) for _ in memos]  # per memo: past-map stacks, and their detections when it reads them
 
     def record(obs: dict[str, np.ndarray]) -> None:
+        m, (stacks, points) = (0, queues[0]) if env.steps % every == 0 else (1, queues[-1])
+        if m == 1 and between is None:
+            return
         stacks.append(obs["density"])
-        if memo.needs_points:
+        if memos[m][0].needs_points:
             points.append(env.detections_px())
 
-    def forecast(n: int) -> None:
-        run_forecast(memo, np.stack(stacks[:n]), points[:n] if memo.needs_points else None)
+    def forecast(m: int, n: int) -> int:
+        stacks, points = queues[m]
+        target = memos[m][0]
+        run_forecast(target, np.stack(stacks[:n]), points[:n] if target.needs_points else None)
         del stacks[:n], points[:n]
+        return n
 
     samples = 0
     still = np.zeros(2, dtype=np.float32)
@@ -428,11 +451,11 @@ def prefill_pool(memo: MemoForecaster, seeds: Sequence[int], env_kwargs: dict[st
         record(env.reset(seed=int(seed))[0])
         for _ in range(env.max_steps):  # the truncation step's obs too: PPO bootstraps from it
             record(env.step(still)[0])
-        while len(stacks) >= batch:
-            forecast(batch)
-            samples += batch
-    if stacks:
-        samples += len(stacks)
-        forecast(len(stacks))
+        for m, (stacks, _) in enumerate(queues):
+            while len(stacks) >= batch:
+                samples += forecast(m, batch)
+    for m, (stacks, _) in enumerate(queues):
+        if stacks:
+            samples += forecast(m, len(stacks))
     env.close()
     return {"samples": samples, "seconds": time.perf_counter() - t0, "skipped": None}

@@ -158,8 +158,9 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--plan-pools", type=int, nargs="+", default=[0, 4],
                    help="crowd pools of the plan policy's forecast-obs runs (0: a new crowd every episode)")
     p.add_argument("--plan-prefill", action="store_true",
-                   help="also time each pool of the plan policy with its forecasts computed up front in batches "
-                        "(agents.train --prefill-pool; the prefill's seconds count)")
+                   help="also time each pooled run of the plan policy (each K, with and without the between "
+                        "forecaster) with its forecasts computed up front in batches (agents.train --prefill-pool; "
+                        "the prefill's seconds count)")
     args = p.parse_args(argv)
     from crowdnav_env.forecasters import check_forecast_every
 

@@ -161,9 +161,10 @@ def plan_rows(timesteps: int, n_envs: int, forecaster: str, pools: tuple[int, ..
     every K of ``forecast_every`` (``agents.train --forecast-every K``: the forecaster runs every K
     steps, the policy sees the last forecast moved on in between; keys ``..._everyK``), and at each
     K > 1 once more with ``between`` fused in at the steps between (``--forecast-between``; keys
-    ``..._everyK+NAME``); the new-crowd run only at K = 1. ``prefill``: each pool once more at K = 1
+    ``..._everyK+NAME``); the new-crowd run only at K = 1. ``prefill``: each pooled run once more
     with its forecasts computed up front in batches (``agents.train --prefill-pool`` with
-    ``prefill_threads``; keys ``..._prefilled``), the prefill's seconds inside the measured run."""
+    ``prefill_threads``; at K > 1 only the forecaster's steps, and ``between``'s steps by it; keys
+    ``..._prefilled``), the prefill's seconds inside the measured run."""
     res: dict = {"plans_past_steps_per_s": []}
     for i in range(repeats):
         past = throughput(("past",), timesteps=timesteps, n_envs=n_envs, policy="plans")["past"]
@@ -171,7 +172,7 @@ def plan_rows(timesteps: int, n_envs: int, forecaster: str, pools: tuple[int, ..
         print(f"  plans policy, round {i + 1}/{repeats}, past obs: {past:.0f} env-steps/s")
         runs = [(pool, k, b, False) for pool in pools for k in forecast_every if pool or (k == 1 and i == 0)
                 for b in ((None, between) if k > 1 and between else (None,))]
-        runs += [(pool, 1, None, True) for pool in pools if pool and prefill]  # (pool, K, between, prefilled)
+        runs += [(pool, k, b, True) for pool, k, b, _ in runs if pool and prefill]  # (pool, K, between, prefilled)
         for pool, k, b, filled in runs:
             extra = {"prefill_pool": True, "prefill_threads": prefill_threads} if filled else {}
             steps = throughput(("forecast",), forecaster=forecaster, timesteps=timesteps, n_envs=n_envs,

@@ -196,14 +196,59 @@ def map_digest(sample: np.ndarray) -> bytes:
     """16-byte digest of one sample's past maps (float32 ``(t_obs, H, W)``): the memo's key. The
     shape is hashed with the bytes, so a whole batch has its own key (``crowdmac.shared_base``).
 
-    md5 over the array's own buffer (no bytes copy). A memo key needs no collision resistance
-    against an adversary, only 128 bits against chance, and a digest is taken at every step: on the
-    2-core fp32 machine (no SHA extensions) one (8, 80, 80) sample took 0.47 ms with md5, 0.68 ms
-    with blake2b and 1.21 ms with sha256."""
+    md5 of the shape and of each frame's md5 (frames along the first axis), over the array's own
+    buffer (no bytes copy). A memo key needs no collision resistance against an adversary, only
+    128 bits against chance, and a digest is taken at every step: on the 2-core fp32 machine (no
+    SHA extensions) one (8, 80, 80) sample took 0.47 ms with md5, 0.68 ms with blake2b and 1.21 ms
+    with sha256. Digests of the frames, not of the whole stack, so that :class:`RollingDigest`
+    can hash only the frame that is new at each step."""
+    frames = _frames_of(sample)
+    return _chain(sample.shape, [_md5(f) for f in frames])
+
+
+def _frames_of(sample: np.ndarray) -> np.ndarray:
+    """The float32 sample's frames as rows of its raw 32-bit words: bit-exact, so -0.0 is not 0.0."""
     sample = np.ascontiguousarray(sample, dtype=np.float32)
-    h = hashlib.md5(str(sample.shape).encode(), usedforsecurity=False)
-    h.update(sample)
-    return h.digest()[:16]
+    return sample.reshape(sample.shape[0] if sample.ndim else 1, -1).view(np.uint32)
+
+
+def _md5(buf: np.ndarray) -> bytes:
+    return hashlib.md5(buf, usedforsecurity=False).digest()
+
+
+def _chain(shape: tuple[int, ...], frame_digests: list[bytes]) -> bytes:
+    h = hashlib.md5(str(tuple(shape)).encode(), usedforsecurity=False)
+    for d in frame_digests:
+        h.update(d)
+    return h.digest()
+
+
+class RollingDigest:
+    """:func:`map_digest` of the successive past-map stacks of one env, hashing each frame once.
+
+    Why: an env's stack at step t + 1 is its stack at t moved on by one frame, so 7 of its 8
+    frames were hashed a step ago. A frame equal, bit for bit, to the next frame of the last
+    stack takes that frame's digest; any other (the new frame, every frame after a reset) is
+    hashed. The digest is :func:`map_digest`'s whatever the stacks are (a test checks it).
+    Measured on the 2-core AMD machine: 0.09-0.15 ms per (8, 80, 80) stack against 0.43-0.45 ms.
+    """
+
+    def __init__(self) -> None:
+        self._last: np.ndarray | None = None  # the last stack's frames (a copy: callers may reuse buffers)
+        self._last_digests: list[bytes] = []
+        self._last_shape: tuple[int, ...] = ()
+
+    def __call__(self, sample: np.ndarray) -> bytes:
+        frames = _frames_of(sample)
+        last = self._last if self._last_shape == np.shape(sample) else None
+        digests = []
+        for i, frame in enumerate(frames):
+            if last is not None and i + 1 < len(last) and np.array_equal(frame, last[i + 1]):
+                digests.append(self._last_digests[i + 1])
+            else:
+                digests.append(_md5(frame))
+        self._last, self._last_digests, self._last_shape = frames.copy(), digests, np.shape(sample)
+        return _chain(np.shape(sample), digests)
 
 
 def remembered(f: Forecaster, max_gb: float) -> Forecaster:

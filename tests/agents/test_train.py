@@ -56,9 +56,11 @@ def test_train_cli_end_to_end_reload_and_resume(tmp_path, monkeypatch):
     assert calls == [(0,), (0, meta["num_timesteps"])]
 
 
-@pytest.mark.parametrize("prefill", [False, True])
-def test_crowd_pool_training_remembers_forecasts(tmp_path, prefill):
+@pytest.mark.parametrize("prefill, every", [(False, 1), (True, 1), (True, 3)])
+def test_crowd_pool_training_remembers_forecasts(tmp_path, prefill, every):
     extra = ("--crowd-pool", "2", "--no-subprocess") + (("--prefill-pool", "--prefill-threads", "1") if prefill else ())
+    if every > 1:  # the forecaster's steps and the between forecaster's, both up front
+        extra += ("--forecast-every", str(every), "--forecast-between", "constant_velocity_coast")
     _train(tmp_path / "pool", timesteps=512, extra=extra)
     memo = json.loads((tmp_path / "pool" / "final.json").read_text())["forecast_memo"]
     # 2 crowds x <= 76 steps, plus the 2 validation episodes (repeated at every check)
@@ -235,8 +237,7 @@ def test_forecast_every_trains_on_a_pool_and_evaluates_with_the_same_rate(tmp_pa
     for bad in ("0", "13"):
         with pytest.raises(SystemExit, match="forecast-every"):
             parse_args(["--forecast-every", bad])
-    with pytest.raises(SystemExit, match="prefill-pool"):
-        parse_args(["--forecast-every", "2", "--crowd-pool", "2", "--prefill-pool"])
+    assert parse_args(["--forecast-every", "2", "--crowd-pool", "2", "--prefill-pool"]).prefill_pool  # the K-th steps
     for bad in (["--forecast-every", "1"], ["--forecast-every", "3", "--obs", "past"]):
         with pytest.raises(SystemExit, match="forecast-between"):
             parse_args([*bad, "--forecast-between", "constant_velocity_coast"])

@@ -1,11 +1,10 @@
 import numpy as np
 import pytest
+from stable_baselines3.common.vec_env import DummyVecEnv
 
-from agents.observation import adapt_single
-from crowdnav_env import CrowdNavEnv
-
-from agents.observation import ObsConfig
+from agents.observation import ObsConfig, adapt_single
 from agents.vec import make_vec_env
+from crowdnav_env import CrowdNavEnv
 
 
 def assert_first_env_sees_what_env_shows(venv, env, cfg, steps, after_step=None):
@@ -133,6 +132,43 @@ def test_crowd_pool_replays_its_crowds_and_memo_answers_revisits_exactly(subproc
         make_vec_env(cfg, 1, seed=2000, subprocess=False, pool=-1)
 
 
+def test_prefill_every_k_steps_fills_each_memo_with_its_own_steps():
+    """forecast_every=3 with a forecaster between: the prefill forecasts steps 0, 3, 6, ... with
+    the main memo and the others with the between memo, so training on the pool fetches no maps and
+    shows exactly what a plain (unremembered) route shows."""
+    from agents.vec import prefill_pool
+    from crowdnav_env.baselines import ConstantVelocityForecaster
+    from crowdnav_env.forecasters import MemoForecaster
+
+    cfg = ObsConfig(mode="forecast")
+    memo = MemoForecaster(ConstantVelocityForecaster())
+    kw = dict(pool=2, pool_base=5000, miss_rate=0.3, forecast_every=3)
+    pooled = make_vec_env(cfg, 2, seed=2000, forecaster=memo, subprocess=False,
+                          forecast_between="constant_velocity_coast", **kw)
+    reference = make_vec_env(cfg, 2, seed=2000, forecaster="constant_velocity", subprocess=False,
+                             forecast_between="constant_velocity_coast", **kw)
+    assert isinstance(pooled.between, MemoForecaster)
+    env_kw = dict(miss_rate=0.3, forecast_every=3, forecast_between="constant_velocity_coast")
+    stats = prefill_pool(memo, pooled.pool_seeds, env_kw, batch=7, between=pooled.between)
+    due = len(range(0, 76, 3))  # 76 obs per crowd (reset + 75 steps): 26 at steps 0, 3, ..., 75
+    assert stats["skipped"] is None and stats["samples"] == 2 * 76
+    assert memo.misses == 2 * due and pooled.between.misses == 2 * (76 - due)
+    a, b = pooled.reset(), reference.reset()
+    ends = 0
+    for _ in range(120):
+        for k in a:
+            np.testing.assert_array_equal(a[k], b[k])
+        act = np.tile([[-1.0, 1.0]], (2, 1))
+        (a, _, dones, _), (b, _, _, _) = pooled.step(act), reference.step(act)
+        ends += int(dones.sum())
+    assert ends > 0 and pooled.maps_fetched == 0
+    assert memo.misses == 2 * due and pooled.between.misses == 2 * (76 - due)  # nothing new to forecast
+    pooled.close()
+    reference.close()
+    with pytest.raises(ValueError, match="forecast_every > 1"):
+        prefill_pool(memo, [5000], dict(miss_rate=0.3), between=pooled.between)
+
+
 def test_prefill_skips_what_it_cannot_know_or_keep():
     from agents.vec import prefill_pool
     from crowdnav_env.forecasters import MemoForecaster, PersistenceForecaster
@@ -179,32 +215,39 @@ def test_forecast_threads_apply_to_the_forecast_call_only():
         make_vec_env(ObsConfig(mode="forecast"), 1, seed=2000, forecaster=fc, subprocess=False, forecast_threads=-1)
 
 
-def test_a_detection_forecaster_in_training_envs_warns_it_gets_maps_only():
-    with pytest.warns(UserWarning, match="map peaks"):
-        venv = make_vec_env(ObsConfig(mode="forecast"), 1, seed=2000, forecaster="constant_velocity", subprocess=False)
-    obs = venv.reset()
-    assert obs["maps"].shape == (1, 10, 32, 32)
-    venv.close()
-
-
-@pytest.mark.parametrize("subprocess", [False, True])
-def test_a_remembered_detection_forecaster_gets_the_points_in_training_envs(subprocess):
-    """Remembered, constant velocity gets the detections through the pipes: the training obs
-    equal the evaluation adapter's on CrowdNavEnv (which hands it the points), every step."""
+@pytest.mark.parametrize("subprocess, remembered", [(False, True), (True, True), (False, False)])
+def test_a_detection_forecaster_gets_the_points_in_training_envs(subprocess, remembered):
+    """Constant velocity, remembered or given plainly (make_vec_env puts it behind a memo of 1
+    byte), gets the detections through the pipes: the training obs equal the evaluation
+    adapter's on CrowdNavEnv (which hands it the points), every step."""
     import warnings
 
     from crowdnav_env.baselines import ConstantVelocityForecaster
     from crowdnav_env.forecasters import MemoForecaster
 
     cfg = ObsConfig(mode="forecast")
-    memo = MemoForecaster(ConstantVelocityForecaster())
+    fc = MemoForecaster(ConstantVelocityForecaster()) if remembered else "constant_velocity"
     with warnings.catch_warnings():
-        warnings.simplefilter("error")  # no "maps only" warning on this route
-        venv = make_vec_env(cfg, 2, seed=2000, forecaster=memo, subprocess=subprocess, miss_rate=0.3)
+        warnings.simplefilter("error")  # no "map peaks" warning on this route
+        venv = make_vec_env(cfg, 2, seed=2000, forecaster=fc, subprocess=subprocess, miss_rate=0.3)
     env = CrowdNavEnv(forecaster="constant_velocity", miss_rate=0.3)
     assert_first_env_sees_what_env_shows(venv, env, cfg, steps=6)
-    assert venv.maps_fetched == memo.misses > 0
+    assert venv.maps_fetched == venv.forecaster.misses > 0
+    if not remembered:
+        assert venv.forecaster.bytes == 0  # the memo of 1 byte keeps nothing
     venv.close()
+
+
+def test_a_detection_forecaster_on_maps_only_warns_it_finds_map_peaks():
+    """The wrapper on envs that send whole maps (no digests) cannot give a detection forecaster the points."""
+    from agents.vec import ForecastVecWrapper, SubprocAdapter
+
+    cfg = ObsConfig(mode="forecast")
+    venv = DummyVecEnv([lambda: SubprocAdapter(CrowdNavEnv(), cfg, oracle=False, send_density=True)])
+    with pytest.warns(UserWarning, match="map peaks"):
+        wrapped = ForecastVecWrapper(venv, cfg, "constant_velocity")
+    assert wrapped.reset()["maps"].shape == (1, 10, 32, 32)
+    wrapped.close()
 
 
 def test_prefill_of_a_detection_forecaster_answers_training_from_the_points():

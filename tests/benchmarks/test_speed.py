@@ -82,6 +82,12 @@ def test_plan_rows_time_each_pool_prefilled_too(monkeypatch):
     assert filled["prefill"] and filled["overhead_median"] == pytest.approx(0.25)
     assert not res["plans_crowdmac_tracks_pool4"]["prefill"]
 
+    calls.clear()  # every pooled run once more prefilled: each K, with and without the between forecaster
+    res = speed_forecast.plan_rows(4096, 2, "crowdmac_tracks", (4,), repeats=1, forecast_every=(1, 3),
+                                   between="constant_velocity_coast", prefill=True, prefill_threads=2)
+    assert [c[2:] for c in calls] == [(False, None)] * 4 + [(True, 2)] * 3
+    assert res["plans_crowdmac_tracks_pool4_every3+constant_velocity_coast_prefilled"]["forecast_every"] == 3
+
 
 def test_speed_cli_refuses_plan_options_that_would_time_nothing():
     from benchmarks.speed import main

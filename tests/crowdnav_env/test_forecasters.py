@@ -66,6 +66,31 @@ def test_memo_by_digest_fetches_only_the_unseen_maps():
         MemoForecaster(Counting()).forecast_keys(keys[:2], lambda missing: x[:1])
 
 
+def test_rolling_digest_is_map_digest_of_every_stack():
+    """An env's stacks step by step (frames shared with the last stack), across a reset, a stack
+    in a new shape and frames that differ only in the sign of zero: always map_digest's key."""
+    from crowdnav_env import CrowdNavEnv
+    from crowdnav_env.forecasters import RollingDigest, map_digest
+
+    env = CrowdNavEnv(miss_rate=0.3)
+    rolling = RollingDigest()
+    stacks = [env.reset(seed=3)[0]["density"]]
+    for _ in range(12):
+        stacks.append(env.step(np.zeros(2, np.float32))[0]["density"])
+    stacks.append(env.reset(seed=4)[0]["density"])
+    stacks.append(env.step(np.zeros(2, np.float32))[0]["density"])
+    signed = stacks[-1].copy()
+    signed[0][signed[0] == 0] = -0.0  # equal as numbers, not as bits: a different key
+    stacks += [signed, stacks[-1][1:], stacks[-1]]
+    keys = [rolling(s) for s in stacks]
+    assert keys == [map_digest(s) for s in stacks]
+    assert keys[-1] == keys[-4] and len(set(keys[:-1])) == len(keys) - 1  # the last repeats the step after the reset
+    buffer = stacks[3].copy()
+    assert rolling(buffer) == map_digest(stacks[3])
+    buffer[-1] += 1.0  # the caller changes the array it gave: the next key is still exact
+    assert rolling(buffer) == map_digest(buffer)
+
+
 def test_memo_refuses_what_it_cannot_remember_and_bad_input():
     with pytest.raises(ValueError, match="needs the simulator"):
         MemoForecaster(OracleForecaster())
