@@ -46,7 +46,9 @@ every agent's seed 2, the CrowdMAC one's seed 1, the controls and the longer run
 planner and a plan-policy agent trained so, each also with the coasting tracker between the runs,
 ``runs/s37/eval`` (24 Dec); ``--set forecast_every_tuned_fp32``: the same tracks planner with its
 coasting tracker between, at the caution tuned for it (``forecast_mpc_crowdmac_tracks_tuned``),
-``runs/s38/eval`` (a second session on 24 Dec, ``CROWDMAC_DTYPE=fp32``);
+``runs/s38/eval`` (a second session on 24 Dec, ``CROWDMAC_DTYPE=fp32``); ``--set second_seeds_fp32``:
+that planner, the tuned coasting tracker and the tracks planner every step at its tuned caution on
+a second set of 500 seeds, 1500-1999 (used by no tuning or training), ``runs/s39/eval`` (25 Dec);
 ``--keep-recorded`` keeps the records whose folder was lost with its machine."""
 
 from __future__ import annotations
@@ -270,6 +272,18 @@ def sources_forecast_every_tuned_fp32() -> list[Source]:
              {r: _pair(f"s38/eval/mpc_tracks_max_coast_tuned_m{r:g}") for r in (0.0, 0.3)})]
 
 
+def sources_second_seeds_fp32() -> list[Source]:
+    """On seeds 1500-1999: the fused every-3-steps planner at its tuned caution, against what it led
+    at miss 0.3 on the test seeds (the tuned coasting tracker) and the same planner every step at
+    its tuned caution; ``runs/s39/eval`` (25 Dec, ``CROWDMAC_DTYPE=fp32``, ``--workers 2``; not shipped)."""
+    return [("forecast_mpc_crowdmac_tracks_tuned@every3+constant_velocity_coast", None, False,
+             {r: _pair(f"s39/eval/every3_coast_m{r:g}") for r in (0.0, 0.3)}),
+            ("forecast_mpc_constant_velocity_coast_tuned", None, False,
+             {r: _pair(f"s39/eval/coast_m{r:g}") for r in (0.0, 0.3)}),
+            ("forecast_mpc_crowdmac_tracks_tuned", None, False,
+             {r: _pair(f"s39/eval/every1_m{r:g}") for r in (0.0, 0.3)})]
+
+
 SETS = {
     "fp32": (sources, "docs/records/navigation_500.json",
              "500-episode test records (seeds 1000-1499, crossing, iid misses), 2-core fp32 machine, 16-17 Dec 2026."),
@@ -358,6 +372,13 @@ SETS = {
                                   "evaluated so (@every3+constant_velocity_coast), and the same two forecasts fused at "
                                   "every step with their own tuned caution (forecast_mpc_crowdmac_tracks_max_coast_tuned, "
                                   "TRACKS_MAX_COAST_TUNED); not shipped."),
+    "second_seeds_fp32": (sources_second_seeds_fp32, "docs/records/second_seeds_fp32.json",
+                          "500-episode records on a second seed set (seeds 1500-1999, used by no tuning or "
+                          "training; crossing, iid misses at 0 and 0.3), 2-core AMD EPYC with AVX512-BF16, "
+                          "CrowdMAC forced to fp32 (CROWDMAC_DTYPE=fp32), 25 Dec 2026: "
+                          "forecast_mpc_crowdmac_tracks_tuned at forecast_every=3 with the coasting tracker "
+                          "between (@every3+constant_velocity_coast) and at every step, and "
+                          "forecast_mpc_constant_velocity_coast_tuned; not shipped."),
     "dropouts_head_track_fp32": (sources_dropouts_head_track_fp32, "docs/records/dropouts_head_track_fp32.json",
                                  "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
                                  "(miss_mode track, rate 0.3, mean 5 frames), 2-core fp32 machine (AMD EPYC, AVX2), "
@@ -365,19 +386,21 @@ SETS = {
                                  "and with TRACKS_TUNED, on the same forecasts."),
 }
 MISS_MODE = {"track_misses_fp32": "track", "dropouts_head_track_fp32": "track"}  # the sets not of iid misses
+FIRST_SEED = {"second_seeds_fp32": 1500}  # the sets not on the test seeds 1000-1499
 ABOUT_CODES = (" outcomes: one letter per seed in order (S success, C collision, T timeout); "
                "steps: the episode lengths (0.4 s each).")
 
 
-def load_record(rec_path: Path, eps_path: Path, rate: float, miss_mode: str = "iid") -> dict:
+def load_record(rec_path: Path, eps_path: Path, rate: float, miss_mode: str = "iid", first_seed: int = 1000) -> dict:
     """One evaluation's record with its outcomes and lengths in seed order; refuses anything that is
-    not the 500 test episodes of ``crossing`` at ``rate`` with ``miss_mode`` misses."""
+    not the 500 episodes of ``crossing`` on seeds ``first_seed`` .. + 499 (the test seeds unless
+    the set says otherwise) at ``rate`` with ``miss_mode`` misses."""
     rec = json.loads(rec_path.read_text())
     rec = rec[0] if isinstance(rec, list) else rec
     eps = json.loads(eps_path.read_text())
     seeds = [e["seed"] for e in eps]
-    if seeds != list(range(1000, 1500)):
-        raise SystemExit(f"{eps_path}: seeds are not the test seeds 1000-1499 in order")
+    if seeds != list(range(first_seed, first_seed + 500)):
+        raise SystemExit(f"{eps_path}: seeds are not {first_seed}-{first_seed + 499} in order")
     if abs(rec["miss_rate"] - rate) > 1e-9 or rec["episodes"] != 500 or rec["miss_mode"] != miss_mode:
         raise SystemExit(f"{rec_path}: miss rate {rec['miss_rate']} / {rec['episodes']} episodes / {rec['miss_mode']}, "
                          f"expected {rate} / 500 / {miss_mode}")
@@ -411,7 +434,8 @@ def main(argv: list[str] | None = None) -> None:
                 if not p.exists():
                     raise SystemExit(f"missing {p}: this script runs only where the evaluations ran"
                                      + ("" if a.keep_recorded else " (--keep-recorded keeps what the records file holds)"))
-            rec = load_record(rec_path, eps_path, rate, MISS_MODE.get(a.set, "iid"))
+            first_seed = FIRST_SEED.get(a.set, 1000)
+            rec = load_record(rec_path, eps_path, rate, MISS_MODE.get(a.set, "iid"), first_seed)
             evaluated_as = rec["agent"]  # what agents.evaluate called it: a name, a seed's name or a path
             if seed is None:  # a planner: its exact name (forecast_mpc_crowdmac_tracks is inside ..._tuned)
                 name_ok = evaluated_as == agent
@@ -423,7 +447,7 @@ def main(argv: list[str] | None = None) -> None:
                 name_ok = (tag in evaluated_as and named) or (seed == 0 and evaluated_as == agent)
             if not name_ok:
                 raise SystemExit(f"{rec_path}: evaluated as {evaluated_as!r}, listed here as {agent!r} seed {seed}")
-            rec.update(agent=agent, training_seed=seed, shipped=shipped, first_seed=1000, evaluated_as=evaluated_as,
+            rec.update(agent=agent, training_seed=seed, shipped=shipped, first_seed=first_seed, evaluated_as=evaluated_as,
                        source=f"runs/{rec_file}")
             records.append(rec)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -1,10 +1,11 @@
-"""The forecast-every-3-steps records (docs/records/forecast_every_fp32.json): every number that
-docs/navigation.md, docs/speed.md and the README quote from them."""
+"""The forecast-every-3-steps records (docs/records/forecast_every_fp32.json, forecast_every_tuned_fp32.json,
+and their repeat on seeds 1500-1999, second_seeds_fp32.json): every number that docs/navigation.md,
+docs/speed.md and the README quote from them."""
 
 import pytest
 
-from .test_navigation_records import FORECAST_EVERY as EVERY, FORECAST_EVERY_TUNED, PLAN_POLICY, RECORDS, TRACKERS_FP32, \
-    TUNED_FP32, assert_pairs, assert_rates, records, records_of_set
+from .test_navigation_records import FORECAST_EVERY as EVERY, FORECAST_EVERY_TUNED, PLAN_POLICY, RECORDS, SECOND_SEEDS, \
+    TRACKERS_FP32, TUNED_FP32, assert_pairs, assert_rates, records, records_of_set
 from .test_plan_records import assert_gain
 
 
@@ -98,3 +99,43 @@ def test_the_tuned_fused_planner_records_give_the_quoted_numbers():
     assert_pairs(path, f"{every_step_fused}:0", {(name, path): ((46, 37), (30, 33)), tuned_every_step: ((43, 45), (33, 38))})
     assert_pairs(path, f"{every_step_fused}:0.3", {(name, path): ((58, 91), (91, 56)), tuned_every_step: ((56, 104), (84, 72)),
                                                    coast_tuned: ((63, 97), (83, 84))})
+
+
+def test_the_second_seed_set_gives_the_quoted_numbers():
+    """The fused every-3-steps planner, the tuned coasting tracker and the every-step planner at its
+    tuned caution, again on seeds 1500-1999 (docs/navigation.md, "... on a second set of seeds"),
+    then each pair pooled over both seed sets."""
+    from agents.compare import compare, episodes_from_records, pooled
+
+    path, recs = records_of_set("second_seeds_fp32")
+    assert path == SECOND_SEEDS and not any(r["shipped"] for r in recs.values())
+    every3 = "forecast_mpc_crowdmac_tracks_tuned@every3+constant_velocity_coast"
+    coast, every1 = "forecast_mpc_constant_velocity_coast_tuned", "forecast_mpc_crowdmac_tracks_tuned"
+    assert_rates({f"{a}:{rate:g}": r for (a, rate), r in recs.items()},
+                 {f"{every3}:0": (0.086, 0.876, 0.038), f"{every3}:0.3": (0.304, 0.602, 0.094),
+                  f"{coast}:0": (0.082, 0.910, 0.008), f"{coast}:0.3": (0.348, 0.624, 0.028),
+                  f"{every1}:0": (0.070, 0.896, 0.034), f"{every1}:0.3": (0.308, 0.666, 0.026)})
+    assert [e["seed"] for e in episodes_from_records(path, f"{every3}:0.3")] == list(range(1500, 2000))
+    # ((successes), (collisions)) only this one / only the other, paired by seed
+    assert_pairs(path, f"{every3}:0", {(coast, path): ((37, 54), (38, 36)), (every1, path): ((32, 42), (33, 25))})
+    assert_pairs(path, f"{every3}:0.3", {(coast, path): ((86, 97), (71, 93)), (every1, path): ((59, 91), (76, 78))})
+    assert_pairs(path, f"{every1}:0", {(coast, path): ((37, 44), (31, 37))})
+    assert_pairs(path, f"{every1}:0.3", {(coast, path): ((100, 79), (73, 93))})
+    on_test_seeds = {every3: FORECAST_EVERY_TUNED, coast: TRACKERS_FP32, every1: TUNED_FP32}
+
+    def both_sets(a: str, b: str, rate: str) -> dict:
+        return pooled([compare(episodes_from_records(on_test_seeds[a], f"{a}:{rate}"),
+                               episodes_from_records(on_test_seeds[b], f"{b}:{rate}")),
+                       compare(episodes_from_records(path, f"{a}:{rate}"), episodes_from_records(path, f"{b}:{rate}"))])
+
+    # (collisions a only, b only, p), (successes a only, b only, p), over 1,000 seeds
+    quoted = {(every3, coast, "0.3"): ((135, 193, 0.0016), (172, 184, 0.56)),
+              (every3, every1, "0.3"): ((133, 158, 0.16), (118, 165, 0.0062)),
+              (every1, coast, "0.3"): ((150, 183, 0.079), (193, 158, 0.069)),
+              (every3, coast, "0"): ((71, 73, 0.93), (71, 108, 0.0070))}
+    for (a, b, rate), want in quoted.items():
+        res = both_sets(a, b, rate)
+        for key, (a_only, b_only, p) in zip(("collisions", "successes"), want):
+            assert (res[key]["a_only"], res[key]["b_only"]) == (a_only, b_only), (a, b, rate, key)
+            assert res[key]["p_value"] == pytest.approx(p, rel=0.05), (a, b, rate, key)
+    assert both_sets(every3, coast, "0.3")["a"]["collision_rate"] == pytest.approx(0.294)
