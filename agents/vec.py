@@ -431,12 +431,12 @@ def prefill_pool(memo: MemoForecaster, seeds: Sequence[int], env_kwargs: dict[st
     queues = [([], []) for _ in memos]  # per memo: past-map stacks, and their detections when it reads them
 
     def record(obs: dict[str, np.ndarray]) -> None:
-        m, (stacks, points) = (0, queues[0]) if env.steps % every == 0 else (1, queues[-1])
-        if m == 1 and between is None:
-            return
-        stacks.append(obs["density"])
-        if memos[m][0].needs_points:
-            points.append(env.detections_px())
+        m = 0 if env.steps % every == 0 else 1  # the forecaster's step, or one between its runs
+        if m < len(memos):
+            stacks, points = queues[m]
+            stacks.append(obs["density"])
+            if memos[m][0].needs_points:
+                points.append(env.detections_px())
 
     def forecast(m: int, n: int) -> int:
         stacks, points = queues[m]
