@@ -183,9 +183,9 @@ def build(args: Args, forecaster_obj: Any = None):
 
     A forecaster is wrapped in a :class:`MemoForecaster` for validation, whose
     seeds repeat at every check, and for training only with a crowd pool: fresh crowds never
-    repeat, and their answers would push the validation ones out. (Without a pool, make_vec_env
-    puts a forecaster that reads detections behind a memo that keeps nothing, the route that brings
-    the detections from the envs.)"""
+    repeat, and their answers would push the validation ones out. (A forecaster that reads
+    detections and is not remembered here, make_vec_env puts behind a memo that keeps nothing: the
+    route that brings the detections from the envs.)"""
     from crowdnav_env.forecasters import MemoForecaster, remembered, resolve_forecaster
 
     from .observation import ObsConfig
@@ -387,8 +387,11 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
     final = out / "final.zip"
     memo = ({"forecast_memo": {"hits": fc.hits, "misses": fc.misses, "gib": fc.bytes / 2**30,
                                "maps_fetched": venv.maps_fetched,  # map stacks sent by the envs on request
-                               "prefill": filled}}
+                               "prefill": filled}}  # its samples count both memos'
             if isinstance(fc, MemoForecaster) else {})
+    if memo and isinstance(venv.between, MemoForecaster):  # the --forecast-between forecaster's own memo
+        b = venv.between
+        memo["forecast_memo"]["between"] = {"hits": b.hits, "misses": b.misses, "gib": b.bytes / 2**30}
     save_agent(model, final, {**meta, "num_timesteps": model.num_timesteps,
                               "env_steps_per_s": (model.num_timesteps - s0) / max(dt, 1e-9), **memo})
     save_agent(model, ckpt, {**meta, "num_timesteps": model.num_timesteps})

@@ -383,7 +383,7 @@ def make_vec_env(cfg: ObsConfig, n_envs: int, seed: int, forecaster: str | Forec
 
 def prefill_pool(memo: MemoForecaster, seeds: Sequence[int], env_kwargs: dict[str, Any], batch: int = 16,
                  progress: bool = False, between: MemoForecaster | None = None) -> dict[str, Any]:
-    """Forecast every step of the pool's crowds up front, in batches of ``batch``, into ``memo``.
+    """Forecast the pool's crowds step by step up front, in batches of ``batch``, into ``memo``.
 
     With ``forecast_every`` K > 1 in ``env_kwargs`` only the steps at which the envs run the
     forecaster (0, K, 2K, ...) go to ``memo``; the steps between go to ``between`` (the

@@ -202,14 +202,15 @@ def map_digest(sample: np.ndarray) -> bytes:
     SHA extensions) one (8, 80, 80) sample took 0.47 ms with md5, 0.68 ms with blake2b and 1.21 ms
     with sha256. Digests of the frames, not of the whole stack, so that :class:`RollingDigest`
     can hash only the frame that is new at each step."""
-    frames = _frames_of(sample)
-    return _chain(sample.shape, [_md5(f) for f in frames])
+    sample = np.asarray(sample)
+    return _chain(sample.shape, [_md5(f) for f in _frames_of(sample)])
 
 
 def _frames_of(sample: np.ndarray) -> np.ndarray:
     """The float32 sample's frames as rows of its raw 32-bit words: bit-exact, so -0.0 is not 0.0."""
     sample = np.ascontiguousarray(sample, dtype=np.float32)
-    return sample.reshape(sample.shape[0] if sample.ndim else 1, -1).view(np.uint32)
+    rows = sample.shape[0] if sample.ndim else 1
+    return sample.reshape(rows, int(np.prod(sample.shape[1:], dtype=np.int64))).view(np.uint32)
 
 
 def _md5(buf: np.ndarray) -> bytes:

@@ -1,4 +1,5 @@
-"""Gather the 500-episode test records behind the README's navigation table into one committed file.
+"""Gather the 500-episode records behind the README's navigation table into one committed file
+(on the test seeds 1000-1499; one set, ``second_seeds_fp32``, on seeds 1500-1999).
 
 The evaluations themselves (``python -m agents.evaluate --episodes 500 --json ... --per-episode ...``)
 wrote their files under the git-ignored ``runs/``; this copies each record and its per-seed outcomes

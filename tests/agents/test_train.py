@@ -69,6 +69,10 @@ def test_crowd_pool_training_remembers_forecasts(tmp_path, prefill, every):
         assert memo["prefill"]["samples"] == 2 * 76 and memo["maps_fetched"] == 0
     else:
         assert memo["prefill"] is None and 0 < memo["maps_fetched"] <= memo["misses"]  # the envs sent digests
+    if every > 1:  # the steps between the forecaster's runs went to the between forecaster's memo
+        assert memo["between"]["misses"] == 2 * (76 - len(range(0, 76, every))) and memo["between"]["hits"] > 0
+    else:
+        assert "between" not in memo
     with pytest.raises(SystemExit, match="crowd-pool"):
         parse_args(["--crowd-pool", "1001"])
 

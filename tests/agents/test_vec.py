@@ -132,35 +132,41 @@ def test_crowd_pool_replays_its_crowds_and_memo_answers_revisits_exactly(subproc
         make_vec_env(cfg, 1, seed=2000, subprocess=False, pool=-1)
 
 
-def test_prefill_every_k_steps_fills_each_memo_with_its_own_steps():
-    """forecast_every=3 with a forecaster between: the prefill forecasts steps 0, 3, 6, ... with
+@pytest.mark.parametrize("every", [2, 3])
+def test_prefill_every_k_steps_fills_each_memo_with_its_own_steps(every):
+    """forecast_every=K with a forecaster between: the prefill forecasts steps 0, K, 2K, ... with
     the main memo and the others with the between memo, so training on the pool fetches no maps and
-    shows exactly what a plain (unremembered) route shows."""
+    shows exactly what a plain (unremembered) route shows, terminal obs included (at K = 2 the
+    truncation step, 75, is one between the forecaster's runs)."""
     from agents.vec import prefill_pool
     from crowdnav_env.baselines import ConstantVelocityForecaster
     from crowdnav_env.forecasters import MemoForecaster
 
     cfg = ObsConfig(mode="forecast")
     memo = MemoForecaster(ConstantVelocityForecaster())
-    kw = dict(pool=2, pool_base=5000, miss_rate=0.3, forecast_every=3)
+    kw = dict(pool=2, pool_base=5000, miss_rate=0.3, forecast_every=every)
     pooled = make_vec_env(cfg, 2, seed=2000, forecaster=memo, subprocess=False,
                           forecast_between="constant_velocity_coast", **kw)
     reference = make_vec_env(cfg, 2, seed=2000, forecaster="constant_velocity", subprocess=False,
                              forecast_between="constant_velocity_coast", **kw)
     assert isinstance(pooled.between, MemoForecaster)
-    env_kw = dict(miss_rate=0.3, forecast_every=3, forecast_between="constant_velocity_coast")
+    env_kw = dict(miss_rate=0.3, forecast_every=every, forecast_between="constant_velocity_coast")
     stats = prefill_pool(memo, pooled.pool_seeds, env_kw, batch=7, between=pooled.between)
-    due = len(range(0, 76, 3))  # 76 obs per crowd (reset + 75 steps): 26 at steps 0, 3, ..., 75
+    due = len(range(0, 76, every))  # 76 obs per crowd (reset + 75 steps) at steps 0, K, 2K, ...
     assert stats["skipped"] is None and stats["samples"] == 2 * 76
     assert memo.misses == 2 * due and pooled.between.misses == 2 * (76 - due)
     a, b = pooled.reset(), reference.reset()
     ends = 0
-    for _ in range(120):
+    for step in range(200):
         for k in a:
             np.testing.assert_array_equal(a[k], b[k])
-        act = np.tile([[-1.0, 1.0]], (2, 1))
-        (a, _, dones, _), (b, _, _, _) = pooled.step(act), reference.step(act)
-        ends += int(dones.sum())
+        act = np.tile([[-1.0, 1.0]], (2, 1)) if step < 100 else np.zeros((2, 2))  # then stand still: time-outs
+        (a, _, dones, infos), (b, _, _, ref_infos) = pooled.step(act), reference.step(act)
+        for d, info, ref in zip(dones, infos, ref_infos):
+            if d:
+                ends += 1
+                for k in info["terminal_observation"]:
+                    np.testing.assert_array_equal(info["terminal_observation"][k], ref["terminal_observation"][k])
     assert ends > 0 and pooled.maps_fetched == 0
     assert memo.misses == 2 * due and pooled.between.misses == 2 * (76 - due)  # nothing new to forecast
     pooled.close()

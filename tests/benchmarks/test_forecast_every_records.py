@@ -121,6 +121,13 @@ def test_the_second_seed_set_gives_the_quoted_numbers():
     assert_pairs(path, f"{every3}:0.3", {(coast, path): ((86, 97), (71, 93)), (every1, path): ((59, 91), (76, 78))})
     assert_pairs(path, f"{every1}:0", {(coast, path): ((37, 44), (31, 37))})
     assert_pairs(path, f"{every1}:0.3", {(coast, path): ((100, 79), (73, 93))})
+    # the quoted McNemar p on these seeds: (collisions, successes)
+    for (a, b, rate), want in {(every3, coast, "0.3"): (0.10, 0.46), (every3, every1, "0.3"): (0.94, 0.011),
+                               (every1, coast, "0.3"): (0.14, 0.14), (every3, coast, "0"): (0.91, 0.093),
+                               (every3, every1, "0"): (0.36, 0.30), (every1, coast, "0"): (0.55, 0.51)}.items():
+        res = compare(episodes_from_records(path, f"{a}:{rate}"), episodes_from_records(path, f"{b}:{rate}"))
+        got = (res["collisions"]["p_value"], res["successes"]["p_value"])
+        assert got == pytest.approx(want, rel=0.06, abs=0.005), (a, b, rate)
     on_test_seeds = {every3: FORECAST_EVERY_TUNED, coast: TRACKERS_FP32, every1: TUNED_FP32}
 
     def both_sets(a: str, b: str, rate: str) -> dict:
@@ -138,4 +145,9 @@ def test_the_second_seed_set_gives_the_quoted_numbers():
         for key, (a_only, b_only, p) in zip(("collisions", "successes"), want):
             assert (res[key]["a_only"], res[key]["b_only"]) == (a_only, b_only), (a, b, rate, key)
             assert res[key]["p_value"] == pytest.approx(p, rel=0.05), (a, b, rate, key)
+    # the pooled rates quoted beside them
     assert both_sets(every3, coast, "0.3")["a"]["collision_rate"] == pytest.approx(0.294)
+    assert both_sets(every3, coast, "0.3")["b"]["collision_rate"] == pytest.approx(0.352)
+    assert both_sets(every1, coast, "0.3")["a"]["collision_rate"] == pytest.approx(0.319)
+    assert (both_sets(every3, coast, "0")["a"]["collision_rate"], both_sets(every3, coast, "0")["b"]["collision_rate"]) \
+        == pytest.approx((0.086, 0.088))

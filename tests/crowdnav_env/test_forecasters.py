@@ -66,10 +66,12 @@ def test_memo_by_digest_fetches_only_the_unseen_maps():
         MemoForecaster(Counting()).forecast_keys(keys[:2], lambda missing: x[:1])
 
 
-def test_rolling_digest_is_map_digest_of_every_stack():
+def test_rolling_digest_is_map_digest_of_every_stack(monkeypatch):
     """An env's stacks step by step (frames shared with the last stack), across a reset, a stack
-    in a new shape and frames that differ only in the sign of zero: always map_digest's key."""
+    in a new shape and frames that differ only in the sign of zero: always map_digest's key,
+    with one frame hashed per step once the stacks roll."""
     from crowdnav_env import CrowdNavEnv
+    from crowdnav_env import forecasters
     from crowdnav_env.forecasters import RollingDigest, map_digest
 
     env = CrowdNavEnv(miss_rate=0.3)
@@ -87,8 +89,15 @@ def test_rolling_digest_is_map_digest_of_every_stack():
     assert keys[-1] == keys[-4] and len(set(keys[:-1])) == len(keys) - 1  # the last repeats the step after the reset
     buffer = stacks[3].copy()
     assert rolling(buffer) == map_digest(stacks[3])
-    buffer[-1] += 1.0  # the caller changes the array it gave: the next key is still exact
+    buffer[7] = buffer[6]  # the caller changes the array it gave: frame 6 now equals the old frame 7
     assert rolling(buffer) == map_digest(buffer)
+    hashed = []
+    md5 = forecasters._md5
+    monkeypatch.setattr(forecasters, "_md5", lambda f: hashed.append(1) or md5(f))
+    fresh, env_stacks = RollingDigest(), stacks[:13]  # the first episode: reset + 12 steps
+    for s in env_stacks:
+        fresh(s)
+    assert len(hashed) == 8 + (len(env_stacks) - 1)  # the first stack whole, then the new frame of each step
 
 
 def test_memo_refuses_what_it_cannot_remember_and_bad_input():
