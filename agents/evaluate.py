@@ -29,7 +29,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from crowdnav_env.env import CrowdNavEnv
-from crowdnav_env.forecasters import check_forecast_every
+from crowdnav_env.forecasters import forecast_every_arg
 from crowdnav_env.simulation import FRAME_S
 
 TEST_SEEDS = range(1000, 1500)
@@ -340,7 +340,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any] | list[dict[str, A
     ap.add_argument("--scenario", default="crossing")
     ap.add_argument("--seeds", default=None, help="A-B inclusive (default 1000-1499, the test seeds)")
     ap.add_argument("--forecaster", default=None, help="override the forecaster of an agent that uses one")
-    ap.add_argument("--forecast-every", type=int, default=None,
+    ap.add_argument("--forecast-every", type=forecast_every_arg, default=None,
                     help="run the forecaster every K env steps, the last forecast moved on in between "
                          "(CrowdNavEnv forecast_every; default: the agent's own, 1 for planners)")
     ap.add_argument("--forecast-between", default=None,
@@ -360,11 +360,6 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any] | list[dict[str, A
     a = ap.parse_args(argv)
     if a.workers < 1:
         ap.error(f"--workers must be >= 1, got {a.workers}")
-    if a.forecast_every is not None:
-        try:
-            check_forecast_every(a.forecast_every)
-        except ValueError as e:
-            ap.error(f"--forecast-every: {e}")
     if a.forecast_between is not None and a.forecast_every == 1:
         ap.error(f"--forecast-between {a.forecast_between} runs at the steps between forecasts: "
                  "not with --forecast-every 1")

@@ -224,9 +224,8 @@ def prefill(args: Args, venv: Any) -> dict[str, Any] | None:
     if not (args.crowd_pool and args.prefill_pool and isinstance(venv.forecaster, MemoForecaster)):
         return None
     with torch_threads(args.prefill_threads):
-        between = venv.between if isinstance(venv.between, MemoForecaster) else None
         filled = prefill_pool(venv.forecaster, venv.pool_seeds, env_kwargs(args), progress=args.progress,
-                              between=between)
+                              between=venv.between)  # a memo too: the wrapper remembers it beside the forecaster
     if filled["skipped"]:
         print(f"--prefill-pool: nothing prefilled, {filled['skipped']}", file=sys.stderr)
     return filled

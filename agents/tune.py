@@ -112,6 +112,8 @@ def calibrate_peak_gain(forecaster: str = "crowdmac", episodes: int = 15, miss_r
 
 
 def main(argv=None) -> None:
+    from crowdnav_env.forecasters import forecast_every_arg
+
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--planner", default="forecast_mpc")
     ap.add_argument("--grid", required=True, help='JSON: {"MPCParams field": [values, ...], ...}')
@@ -119,18 +121,11 @@ def main(argv=None) -> None:
     ap.add_argument("--miss-rates", default="0,0.3")
     ap.add_argument("--out", default=None, help="append one JSON line per (setting, miss rate)")
     ap.add_argument("--memo-gb", type=float, default=8.0, help="memory for remembered forecasts (0: off)")
-    ap.add_argument("--forecast-every", type=int, default=None,
+    ap.add_argument("--forecast-every", type=forecast_every_arg, default=None,
                     help="run the planner's forecaster every this many env steps (agents.evaluate --forecast-every)")
     ap.add_argument("--forecast-between", default=None,
                     help="with --forecast-every K > 1: the cheaper forecaster fused in at the steps between")
     a = ap.parse_args(argv)
-    if a.forecast_every is not None:
-        from crowdnav_env.forecasters import check_forecast_every
-
-        try:
-            check_forecast_every(a.forecast_every)
-        except ValueError as e:
-            ap.error(f"--forecast-every: {e}")
     if a.forecast_between and (a.forecast_every or 1) == 1:
         ap.error("--forecast-between needs --forecast-every K > 1")
     try:

@@ -410,11 +410,11 @@ def prefill_pool(memo: MemoForecaster, seeds: Sequence[int], env_kwargs: dict[st
         raise ValueError("a forecaster between runs needs forecast_every > 1 in env_kwargs")
     steps = env.max_steps + 1  # the reset obs and every step's, the truncation step's included
     due = -(-steps // every)  # steps 0, K, 2K, ...: the forecaster's
-    memos = [(memo, due)] + ([(between, steps - due)] if between is not None else [])
+    wanted = [(memo, due)] + ([(between, steps - due)] if between is not None else [])  # (memo, answers per crowd)
     skipped = None
     if env.config["robot_visible"] or env.config["miss_mode"] == "occlusion":
         skipped = "the maps depend on the robot"
-    for m, n in memos:
+    for m, n in wanted:
         per_answer = m.t_pred * env.grid.size_px**2 * 4  # bytes of one float32 forecast
         fits = max(0, (m.max_bytes - m.bytes) // per_answer)
         if skipped is None and fits < len(seeds) * n:
@@ -428,20 +428,18 @@ def prefill_pool(memo: MemoForecaster, seeds: Sequence[int], env_kwargs: dict[st
         from tqdm import tqdm
 
         it = tqdm(seeds, desc="forecasting the crowd pool", unit="crowd", file=sys.stderr)
-    queues = [([], []) for _ in memos]  # per memo: past-map stacks, and their detections when it reads them
+    lanes = [(m, [], []) for m, _ in wanted]  # per memo: its past-map stacks and, if it reads them, their detections
 
     def record(obs: dict[str, np.ndarray]) -> None:
-        m = 0 if env.steps % every == 0 else 1  # the forecaster's step, or one between its runs
-        if m < len(memos):
-            stacks, points = queues[m]
+        lane = 0 if env.steps % every == 0 else 1  # the forecaster's step, or one between its runs
+        if lane < len(lanes):
+            m, stacks, points = lanes[lane]
             stacks.append(obs["density"])
-            if memos[m][0].needs_points:
+            if m.needs_points:
                 points.append(env.detections_px())
 
-    def forecast(m: int, n: int) -> int:
-        stacks, points = queues[m]
-        target = memos[m][0]
-        run_forecast(target, np.stack(stacks[:n]), points[:n] if target.needs_points else None)
+    def forecast(m: MemoForecaster, stacks: list, points: list, n: int) -> int:
+        run_forecast(m, np.stack(stacks[:n]), points[:n] if m.needs_points else None)
         del stacks[:n], points[:n]
         return n
 
@@ -451,11 +449,11 @@ def prefill_pool(memo: MemoForecaster, seeds: Sequence[int], env_kwargs: dict[st
         record(env.reset(seed=int(seed))[0])
         for _ in range(env.max_steps):  # the truncation step's obs too: PPO bootstraps from it
             record(env.step(still)[0])
-        for m, (stacks, _) in enumerate(queues):
+        for m, stacks, points in lanes:
             while len(stacks) >= batch:
-                samples += forecast(m, batch)
-    for m, (stacks, _) in enumerate(queues):
+                samples += forecast(m, stacks, points, batch)
+    for m, stacks, points in lanes:
         if stacks:
-            samples += forecast(m, len(stacks))
+            samples += forecast(m, stacks, points, len(stacks))
     env.close()
     return {"samples": samples, "seconds": time.perf_counter() - t0, "skipped": None}

@@ -141,6 +141,8 @@ def env_part(seconds: float) -> dict:
 
 
 def main(argv: list[str] | None = None) -> None:
+    from crowdnav_env.forecasters import forecast_every_arg
+
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--part", choices=["env", "forecast", "ppo", "all"], default="all")
     p.add_argument("--seconds", type=float, default=3.0, help="measuring time per figure")
@@ -149,7 +151,7 @@ def main(argv: list[str] | None = None) -> None:
                    help="which policies the ppo part trains: the CNN, the plan policy, or both")
     p.add_argument("--plan-repeats", type=int, default=3,
                    help="rounds of past-obs / pooled forecast-obs runs of the plan policy (the median overhead)")
-    p.add_argument("--plan-forecast-every", type=int, nargs="+", default=[1],
+    p.add_argument("--plan-forecast-every", type=forecast_every_arg, nargs="+", default=[1],
                    help="with the plan policy, time the pooled forecast-obs runs with the forecaster run every K env "
                         "steps, for each K given (agents.train --forecast-every)")
     p.add_argument("--plan-forecast-between", default=None,
@@ -162,13 +164,6 @@ def main(argv: list[str] | None = None) -> None:
                         "forecaster) with its forecasts computed up front in batches (agents.train --prefill-pool; "
                         "the prefill's seconds count)")
     args = p.parse_args(argv)
-    from crowdnav_env.forecasters import check_forecast_every
-
-    for k in args.plan_forecast_every:
-        try:
-            check_forecast_every(k)
-        except ValueError as e:
-            p.error(f"--plan-forecast-every: {e}")
     if args.plan_forecast_between and max(args.plan_forecast_every) == 1:
         p.error("--plan-forecast-between is fused in at the steps between forecasts: give a --plan-forecast-every K > 1")
     if args.plan_prefill and not any(args.plan_pools):

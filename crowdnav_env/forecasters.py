@@ -49,6 +49,18 @@ def check_forecast_every(k: Any) -> int:
     return int(k)
 
 
+def forecast_every_arg(text: str) -> int:
+    """``--forecast-every`` as an argparse ``type``: :func:`check_forecast_every`'s range, reported
+    by argparse as a usage error that names the option."""
+    import argparse
+
+    try:
+        return check_forecast_every(int(text))
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"{text!r}: {e}" if text.strip().lstrip("-").isdigit()
+                                         else f"{text!r} is not an integer") from None
+
+
 def shift_forecast(forecast: np.ndarray, age: int, fresh: np.ndarray | None = None) -> np.ndarray:
     """A forecast ``(..., T, H, W)`` made ``age`` steps ago, as of now: frame j is its frame
     j + age, and the frames past its horizon repeat its last one (``CrowdNavEnv(forecast_every=k)``).

@@ -24,6 +24,19 @@ def assert_first_env_sees_what_env_shows(venv, env, cfg, steps, after_step=None)
             after_step(raw, actions[0])
 
 
+def step_twins(venv, twin, act):
+    """One step of two vector envs that must agree, their observations and terminal observations
+    compared; returns how many episodes ended."""
+    (a, _, dones, infos), (b, _, _, twin_infos) = venv.step(act), twin.step(act)
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k])
+    for done, info, ref in zip(dones, infos, twin_infos):
+        if done:
+            for k in info["terminal_observation"]:
+                np.testing.assert_array_equal(info["terminal_observation"][k], ref["terminal_observation"][k])
+    return int(dones.sum())
+
+
 class CountingPersistence:
     """Persistence forecaster that counts its calls and batch sizes."""
 
@@ -108,18 +121,12 @@ def test_crowd_pool_replays_its_crowds_and_memo_answers_revisits_exactly(subproc
         stats = prefill_pool(memo, pooled.pool_seeds, dict(miss_rate=0.3), batch=7)  # crowds 5000, 5001
         assert stats["skipped"] is None and stats["samples"] == memo.misses == 2 * 76
     a, b = pooled.reset(), reference.reset()
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k])
     seeds = set(pooled.get_attr("episode_seed"))
     ends = 0
     for _ in range(120):  # straight at the goal: episodes end and restart from the pool
-        for k in a:
-            np.testing.assert_array_equal(a[k], b[k])
-        act = np.tile([[-1.0, 1.0]], (2, 1))
-        (a, _, dones, infos), (b, _, _, ref_infos) = pooled.step(act), reference.step(act)
-        for d, info, ref in zip(dones, infos, ref_infos):
-            if d:
-                ends += 1
-                for k in info["terminal_observation"]:
-                    np.testing.assert_array_equal(info["terminal_observation"][k], ref["terminal_observation"][k])
+        ends += step_twins(pooled, reference, np.tile([[-1.0, 1.0]], (2, 1)))
         seeds |= set(pooled.get_attr("episode_seed"))
     assert ends > 0 and seeds == {5000, 5001}
     assert memo.hits > 0 and memo.misses <= 2 * 76  # two crowds: one forecast per (crowd, step) at most
@@ -156,17 +163,12 @@ def test_prefill_every_k_steps_fills_each_memo_with_its_own_steps(every):
     assert stats["skipped"] is None and stats["samples"] == 2 * 76
     assert memo.misses == 2 * due and pooled.between.misses == 2 * (76 - due)
     a, b = pooled.reset(), reference.reset()
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k])
     ends = 0
     for step in range(200):
-        for k in a:
-            np.testing.assert_array_equal(a[k], b[k])
         act = np.tile([[-1.0, 1.0]], (2, 1)) if step < 100 else np.zeros((2, 2))  # then stand still: time-outs
-        (a, _, dones, infos), (b, _, _, ref_infos) = pooled.step(act), reference.step(act)
-        for d, info, ref in zip(dones, infos, ref_infos):
-            if d:
-                ends += 1
-                for k in info["terminal_observation"]:
-                    np.testing.assert_array_equal(info["terminal_observation"][k], ref["terminal_observation"][k])
+        ends += step_twins(pooled, reference, act)
     assert ends > 0 and pooled.maps_fetched == 0
     assert memo.misses == 2 * due and pooled.between.misses == 2 * (76 - due)  # nothing new to forecast
     pooled.close()
