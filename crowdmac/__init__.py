@@ -8,7 +8,7 @@ CrowdNav-v0 scenarios) and ``"eth_ucy/<scene>"`` for the five leave-one-out ETH-
 
 from __future__ import annotations
 
-from crowdmac.forecaster import WEIGHTS_DIR, CrowdMACForecaster, load_weights, save_weights
+from crowdmac.forecaster import TRACKS_INPUT, WEIGHTS_DIR, CrowdMACForecaster, load_weights, save_weights
 from crowdmac.model import CONFIGS, CrowdMAC, CrowdMACConfig
 
 PRETRAINED = ("sim", "eth_ucy/eth", "eth_ucy/hotel", "eth_ucy/univ", "eth_ucy/zara1",
@@ -36,9 +36,13 @@ def refiner_path(name: str, tracks: bool = False, dropouts: bool = False):
 
 # load_pretrained's switches per CrowdMAC variant, by forecaster name: the conv refinement head
 # (crowdmac.refine), the head that also reads a tracker's forecast, and that head fine-tuned on
-# persistent dropouts too (sim only). The env's forecasters and the robustness benchmark read it.
-HEADS: dict[str, dict[str, bool]] = {"crowdmac": {}, "crowdmac_refined": {"refined": True},
-                                     "crowdmac_tracks": {"tracks": True}, "crowdmac_tracks_dropouts": {"dropouts": True}}
+# persistent dropouts too (sim only); ``crowdmac_tracks_online`` is the first tracks head given the
+# online tracker's forecast (crowdnav_env.online_tracker) instead of the coasting one it was trained
+# beside. The env's forecasters and the robustness benchmark read it.
+HEADS: dict[str, dict[str, bool | str]] = {
+    "crowdmac": {}, "crowdmac_refined": {"refined": True}, "crowdmac_tracks": {"tracks": True},
+    "crowdmac_tracks_dropouts": {"dropouts": True},
+    "crowdmac_tracks_online": {"tracks": True, "tracker": "constant_velocity_online"}}
 
 
 def load_pretrained(name: str = "sim", refined: bool = False, tracks: bool = False, share_base: bool = False,
@@ -63,6 +67,8 @@ def load_pretrained(name: str = "sim", refined: bool = False, tracks: bool = Fal
         if base != name:
             raise ValueError(f"{path.name} refines {base!r}, not {name!r}")
     suffix = "+refiner+tracks" + ("+dropouts" if dropouts else "") if tracks else "+refiner" if refined else ""
+    if kwargs.get("tracker", TRACKS_INPUT) != TRACKS_INPUT:
+        suffix += f"[{kwargs['tracker']}]"
     if not share_base:
         return CrowdMACForecaster(load_weights(weights_path(name)), name=f"crowdmac/{name}{suffix}", refiner=refiner,
                                   **kwargs)

@@ -151,6 +151,9 @@ def _check_past(past: np.ndarray, t_obs: int, img: int) -> np.ndarray:
     return arr
 
 
+TRACKS_INPUT = "constant_velocity_coast"  # the tracker whose forecast the tracks heads were trained to read
+
+
 class CrowdMACForecaster:
     """(B, 8, 80, 80) past maps -> (B, 12, 80, 80) forecast, float32 density units.
 
@@ -165,11 +168,14 @@ class CrowdMACForecaster:
             denoising model, ``visible_weight`` > 0): it redraws the forecast at full resolution.
         base: optional :class:`crowdmac.shared_base.SharedBase` holding ``model``, shared with other
             forecasters on the same weights so that each base forecast is computed once.
+        tracker: with a refiner that reads a tracker's forecast, which forecaster of
+            ``crowdnav_env.forecasters.FORECASTERS`` supplies it (default: the coasting tracker
+            the shipped heads were trained beside).
     """
 
     def __init__(self, model: CrowdMAC, dtype: torch.dtype | None = None, mass: str = "none",
                  max_batch: int = 64, name: str = "crowdmac", refiner: torch.nn.Module | None = None,
-                 base: "SharedBase | None" = None) -> None:
+                 base: "SharedBase | None" = None, tracker: str = TRACKS_INPUT) -> None:
         dtype = default_dtype() if dtype is None else dtype
         if mass not in ("none", "last"):
             raise ValueError(f"mass must be 'none' or 'last', got {mass!r}")
@@ -186,6 +192,12 @@ class CrowdMACForecaster:
         if refiner is not None and self.cfg.visible_weight <= 0:
             raise ValueError("a refiner needs a CrowdMAC trained with visible_weight > 0 (it reads the decoded past)")
         self.refiner = None if refiner is None else refiner.eval().to(dtype)
+        from crowdnav_env.forecasters import FORECASTERS  # noqa: PLC0415
+
+        if tracker not in FORECASTERS or tracker.startswith("crowdmac") or tracker == "oracle":
+            raise ValueError(f"tracker={tracker!r}: the tracks input must be a forecaster of the detections, one of "
+                             f"{sorted(n for n in FORECASTERS if n.startswith(('constant_velocity', 'social_force')))}")
+        self.tracker = tracker
 
     @torch.inference_mode()
     def _run(self, past: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -245,7 +257,7 @@ class CrowdMACForecaster:
             return self(past)
         from crowdmac.refine import track_forecast  # noqa: PLC0415
 
-        return np.concatenate([self.forecast_tensor(c, track_forecast(points[i:i + len(c)], c)).numpy()
+        return np.concatenate([self.forecast_tensor(c, track_forecast(points[i:i + len(c)], c, self.tracker)).numpy()
                                for i, c in zip(range(0, past.shape[0], self.max_batch), self._chunks(past))])
 
     def complete(self, past: np.ndarray, groups: int = 4, keep_observed: bool = True,

@@ -32,7 +32,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from crowdmac.forecaster import read_safetensors, write_safetensors
+from crowdmac.forecaster import TRACKS_INPUT, read_safetensors, write_safetensors
 from crowdnav_env.cli import parse_dataclass
 from crowdnav_env.forecasters import run_forecast
 
@@ -201,23 +201,25 @@ class Args:
     """0: MSE (the conditional mean); in (0, 1): pinball loss, a per-pixel upper quantile of the future"""
 
 
-@functools.lru_cache(maxsize=1)
-def _tracker():
-    from crowdnav_env.baselines import CoastingCVForecaster  # noqa: PLC0415
+@functools.lru_cache(maxsize=4)
+def _tracker(name: str):
+    from crowdnav_env.forecasters import resolve_forecaster  # noqa: PLC0415
 
-    return CoastingCVForecaster()
+    return resolve_forecaster(name)
 
 
-def track_forecast(points: Sequence[Sequence[np.ndarray]], past: torch.Tensor) -> torch.Tensor:
-    """The tracker input of a ``track_frames`` refiner: a coasting constant-velocity forecast
-    ``(B, 12, H, W)`` of each sample's detections (per observed frame, ``(M_t, 2)`` map pixels),
-    beside the maps ``past`` ``(B, 8, H, W)`` drawn from them.
+def track_forecast(points: Sequence[Sequence[np.ndarray]], past: torch.Tensor,
+                   tracker: str = TRACKS_INPUT) -> torch.Tensor:
+    """The tracker input of a ``track_frames`` refiner: forecaster ``tracker``'s forecast ``(B, 12, H, W)``
+    (default the coasting constant-velocity tracker, beside which the shipped heads were trained) of each
+    sample's detections (per observed frame, ``(M_t, 2)`` map pixels), beside the maps ``past``
+    ``(B, 8, H, W)`` drawn from them.
 
     Why a tracker beside the network: extrapolating sharp detections is what the classical
     pipeline does best (a person 1.2 s ahead keeps 0.93 of their peak, CrowdMAC's forecast about
     half), while what it cannot do, bring back people missed for several frames, is what a model
     of the whole crowd can. The refiner sees both and learns where to trust which."""
-    return torch.from_numpy(run_forecast(_tracker(), np.asarray(past), list(points)))  # (B, 12, H, W)
+    return torch.from_numpy(run_forecast(_tracker(tracker), np.asarray(past), list(points)))  # (B, 12, H, W)
 
 
 def validate_refiner(model, refiner: ConvRefiner, ds, limit: int) -> tuple[float, float]:

@@ -331,6 +331,11 @@ FORECASTERS: dict[str, Callable[[], Forecaster]] = {
     "crowdmac_refined": lambda: _crowdmac("crowdmac_refined"),  # + the conv refinement head (crowdmac.refine)
     # + a refinement head that also reads a coasting constant-velocity forecast of the detections
     "crowdmac_tracks": lambda: _crowdmac("crowdmac_tracks"),
+    # the same head given the online tracker's forecast (constant_velocity_online) instead of the coasting one
+    "crowdmac_tracks_online": lambda: _crowdmac("crowdmac_tracks_online"),
+    # the larger of the tracks head's and the online tracker's forecast, cell by cell
+    "crowdmac_tracks_max_online": lambda: MaxForecaster("crowdmac_tracks", "constant_velocity_online",
+                                                        name="crowdmac_tracks_max_online"),
     # the same head fine-tuned on persistent dropouts as well as iid misses (crowdmac.refine --miss-mode mixed)
     "crowdmac_tracks_dropouts": lambda: _crowdmac("crowdmac_tracks_dropouts"),
     # the larger of that head's and the coasting tracker's forecast, cell by cell (MaxForecaster)
@@ -343,6 +348,8 @@ FORECASTERS: dict[str, Callable[[], Forecaster]] = {
     "flow": _lazy("crowdnav_env.baselines", "FlowForecaster"),
     "constant_velocity": _lazy("crowdnav_env.baselines", "ConstantVelocityForecaster"),
     "constant_velocity_coast": _lazy("crowdnav_env.baselines", "CoastingCVForecaster"),
+    # the same straight lines from tracks kept frame to frame through the window (predict, gate, assign, coast)
+    "constant_velocity_online": _lazy("crowdnav_env.online_tracker", "OnlineTrackerForecaster"),
     # the coasting tracks moved by the simulator's own crowd model (social force), not in a straight line
     "social_force": _lazy("crowdnav_env.social_force_forecast", "SocialForceForecaster"),
     # the same, each person's desired velocity solved from the update instead of their mean velocity

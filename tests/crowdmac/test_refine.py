@@ -142,6 +142,26 @@ def test_shipped_dropouts_head_is_a_tracks_head_of_its_own():
     assert "crowdmac_tracks_dropouts" in FORECASTERS
 
 
+def test_the_tracks_head_reads_the_tracker_it_is_given():
+    """crowdmac_tracks_online: the same head and weights, its tracker input from the online tracker."""
+    from crowdnav_env.density import rasterize_px
+    from crowdnav_env.forecasters import resolve_forecaster, run_forecast
+
+    # a walker turning (the online tracker's velocity is the last step, the coasting one's a longer baseline)
+    pts = [[np.array([[20.0 + 2 * k, 40.0 + 0.2 * k * k], [60.0, 10.0 + k]]) for k in range(8)]]
+    past = np.stack([rasterize_px(p) for p in pts[0]])[None].astype(np.float32)  # (1, 8, 80, 80)
+    online, coast = resolve_forecaster("crowdmac_tracks_online"), resolve_forecaster("crowdmac_tracks")
+    assert online.tracker == "constant_velocity_online" and coast.tracker == "constant_velocity_coast"
+    assert online.name == "crowdmac/sim+refiner+tracks[constant_velocity_online]"
+    trk = track_forecast(pts, torch.from_numpy(past), "constant_velocity_online")
+    np.testing.assert_array_equal(trk.numpy(), run_forecast(resolve_forecaster("constant_velocity_online"), past, pts))
+    want = online.forecast_tensor(torch.from_numpy(past), trk).numpy()
+    np.testing.assert_array_equal(run_forecast(online, past, pts), want)
+    assert not np.allclose(track_forecast(pts, torch.from_numpy(past)).numpy(), trk.numpy())
+    with pytest.raises(ValueError, match="tracker='crowdmac'"):
+        crowdmac.load_pretrained("sim", tracks=True, tracker="crowdmac")
+
+
 def test_refine_cli_tracks_warm_start_and_resume_guard(tmp_path):
     src = ConvRefiner(RefinerConfig(channels=4))
     save_refiner(src, tmp_path / "src.safetensors", base="sim")
