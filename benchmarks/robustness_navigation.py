@@ -174,8 +174,8 @@ def write_navigation(evals, jobs, done, stems: dict, rates, episodes: int, out: 
                     "forecast_mpc_crowdmac_tracks_dropouts"):  # CrowdMAC's
         if learned not in names:
             continue
-        for other in ("forecast_mpc_constant_velocity", "forecast_mpc_constant_velocity_coast", "reactive",
-                      "forecast_mpc_persistence"):
+        for other in ("forecast_mpc_constant_velocity", "forecast_mpc_constant_velocity_coast",
+                      "forecast_mpc_constant_velocity_online", "reactive", "forecast_mpc_persistence"):
             if other in names:
                 for rate in rates:
                     t = paired_collision_test(per_episode[(learned, rate)], per_episode[(other, rate)])

@@ -151,7 +151,18 @@ def _check_past(past: np.ndarray, t_obs: int, img: int) -> np.ndarray:
     return arr
 
 
-TRACKS_INPUT = "constant_velocity_coast"  # the tracker whose forecast the tracks heads were trained to read
+TRACKS_INPUT = "constant_velocity_coast"  # the tracker the first tracks heads were trained beside (RefinerConfig's default)
+
+
+def check_tracker(name: str) -> str:
+    """``name`` if it is a forecaster of ``crowdnav_env.forecasters.FORECASTERS`` that reads the
+    detector's points and is not learned or the oracle (what a tracks head may read), else ValueError."""
+    from crowdnav_env.forecasters import FORECASTERS  # noqa: PLC0415
+
+    ok = sorted(n for n in FORECASTERS if n.startswith(("constant_velocity", "social_force")))
+    if name not in ok:
+        raise ValueError(f"tracker={name!r}: the tracks input must be a forecaster of the detections, one of {ok}")
+    return name
 
 
 class CrowdMACForecaster:
@@ -169,13 +180,13 @@ class CrowdMACForecaster:
         base: optional :class:`crowdmac.shared_base.SharedBase` holding ``model``, shared with other
             forecasters on the same weights so that each base forecast is computed once.
         tracker: with a refiner that reads a tracker's forecast, which forecaster of
-            ``crowdnav_env.forecasters.FORECASTERS`` supplies it (default: the coasting tracker
-            the shipped heads were trained beside).
+            ``crowdnav_env.forecasters.FORECASTERS`` supplies it (default: the one the refiner was
+            trained beside, ``RefinerConfig.tracker``).
     """
 
     def __init__(self, model: CrowdMAC, dtype: torch.dtype | None = None, mass: str = "none",
                  max_batch: int = 64, name: str = "crowdmac", refiner: torch.nn.Module | None = None,
-                 base: "SharedBase | None" = None, tracker: str = TRACKS_INPUT) -> None:
+                 base: "SharedBase | None" = None, tracker: str | None = None) -> None:
         dtype = default_dtype() if dtype is None else dtype
         if mass not in ("none", "last"):
             raise ValueError(f"mass must be 'none' or 'last', got {mass!r}")
@@ -192,12 +203,8 @@ class CrowdMACForecaster:
         if refiner is not None and self.cfg.visible_weight <= 0:
             raise ValueError("a refiner needs a CrowdMAC trained with visible_weight > 0 (it reads the decoded past)")
         self.refiner = None if refiner is None else refiner.eval().to(dtype)
-        from crowdnav_env.forecasters import FORECASTERS  # noqa: PLC0415
-
-        if tracker not in FORECASTERS or tracker.startswith("crowdmac") or tracker == "oracle":
-            raise ValueError(f"tracker={tracker!r}: the tracks input must be a forecaster of the detections, one of "
-                             f"{sorted(n for n in FORECASTERS if n.startswith(('constant_velocity', 'social_force')))}")
-        self.tracker = tracker
+        trained_beside = getattr(getattr(refiner, "cfg", None), "tracker", TRACKS_INPUT)
+        self.tracker = check_tracker(trained_beside if tracker is None else tracker)
 
     @torch.inference_mode()
     def _run(self, past: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:

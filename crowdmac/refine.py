@@ -32,7 +32,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from crowdmac.forecaster import TRACKS_INPUT, read_safetensors, write_safetensors
+from crowdmac.forecaster import TRACKS_INPUT, check_tracker, read_safetensors, write_safetensors
 from crowdnav_env.cli import parse_dataclass
 from crowdnav_env.forecasters import run_forecast
 
@@ -47,6 +47,7 @@ class RefinerConfig:
     dilations: tuple[int, ...] = (1, 2, 4, 8, 1)  # 3x3 convs; receptive field 1 + 2 * sum = 33 px (6.6 m)
     input_scale: float = 100.0  # density units -> O(1) (one person's peak ~1.8)
     track_frames: int = 0  # > 0: also read a tracker's forecast of that many frames (= t_pred; see track_forecast)
+    tracker: str = TRACKS_INPUT  # with track_frames: the forecaster of the detections whose forecast it reads
 
     def __post_init__(self) -> None:
         if self.t_obs < 1 or self.t_pred < 1 or self.channels < 1 or not self.dilations:
@@ -55,6 +56,7 @@ class RefinerConfig:
             raise ValueError(f"RefinerConfig.dilations must be >= 1, got {self.dilations}")
         if self.track_frames not in (0, self.t_pred):
             raise ValueError(f"RefinerConfig.track_frames must be 0 or t_pred={self.t_pred}, got {self.track_frames}")
+        check_tracker(self.tracker)
 
     @classmethod
     def from_dict(cls, d: dict) -> "RefinerConfig":
@@ -190,7 +192,9 @@ class Args:
     sim_frames: int = 60
     """frames per simulated sequence when the cache must be built"""
     tracks: bool = False
-    """also feed the refiner a coasting constant-velocity forecast of the same detections (crowdmac_tracks)"""
+    """also feed the refiner a tracker's forecast of the same detections (crowdmac_tracks)"""
+    tracker: str = TRACKS_INPUT
+    """with --tracks: the forecaster of the detections that supplies it (saved in the refiner's config)"""
     val_miss_rate: float = 0.0
     """> 0: also validate with misses at this rate, and select on the mean of the clean and the missed AD_JS"""
     val_miss_modes: str = "iid"
@@ -227,7 +231,7 @@ def validate_refiner(model, refiner: ConvRefiner, ds, limit: int) -> tuple[float
     from crowdmac.evaluate import evaluate_fns  # noqa: PLC0415
 
     def refined(past: torch.Tensor, points=None) -> torch.Tensor:
-        tracks = track_forecast(points, past) if refiner.reads_tracks else None
+        tracks = track_forecast(points, past, refiner.cfg.tracker) if refiner.reads_tracks else None
         fut, dec = _frozen_forecast(model, past)
         with torch.no_grad():
             return refiner.eval()(past, dec, fut, tracks)
@@ -291,7 +295,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         val_sets += [ClipDataset(val_seqs, miss_rate=args.val_miss_rate, seed=900, miss_mode=mode)
                      for mode in args.val_miss_modes.split(",")]
     track_frames = RefinerConfig().t_pred if args.tracks else 0
-    refiner = ConvRefiner(RefinerConfig(channels=args.channels, track_frames=track_frames))
+    refiner = ConvRefiner(RefinerConfig(channels=args.channels, track_frames=track_frames, tracker=args.tracker))
     if args.init_from:
         warm_start(refiner, load_refiner(args.init_from)[0])
     opt = torch.optim.AdamW(refiner.parameters(), lr=args.lr, weight_decay=1e-5)
@@ -303,9 +307,9 @@ def main(argv: Sequence[str] | None = None) -> None:
         opt = torch.optim.AdamW(refiner.parameters(), lr=args.lr, weight_decay=1e-5)
         opt.load_state_dict(ck["opt"])
         samples, best = int(ck["samples_seen"]), tuple(ck["best"])
-        if refiner.reads_tracks != args.tracks:
-            raise ValueError(f"{out / 'last.pt'} was trained with tracks={refiner.reads_tracks}; "
-                             f"resume it with the same --tracks")
+        if refiner.reads_tracks != args.tracks or (args.tracks and refiner.cfg.tracker != args.tracker):
+            raise ValueError(f"{out / 'last.pt'} was trained with tracks={refiner.reads_tracks}, tracker="
+                             f"{refiner.cfg.tracker!r}; resume it with the same --tracks and --tracker")
     t_obs = refiner.cfg.t_obs
 
     def validate() -> tuple[float, float]:
@@ -348,7 +352,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         x_in = torch.stack([a for a, _, _ in items])  # (B, 20, H, W) observed with misses
         x_t = torch.stack([b for _, b, _ in items])  # (B, 20, H, W) clean
         past, target = x_in[:, :t_obs], x_t[:, t_obs:]
-        tracks = track_forecast([c for _, _, c in items], past) if refiner.reads_tracks else None
+        tracks = track_forecast([c for _, _, c in items], past, refiner.cfg.tracker) if refiner.reads_tracks else None
         fut, dec = _frozen_forecast(model, past)
         for g in opt.param_groups:
             g["lr"] = lr_at(data_args, samples)

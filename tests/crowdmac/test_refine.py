@@ -169,12 +169,22 @@ def test_refine_cli_tracks_warm_start_and_resume_guard(tmp_path):
               "--sim-frames", "24", "--batch-size", "4", "--eval-every", "8", "--val-limit", "4",
               "--channels", "4", "--threads", "1", "--total-samples", "8"]
     main(common + ["--tracks", "--val-miss-rate", "0.3", "--init-from", str(tmp_path / "src.safetensors"),
-                   "--miss-mode", "mixed", "--val-miss-modes", "iid,track"])  # persistent dropouts need identities
+                   "--miss-mode", "mixed", "--val-miss-modes", "iid,track",  # persistent dropouts need identities
+                   "--tracker", "constant_velocity_online"])
     ck = torch.load(tmp_path / "run" / "last.pt", weights_only=True)
     assert ck["config"]["track_frames"] == 12 and ck["samples_seen"] == 8
     assert ck["args"]["miss_mode"] == "mixed" and ck["args"]["val_miss_modes"] == "iid,track"
+    # the tracker is part of the head: saved in its file, read by the forecaster that loads it
+    head, _ = load_refiner(tmp_path / "run" / "final.safetensors")
+    assert head.cfg.tracker == "constant_velocity_online"
+    fc = crowdmac.CrowdMACForecaster(crowdmac.load_weights(crowdmac.weights_path("sim")), refiner=head)
+    assert fc.tracker == "constant_velocity_online"
     with pytest.raises(ValueError, match="same --tracks"):
         main(common + ["--resume", "--total-samples", "16"])
+    with pytest.raises(ValueError, match="same --tracks and --tracker"):
+        main(common + ["--resume", "--total-samples", "16", "--tracks"])  # the coasting tracker by default
+    with pytest.raises(ValueError, match="tracker='flow'"):
+        RefinerConfig(track_frames=12, tracker="flow")
 
 
 def test_pinball_loss_is_minimised_by_the_quantile():
