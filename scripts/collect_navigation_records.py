@@ -285,6 +285,18 @@ def sources_second_seeds_fp32() -> list[Source]:
              {r: _pair(f"s39/eval/every1_m{r:g}") for r in (0.0, 0.3)})]
 
 
+def sources_online_tracker() -> list[Source]:
+    """The tracker run forward through the window (``constant_velocity_online``) with the shared planner
+    setting, iid misses at 0, 0.3 and 0.5 (``runs/s40/test``, 25 Dec; no torch, so no dtype)."""
+    return _planner_sources(("forecast_mpc_constant_velocity_online",), "s40/test/{name}_iid_{r:g}",
+                            rates=(0.0, 0.3, 0.5))
+
+
+def sources_online_tracker_track() -> list[Source]:
+    """The same under persistent dropouts (``--miss-mode track``, rate 0.3; ``runs/s40/test``)."""
+    return _planner_sources(("forecast_mpc_constant_velocity_online",), "s40/test/{name}_track_{r:g}", rates=(0.3,))
+
+
 SETS = {
     "fp32": (sources, "docs/records/navigation_500.json",
              "500-episode test records (seeds 1000-1499, crossing, iid misses), 2-core fp32 machine, 16-17 Dec 2026."),
@@ -380,13 +392,21 @@ SETS = {
                           "forecast_mpc_crowdmac_tracks_tuned at forecast_every=3 with the coasting tracker "
                           "between (@every3+constant_velocity_coast) and at every step, and "
                           "forecast_mpc_constant_velocity_coast_tuned; not shipped."),
+    "online_tracker": (sources_online_tracker, "docs/records/online_tracker.json",
+                       "500-episode test records (seeds 1000-1499, crossing, iid misses at 0, 0.3 and 0.5), 2-core AMD "
+                       "EPYC, 25 Dec 2026: forecast_mpc_constant_velocity_online (crowdnav_env.online_tracker: tracks "
+                       "kept frame to frame through the observed window) with the shared planner setting."),
+    "online_tracker_track": (sources_online_tracker_track, "docs/records/online_tracker_track.json",
+                             "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts (miss_mode "
+                             "track, rate 0.3, mean 5 frames), 2-core AMD EPYC, 25 Dec 2026: "
+                             "forecast_mpc_constant_velocity_online with the shared planner setting."),
     "dropouts_head_track_fp32": (sources_dropouts_head_track_fp32, "docs/records/dropouts_head_track_fp32.json",
                                  "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
                                  "(miss_mode track, rate 0.3, mean 5 frames), 2-core fp32 machine (AMD EPYC, AVX2), "
                                  "21 Dec 2026: forecast_mpc_crowdmac_tracks_dropouts with the shared planner setting "
                                  "and with TRACKS_TUNED, on the same forecasts."),
 }
-MISS_MODE = {"track_misses_fp32": "track", "dropouts_head_track_fp32": "track"}  # the sets not of iid misses
+MISS_MODE = {"track_misses_fp32": "track", "dropouts_head_track_fp32": "track", "online_tracker_track": "track"}  # the sets not of iid misses
 FIRST_SEED = {"second_seeds_fp32": 1500}  # the sets not on the test seeds 1000-1499
 ABOUT_CODES = (" outcomes: one letter per seed in order (S success, C collision, T timeout); "
                "steps: the episode lengths (0.4 s each).")

@@ -24,6 +24,8 @@ PLAN_DAGGER = RECORDS.with_name("plan_dagger_fp32.json")
 FORECAST_EVERY = RECORDS.with_name("forecast_every_fp32.json")
 FORECAST_EVERY_TUNED = RECORDS.with_name("forecast_every_tuned_fp32.json")
 SECOND_SEEDS = RECORDS.with_name("second_seeds_fp32.json")  # seeds 1500-1999, not the test seeds
+ONLINE_TRACKER = RECORDS.with_name("online_tracker.json")
+ONLINE_TRACKER_TRACK = RECORDS.with_name("online_tracker_track.json")
 KEYS = {"agent", "miss_mode", "miss_rate", "episodes", "success_rate", "collision_rate", "timeout_rate",
         "nav_time_s", "path_length_m", "min_distance_m", "discomfort_freq"}
 
@@ -71,16 +73,18 @@ def assert_rates(by_key: dict, quoted: dict) -> None:
 @pytest.mark.parametrize("path", [RECORDS, TUNED_BF16, TUNED_FP32, TRACKERS_FP32, TRACK_MISSES, DROPOUTS_IID,
                                   DROPOUTS_TRACK, DROPOUTS_RETUNED, MAX_COAST, SOCIAL_FORCE,
                                   SOCIAL_FORCE_FIT, PLAN_POLICY, PLAN_DAGGER, FORECAST_EVERY,
-                                  FORECAST_EVERY_TUNED, SECOND_SEEDS], ids=lambda p: p.name)
+                                  FORECAST_EVERY_TUNED, SECOND_SEEDS, ONLINE_TRACKER, ONLINE_TRACKER_TRACK],
+                         ids=lambda p: p.name)
 def test_every_record_agrees_with_its_own_episodes(path):
     recs = records(path)
     assert len({(r["agent"], r["training_seed"], r["miss_rate"]) for r in recs}) == len(recs)
-    mode = "track" if path in (TRACK_MISSES, DROPOUTS_TRACK) else "iid"
+    mode = "track" if path in (TRACK_MISSES, DROPOUTS_TRACK, ONLINE_TRACKER_TRACK) else "iid"
+    rates = (0.0, 0.3, 0.5) if path == ONLINE_TRACKER else (0.0, 0.3)
     n = 500
     for r in recs:
         assert KEYS <= set(r) and r["episodes"] == len(r["outcomes"]) == len(r["steps"]) == n
         first = 1500 if path == SECOND_SEEDS else 1000
-        assert r["miss_mode"] == mode and r["first_seed"] == first and r["miss_rate"] in (0.0, 0.3)
+        assert r["miss_mode"] == mode and r["first_seed"] == first and r["miss_rate"] in rates
         for code, key in (("S", "success_rate"), ("C", "collision_rate"), ("T", "timeout_rate")):
             assert r["outcomes"].count(code) / n == pytest.approx(r[key], abs=1e-12), (r["agent"], key)
             lo, hi = r[f"{key}_ci"]

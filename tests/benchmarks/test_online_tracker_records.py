@@ -1,0 +1,62 @@
+"""docs/records/online_tracker*.json: the tracker run forward through the window, against the recorded
+planners on the same test seeds (docs/navigation.md, "A tracker that keeps its tracks")."""
+
+import pytest
+
+from agents.compare import compare, episodes_from_records
+
+from .test_navigation_records import (FORECAST_EVERY_TUNED, RECORDS, SOCIAL_FORCE_FIT, TRACK_MISSES, TRACKERS_FP32,
+                                      TUNED_FP32, DROPOUTS_TRACK, assert_rates, records_of_set)
+
+ONLINE = "forecast_mpc_constant_velocity_online"
+EVERY3 = "forecast_mpc_crowdmac_tracks_tuned@every3+constant_velocity_coast"
+# (other planner, its records file, miss rate): ((successes online only, other only), (collisions ...), collision p)
+QUOTED_IID = {
+    ("forecast_mpc_crowdmac_tracks", TUNED_FP32, "0"): ((70, 23), (13, 29), 0.020),
+    ("forecast_mpc_crowdmac_tracks_tuned", TUNED_FP32, "0"): ((53, 33), (12, 42), 5.2e-5),
+    ("forecast_mpc_constant_velocity_coast", TRACKERS_FP32, "0"): ((42, 23), (12, 30), 0.0079),
+    ("forecast_mpc_social_force_fit", SOCIAL_FORCE_FIT, "0"): ((19, 26), (11, 13), 0.84),
+    ("forecast_mpc_social_force_fit_tuned", SOCIAL_FORCE_FIT, "0"): ((18, 31), (12, 16), 0.57),
+    ("forecast_mpc_oracle", RECORDS, "0"): ((10, 36), (15, 4), 0.019),
+    ("forecast_mpc_crowdmac_tracks", TUNED_FP32, "0.3"): ((147, 46), (49, 117), 1.3e-7),
+    ("forecast_mpc_crowdmac_tracks_tuned", TUNED_FP32, "0.3"): ((123, 52), (46, 122), 3.9e-9),
+    ("forecast_mpc_constant_velocity_coast", TRACKERS_FP32, "0.3"): ((165, 38), (41, 142), 3.1e-14),
+    ("forecast_mpc_constant_velocity_coast_tuned", TRACKERS_FP32, "0.3"): ((133, 48), (44, 133), 1.4e-11),
+    ("forecast_mpc_social_force_fit", SOCIAL_FORCE_FIT, "0.3"): ((146, 47), (51, 106), 1.4e-5),
+    ("forecast_mpc_social_force_fit_tuned", SOCIAL_FORCE_FIT, "0.3"): ((134, 47), (47, 110), 5.3e-7),
+    (EVERY3, FORECAST_EVERY_TUNED, "0.3"): ((135, 49), (52, 105), 2.8e-5),
+    ("forecast_mpc_oracle", RECORDS, "0.3"): ((10, 97), (89, 5), 5.9e-21),
+    ("reactive", RECORDS, "0.3"): ((354, 9), (8, 364), 1.8e-96),
+}
+QUOTED_TRACK = {
+    ("forecast_mpc_crowdmac_tracks", TRACK_MISSES): ((142, 58), (60, 138), 3.0e-8),
+    ("forecast_mpc_constant_velocity_coast", TRACK_MISSES): ((118, 46), (49, 109), 2.0e-6),
+    ("forecast_mpc_crowdmac_tracks_dropouts", DROPOUTS_TRACK): ((134, 59), (67, 129), 1.1e-5),
+    ("forecast_mpc_oracle", TRACK_MISSES): ((3, 225), (235, 2), 2.6e-67),
+}
+
+
+def _check(path, rate: str, other: str, other_path, want) -> None:
+    res = compare(episodes_from_records(path, f"{ONLINE}:{rate}"), episodes_from_records(other_path, f"{other}:{rate}"))
+    (s_a, s_b), (c_a, c_b), p = want
+    assert (res["successes"]["a_only"], res["successes"]["b_only"]) == (s_a, s_b), (other, rate)
+    assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == (c_a, c_b), (other, rate)
+    assert res["collisions"]["p_value"] == pytest.approx(p, rel=0.06), (other, rate)
+
+
+def test_the_online_tracker_gives_the_quoted_rates_and_paired_tests():
+    path, recs = records_of_set("online_tracker")
+    assert not any(r["shipped"] is False for r in recs.values())
+    assert_rates({f"{a}:{rate:g}": r for (a, rate), r in recs.items()},
+                 {f"{ONLINE}:0": (0.030, 0.918, 0.052), f"{ONLINE}:0.3": (0.178, 0.794, 0.028),
+                  f"{ONLINE}:0.5": (0.478, 0.510, 0.012)})
+    for (other, other_path, rate), want in QUOTED_IID.items():
+        _check(path, rate, other, other_path, want)
+
+
+def test_the_online_tracker_under_persistent_dropouts():
+    path, recs = records_of_set("online_tracker_track")
+    assert_rates({f"{a}:{rate:g}": r for (a, rate), r in recs.items()}, {f"{ONLINE}:0.3": (0.476, 0.524, 0.0)})
+    assert all(r["miss_mode"] == "track" for r in recs.values())
+    for (other, other_path), want in QUOTED_TRACK.items():
+        _check(path, "0.3", other, other_path, want)
