@@ -52,8 +52,8 @@ SIM_SCENES = ("crossing", "corridor", "bottleneck")
 ETH_SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
 SIM_MODES = ("iid", "track", "occlusion")
 LEARNED = ("crowdmac", "crowdmac_refined", "crowdmac_tracks", "crowdmac_tracks_dropouts", "crowdmac_nomask", "convlstm")
-BASELINES = ("persistence", "mean", "flow", "constant_velocity", "constant_velocity_coast", "social_force",
-             "social_force_fit")
+BASELINES = ("persistence", "mean", "flow", "constant_velocity", "constant_velocity_coast", "constant_velocity_online",
+             "social_force", "social_force_fit")
 DEFAULT_WINDOWS = 8  # per setting in the default run, sized for 5 minutes on a slow 2-core machine (docs/speed.md);
 # docs/results: 32
 

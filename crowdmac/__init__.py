@@ -8,7 +8,7 @@ CrowdNav-v0 scenarios) and ``"eth_ucy/<scene>"`` for the five leave-one-out ETH-
 
 from __future__ import annotations
 
-from crowdmac.forecaster import TRACKS_INPUT, WEIGHTS_DIR, CrowdMACForecaster, load_weights, save_weights
+from crowdmac.forecaster import WEIGHTS_DIR, CrowdMACForecaster, load_weights, save_weights
 from crowdmac.model import CONFIGS, CrowdMAC, CrowdMACConfig
 
 PRETRAINED = ("sim", "eth_ucy/eth", "eth_ucy/hotel", "eth_ucy/univ", "eth_ucy/zara1",
@@ -25,50 +25,58 @@ def weights_path(name: str):
     return WEIGHTS_DIR / (name.replace("/", "_") + ".safetensors")
 
 
-def refiner_path(name: str, tracks: bool = False, dropouts: bool = False):
+def refiner_path(name: str, tracks: bool = False, dropouts: bool = False, online: bool = False):
     """File of the refinement head shipped for weights ``name`` ("sim" -> weights/sim_refiner.safetensors;
     with ``tracks``, the head that also reads a tracker's forecast: sim_refiner_tracks.safetensors;
-    with ``dropouts``, that head fine-tuned on persistent dropouts too: sim_refiner_tracks_dropouts)."""
+    with ``dropouts``, that head fine-tuned on persistent dropouts too: sim_refiner_tracks_dropouts;
+    with ``online``, that head fine-tuned beside the online tracker: sim_refiner_tracks_online)."""
+    if dropouts and online:
+        raise ValueError("no head is fine-tuned both on dropouts and beside the online tracker")
     w = weights_path(name)
-    suffix = "_refiner_tracks_dropouts" if dropouts else "_refiner_tracks" if tracks else "_refiner"
+    suffix = ("_refiner_tracks_dropouts" if dropouts else "_refiner_tracks_online" if online
+              else "_refiner_tracks" if tracks else "_refiner")
     return w.with_name(w.stem + suffix + ".safetensors")
 
 
 # load_pretrained's switches per CrowdMAC variant, by forecaster name: the conv refinement head
 # (crowdmac.refine), the head that also reads a tracker's forecast, and that head fine-tuned on
-# persistent dropouts too (sim only); ``crowdmac_tracks_online`` is the first tracks head given the
-# online tracker's forecast (crowdnav_env.online_tracker) instead of the coasting one it was trained
-# beside. The env's forecasters and the robustness benchmark read it.
+# persistent dropouts too (sim only); ``crowdmac_tracks_given_online`` is the first tracks head given
+# the online tracker's forecast (crowdnav_env.online_tracker) instead of the coasting one it was
+# trained beside, and ``crowdmac_tracks_online`` that head fine-tuned beside the online tracker. The
+# env's forecasters and the robustness benchmark read it.
 HEADS: dict[str, dict[str, bool | str]] = {
     "crowdmac": {}, "crowdmac_refined": {"refined": True}, "crowdmac_tracks": {"tracks": True},
     "crowdmac_tracks_dropouts": {"dropouts": True},
-    "crowdmac_tracks_online": {"tracks": True, "tracker": "constant_velocity_online"}}
+    "crowdmac_tracks_given_online": {"tracks": True, "tracker": "constant_velocity_online"},
+    "crowdmac_tracks_online": {"online": True}}
 
 
 def load_pretrained(name: str = "sim", refined: bool = False, tracks: bool = False, share_base: bool = False,
-                    dropouts: bool = False, **kwargs) -> CrowdMACForecaster:
+                    dropouts: bool = False, online: bool = False, **kwargs) -> CrowdMACForecaster:
     """A ready forecaster from shipped weights; kwargs go to :class:`CrowdMACForecaster`.
 
     ``refined``: add the shipped convolutional refinement head (``crowdmac.refine``, an extension
     of the paper's model; ``sim`` only). ``tracks``: the refinement head that also reads a coasting
     constant-velocity forecast of the detections (implies ``refined``; the forecaster then wants
     the detector's points, see :meth:`CrowdMACForecaster.forecast_with_points`). ``dropouts``: that
-    head fine-tuned on iid and persistent (``track``) misses alike (implies ``tracks``). ``share_base``:
+    head fine-tuned on iid and persistent (``track``) misses alike (implies ``tracks``). ``online``: the
+    tracks head fine-tuned beside the online tracker, which it then reads (implies ``tracks``). ``share_base``:
     every forecaster of this process loaded so from weights ``name`` (at one dtype) runs one model
     and computes each base forecast once (``crowdmac.shared_base``; the same numbers)."""
-    refiner, tracks = None, tracks or dropouts
+    refiner, tracks = None, tracks or dropouts or online
     if refined or tracks:
         from crowdmac.refine import load_refiner  # noqa: PLC0415
 
-        path = refiner_path(name, tracks, dropouts)
+        path = refiner_path(name, tracks, dropouts, online)
         if not path.exists():
             raise ValueError(f"no refiner is shipped for CrowdMAC {name!r} (looked for {path.name})")
         refiner, base = load_refiner(path)
         if base != name:
             raise ValueError(f"{path.name} refines {base!r}, not {name!r}")
-    suffix = "+refiner+tracks" + ("+dropouts" if dropouts else "") if tracks else "+refiner" if refined else ""
-    if kwargs.get("tracker", TRACKS_INPUT) != TRACKS_INPUT:
-        suffix += f"[{kwargs['tracker']}]"
+    suffix = ("+refiner+tracks" + ("+dropouts" if dropouts else "+online" if online else "") if tracks
+              else "+refiner" if refined else "")
+    if kwargs.get("tracker") not in (None, getattr(getattr(refiner, "cfg", None), "tracker", None)):
+        suffix += f"[{kwargs['tracker']}]"  # a tracker other than the one the head was trained beside
     if not share_base:
         return CrowdMACForecaster(load_weights(weights_path(name)), name=f"crowdmac/{name}{suffix}", refiner=refiner,
                                   **kwargs)

@@ -204,6 +204,8 @@ class CrowdMACForecaster:
             raise ValueError("a refiner needs a CrowdMAC trained with visible_weight > 0 (it reads the decoded past)")
         self.refiner = None if refiner is None else refiner.eval().to(dtype)
         trained_beside = getattr(getattr(refiner, "cfg", None), "tracker", TRACKS_INPUT)
+        if tracker is not None and not self.needs_points:
+            raise ValueError(f"tracker={tracker!r} is the input of a refiner that reads a tracker; this forecaster has none")
         self.tracker = check_tracker(trained_beside if tracker is None else tracker)
 
     @torch.inference_mode()

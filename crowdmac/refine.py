@@ -271,6 +271,9 @@ def main(argv: Sequence[str] | None = None) -> None:
 
     args = parse_dataclass(Args, argv, __doc__.split("\n")[0])
     training_loss(torch.zeros(1), torch.zeros(1), args.quantile)  # a bad --quantile fails before any work
+    check_tracker(args.tracker)  # and so does a bad --tracker
+    if args.tracker != TRACKS_INPUT and not args.tracks:
+        raise ValueError(f"--tracker {args.tracker} is the input of a --tracks refiner; add --tracks")
     torch.set_num_threads(args.threads)
     torch.set_flush_denormal(True)
     out = Path(args.out)

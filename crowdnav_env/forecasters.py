@@ -332,6 +332,8 @@ FORECASTERS: dict[str, Callable[[], Forecaster]] = {
     # + a refinement head that also reads a coasting constant-velocity forecast of the detections
     "crowdmac_tracks": lambda: _crowdmac("crowdmac_tracks"),
     # the same head given the online tracker's forecast (constant_velocity_online) instead of the coasting one
+    "crowdmac_tracks_given_online": lambda: _crowdmac("crowdmac_tracks_given_online"),
+    # that head fine-tuned beside the online tracker (crowdmac.refine --tracker constant_velocity_online)
     "crowdmac_tracks_online": lambda: _crowdmac("crowdmac_tracks_online"),
     # the larger of the tracks head's and the online tracker's forecast, cell by cell
     "crowdmac_tracks_max_online": lambda: MaxForecaster("crowdmac_tracks", "constant_velocity_online",

@@ -35,16 +35,25 @@ class OnlineTrackerForecaster(ConstantVelocityForecaster):
         velocity_frames: the velocity is the displacement over the track's last this-many
             detections. 2 (the last two) found the most people ahead on validation seeds 0-9
             (``runs/s40/sweep.py``): people turn under the social force, so older detections mislead.
+
+    A track seen once survives ``ONE_OFF_FRAMES`` missed frames, its gate growing by
+    ``new_gate_px`` a frame; so a stray detection can pair with another person up to 2.7 m away
+    three frames later and make a fast walker that is not there (seen in review, not measured).
     """
+
+    ONE_OFF_FRAMES = 2  # missed frames a track seen once survives (the recall above was measured with 2)
 
     name = "constant_velocity_online"
 
     def __init__(self, gate_px: float = 2.5, new_gate_px: float = 4.5, coast_frames: int = 3,
                  velocity_frames: int = 2) -> None:
         super().__init__()
-        if not (gate_px > 0 and new_gate_px > 0) or coast_frames < 0 or velocity_frames < 2:
-            raise ValueError(f"need gates > 0 px, coast_frames >= 0 and velocity_frames >= 2; got {gate_px}, "
-                             f"{new_gate_px}, {coast_frames}, {velocity_frames}")
+        for name, value, ok, want in (("gate_px", gate_px, gate_px > 0, "> 0 px"),
+                                      ("new_gate_px", new_gate_px, new_gate_px > 0, "> 0 px"),
+                                      ("coast_frames", coast_frames, coast_frames >= 0, "an integer >= 0"),
+                                      ("velocity_frames", velocity_frames, velocity_frames >= 2, "an integer >= 2")):
+            if not ok:
+                raise ValueError(f"{name}={value!r} is out of range; valid: {want}")
         self.gate_px, self.new_gate_px = float(gate_px), float(new_gate_px)
         self.coast_frames, self.velocity_frames = int(coast_frames), int(velocity_frames)
 
@@ -60,10 +69,12 @@ class OnlineTrackerForecaster(ConstantVelocityForecaster):
         frames = [np.asarray(f, dtype=np.float64).reshape(-1, 2) for f in frames]
         if masses is None:
             masses = [np.ones(len(f)) for f in frames]
+        if len(masses) != len(frames):
+            raise ValueError(f"masses for {len(masses)} frames, points for {len(frames)}")
         pos, vel, wts = np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)
         missed = np.zeros(0, dtype=np.int64)  # frames since the track was last seen
         seen: list[list[tuple[int, np.ndarray]]] = []  # per track: its last detections (frame, px)
-        for t, (det, det_w) in enumerate(zip(frames, masses)):
+        for t, (det, det_w) in enumerate(zip(frames, masses, strict=True)):
             pos, missed = pos + vel, missed + 1  # predicted one frame on
             confirmed = np.array([len(s) >= 2 for s in seen], dtype=bool)
             taken = np.zeros(len(det), dtype=bool)
@@ -84,7 +95,7 @@ class OnlineTrackerForecaster(ConstantVelocityForecaster):
                     vel[a] = (det[b] - p0) / (t - t0)
                     pos[a], missed[a], wts[a] = det[b], 0, det_w[b]
             confirmed = np.array([len(s) >= 2 for s in seen], dtype=bool)
-            alive = missed <= np.where(confirmed, self.coast_frames, 2)  # a one-off may be missed twice before it is re-seen
+            alive = missed <= np.where(confirmed, self.coast_frames, self.ONE_OFF_FRAMES)
             pos, vel, wts, missed = pos[alive], vel[alive], wts[alive], missed[alive]
             seen = [s for s, a in zip(seen, alive) if a]
             new = det[~taken]

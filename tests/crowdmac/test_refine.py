@@ -143,14 +143,14 @@ def test_shipped_dropouts_head_is_a_tracks_head_of_its_own():
 
 
 def test_the_tracks_head_reads_the_tracker_it_is_given():
-    """crowdmac_tracks_online: the same head and weights, its tracker input from the online tracker."""
+    """crowdmac_tracks_given_online: the same head and weights, its tracker input from the online tracker."""
     from crowdnav_env.density import rasterize_px
     from crowdnav_env.forecasters import resolve_forecaster, run_forecast
 
     # a walker turning (the online tracker's velocity is the last step, the coasting one's a longer baseline)
     pts = [[np.array([[20.0 + 2 * k, 40.0 + 0.2 * k * k], [60.0, 10.0 + k]]) for k in range(8)]]
     past = np.stack([rasterize_px(p) for p in pts[0]])[None].astype(np.float32)  # (1, 8, 80, 80)
-    online, coast = resolve_forecaster("crowdmac_tracks_online"), resolve_forecaster("crowdmac_tracks")
+    online, coast = resolve_forecaster("crowdmac_tracks_given_online"), resolve_forecaster("crowdmac_tracks")
     assert online.tracker == "constant_velocity_online" and coast.tracker == "constant_velocity_coast"
     assert online.name == "crowdmac/sim+refiner+tracks[constant_velocity_online]"
     trk = track_forecast(pts, torch.from_numpy(past), "constant_velocity_online")
@@ -160,6 +160,31 @@ def test_the_tracks_head_reads_the_tracker_it_is_given():
     assert not np.allclose(track_forecast(pts, torch.from_numpy(past)).numpy(), trk.numpy())
     with pytest.raises(ValueError, match="tracker='crowdmac'"):
         crowdmac.load_pretrained("sim", tracks=True, tracker="crowdmac")
+    with pytest.raises(ValueError, match="has none"):  # a head without a tracker input
+        crowdmac.load_pretrained("sim", refined=True, tracker="constant_velocity_online")
+    # named by what it reads when that is not the tracker its head was trained beside
+    assert crowdmac.load_pretrained("sim", tracks=True, tracker="constant_velocity_coast").name == \
+        "crowdmac/sim+refiner+tracks"
+
+
+def test_shipped_online_head_reads_the_online_tracker():
+    """crowdmac_tracks_online: the tracks head fine-tuned beside constant_velocity_online, which its
+    file names (RefinerConfig.tracker), so loading it needs no tracker argument."""
+    from crowdnav_env.forecasters import resolve_forecaster
+
+    assert crowdmac.refiner_path("sim", online=True).name == "sim_refiner_tracks_online.safetensors"
+    with pytest.raises(ValueError, match="both on dropouts"):
+        crowdmac.refiner_path("sim", dropouts=True, online=True)
+    head, base = load_refiner(crowdmac.refiner_path("sim", online=True))
+    assert base == "sim" and head.cfg.tracker == "constant_velocity_online" and head.reads_tracks
+    fc = resolve_forecaster("crowdmac_tracks_online")
+    assert fc.tracker == "constant_velocity_online" and fc.needs_points
+    assert fc.name == "crowdmac/sim+refiner+tracks+online"
+    coast = crowdmac.load_pretrained("sim", online=True, tracker="constant_velocity_coast")
+    assert coast.tracker == "constant_velocity_coast" and coast.name.endswith("+online[constant_velocity_coast]")
+    # the first heads' files carry no tracker: they read the coasting tracker, as before
+    assert load_refiner(crowdmac.refiner_path("sim", tracks=True))[0].cfg.tracker == "constant_velocity_coast"
+    assert resolve_forecaster("crowdmac_tracks").tracker == "constant_velocity_coast"
 
 
 def test_refine_cli_tracks_warm_start_and_resume_guard(tmp_path):
@@ -185,6 +210,12 @@ def test_refine_cli_tracks_warm_start_and_resume_guard(tmp_path):
         main(common + ["--resume", "--total-samples", "16", "--tracks"])  # the coasting tracker by default
     with pytest.raises(ValueError, match="tracker='flow'"):
         RefinerConfig(track_frames=12, tracker="flow")
+    with pytest.raises(ValueError, match="tracker='flow'"):  # before any data is built
+        main(["--out", str(tmp_path / "bad"), "--sim-cache", str(tmp_path / "nowhere"), "--tracks", "--tracker", "flow"])
+    with pytest.raises(ValueError, match="add --tracks"):
+        main(["--out", str(tmp_path / "bad"), "--sim-cache", str(tmp_path / "nowhere"), "--tracker",
+              "constant_velocity_online"])
+    assert not (tmp_path / "nowhere").exists() and not (tmp_path / "bad").exists()
 
 
 def test_pinball_loss_is_minimised_by_the_quantile():
