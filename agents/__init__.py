@@ -44,9 +44,9 @@ def _split_seed(stem: str) -> tuple[str, int | None]:
 def available(crowdmac: bool | None = None) -> list[str]:
     """Every loadable agent name: planners (``forecast_mpc*`` with the forecasters worth comparing)
     and shipped policies by base name (``ppo_past``, ...). ``crowdmac=None``: include what needs
-    CrowdMAC only when its weights (and, for ``crowdmac_refined`` / ``crowdmac_tracks[_dropouts]``, the
+    CrowdMAC only when its weights (and, for ``crowdmac_refined`` / ``crowdmac_tracks[_dropouts|_online]``, the
     refiner's) exist; a shipped policy needs the forecaster named in its sidecar."""
-    refiner = tracks = dropouts = crowdmac
+    refiner = tracks = dropouts = online = crowdmac
     if crowdmac is None:
         try:
             import crowdmac as cm
@@ -54,8 +54,9 @@ def available(crowdmac: bool | None = None) -> list[str]:
             crowdmac, refiner = cm.weights_path("sim").exists(), cm.refiner_path("sim").exists()
             tracks = cm.refiner_path("sim", tracks=True).exists()
             dropouts = cm.refiner_path("sim", dropouts=True).exists()
+            online = cm.refiner_path("sim", online=True).exists()
         except ImportError:
-            crowdmac = refiner = tracks = dropouts = False
+            crowdmac = refiner = tracks = dropouts = online = False
     names = ["straight", "reactive", "forecast_mpc_persistence", "forecast_mpc_constant_velocity",
              "forecast_mpc_constant_velocity_tuned", "forecast_mpc_constant_velocity_coast",
              "forecast_mpc_constant_velocity_coast_tuned", "forecast_mpc_constant_velocity_online",
@@ -66,8 +67,9 @@ def available(crowdmac: bool | None = None) -> list[str]:
     names += ["forecast_mpc_crowdmac_tracks", "forecast_mpc_crowdmac_tracks_tuned"] if crowdmac and tracks else []
     names += ["forecast_mpc_crowdmac_tracks_dropouts", "forecast_mpc_crowdmac_tracks_dropouts_tuned"] \
         if crowdmac and dropouts else []
+    names += ["forecast_mpc_crowdmac_tracks_online"] if crowdmac and online else []
     ready = {"crowdmac": crowdmac, "crowdmac_refined": crowdmac and refiner, "crowdmac_tracks": crowdmac and tracks,
-             "crowdmac_tracks_dropouts": crowdmac and dropouts}
+             "crowdmac_tracks_dropouts": crowdmac and dropouts, "crowdmac_tracks_online": crowdmac and online}
     bases = sorted({_split_seed(s)[0] for s in shipped()})
     return names + [b for b in bases if ready.get(_shipped_forecaster(b), True)]
 

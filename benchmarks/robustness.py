@@ -51,7 +51,8 @@ QUICK_RATES = (0.0, 0.3, 0.5)
 SIM_SCENES = ("crossing", "corridor", "bottleneck")
 ETH_SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
 SIM_MODES = ("iid", "track", "occlusion")
-LEARNED = ("crowdmac", "crowdmac_refined", "crowdmac_tracks", "crowdmac_tracks_dropouts", "crowdmac_nomask", "convlstm")
+LEARNED = ("crowdmac", "crowdmac_refined", "crowdmac_tracks", "crowdmac_tracks_dropouts", "crowdmac_tracks_online",
+           "crowdmac_nomask", "convlstm")
 BASELINES = ("persistence", "mean", "flow", "constant_velocity", "constant_velocity_coast", "constant_velocity_online",
              "social_force", "social_force_fit")
 DEFAULT_WINDOWS = 8  # per setting in the default run, sized for 5 minutes on a slow 2-core machine (docs/speed.md);

@@ -171,7 +171,7 @@ def write_navigation(evals, jobs, done, stems: dict, rates, episodes: int, out: 
     (out / "navigation.json").write_text(json.dumps(records, indent=1))
     tests = []
     for learned in ("forecast_mpc", "forecast_mpc_crowdmac_refined", "forecast_mpc_crowdmac_tracks",
-                    "forecast_mpc_crowdmac_tracks_dropouts"):  # CrowdMAC's
+                    "forecast_mpc_crowdmac_tracks_dropouts", "forecast_mpc_crowdmac_tracks_online"):  # CrowdMAC's
         if learned not in names:
             continue
         for other in ("forecast_mpc_constant_velocity", "forecast_mpc_constant_velocity_coast",

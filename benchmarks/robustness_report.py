@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-ORDER = ("crowdmac", "crowdmac_refined", "crowdmac_tracks", "crowdmac_tracks_dropouts", "crowdmac_nomask", "convlstm", "pdfn_st", "constant_velocity",
+ORDER = ("crowdmac", "crowdmac_refined", "crowdmac_tracks", "crowdmac_tracks_dropouts", "crowdmac_tracks_online", "crowdmac_nomask", "convlstm", "pdfn_st", "constant_velocity",
          "constant_velocity_coast", "constant_velocity_online", "social_force", "social_force_fit", "flow", "mean", "persistence")
 
 

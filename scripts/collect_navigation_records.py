@@ -297,6 +297,12 @@ def sources_online_tracker_track() -> list[Source]:
     return _planner_sources(("forecast_mpc_constant_velocity_online",), "s40/test/{name}_track_{r:g}", rates=(0.3,))
 
 
+def sources_online_head_fp32() -> list[Source]:
+    """The tracks head fine-tuned beside the online tracker (``crowdmac_tracks_online``), shared setting,
+    iid misses at 0 and 0.3, ``CROWDMAC_DTYPE=fp32`` (``runs/s40/test``, 25 Dec)."""
+    return _planner_sources(("forecast_mpc_crowdmac_tracks_online",), "s40/test/{name}_iid_{r:g}")
+
+
 SETS = {
     "fp32": (sources, "docs/records/navigation_500.json",
              "500-episode test records (seeds 1000-1499, crossing, iid misses), 2-core fp32 machine, 16-17 Dec 2026."),
@@ -400,6 +406,11 @@ SETS = {
                              "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts (miss_mode "
                              "track, rate 0.3, mean 5 frames), 2-core AMD EPYC, 25 Dec 2026: "
                              "forecast_mpc_constant_velocity_online with the shared planner setting."),
+    "online_head_fp32": (sources_online_head_fp32, "docs/records/online_head_fp32.json",
+                         "500-episode test records (seeds 1000-1499, crossing, iid misses at 0 and 0.3), 2-core AMD "
+                         "EPYC with AVX512-BF16, CrowdMAC forced to fp32 (CROWDMAC_DTYPE=fp32), 25 Dec 2026: "
+                         "forecast_mpc_crowdmac_tracks_online (the tracks head fine-tuned beside the online tracker, "
+                         "crowdmac/weights/sim_refiner_tracks_online.safetensors) with the shared planner setting."),
     "dropouts_head_track_fp32": (sources_dropouts_head_track_fp32, "docs/records/dropouts_head_track_fp32.json",
                                  "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
                                  "(miss_mode track, rate 0.3, mean 5 frames), 2-core fp32 machine (AMD EPYC, AVX2), "

@@ -416,3 +416,15 @@ def test_forecast_rate_options_reach_the_env_and_name_the_record():
             evaluate_main(["--agent", "straight", "--episodes", "1", *bad])
     with pytest.raises(SystemExit):
         evaluate_main(["--agent", "straight", "reactive", "--episodes", "1", "--forecast-between", "constant_velocity"])
+
+
+def test_the_online_tracker_and_the_head_beside_it_are_in_the_default_run_with_the_shared_caution():
+    from agents.planners import FORECAST_TUNED
+
+    without = agents.available(crowdmac=False)  # no CrowdMAC needed for the tracker
+    assert "forecast_mpc_constant_velocity_online" in without and "forecast_mpc_crowdmac_tracks_online" not in without
+    assert "forecast_mpc_crowdmac_tracks_online" in agents.available(crowdmac=True)
+    for name, fc in (("forecast_mpc_constant_velocity_online", "constant_velocity_online"),
+                     ("forecast_mpc_crowdmac_tracks_online", "crowdmac_tracks_online")):
+        p = make_planner(name)
+        assert p.params == FORECAST_TUNED and p.forecaster == fc and agents.forecaster_of(name) == fc

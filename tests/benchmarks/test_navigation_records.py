@@ -26,6 +26,7 @@ FORECAST_EVERY_TUNED = RECORDS.with_name("forecast_every_tuned_fp32.json")
 SECOND_SEEDS = RECORDS.with_name("second_seeds_fp32.json")  # seeds 1500-1999, not the test seeds
 ONLINE_TRACKER = RECORDS.with_name("online_tracker.json")
 ONLINE_TRACKER_TRACK = RECORDS.with_name("online_tracker_track.json")
+ONLINE_HEAD = RECORDS.with_name("online_head_fp32.json")
 KEYS = {"agent", "miss_mode", "miss_rate", "episodes", "success_rate", "collision_rate", "timeout_rate",
         "nav_time_s", "path_length_m", "min_distance_m", "discomfort_freq"}
 
@@ -73,7 +74,8 @@ def assert_rates(by_key: dict, quoted: dict) -> None:
 @pytest.mark.parametrize("path", [RECORDS, TUNED_BF16, TUNED_FP32, TRACKERS_FP32, TRACK_MISSES, DROPOUTS_IID,
                                   DROPOUTS_TRACK, DROPOUTS_RETUNED, MAX_COAST, SOCIAL_FORCE,
                                   SOCIAL_FORCE_FIT, PLAN_POLICY, PLAN_DAGGER, FORECAST_EVERY,
-                                  FORECAST_EVERY_TUNED, SECOND_SEEDS, ONLINE_TRACKER, ONLINE_TRACKER_TRACK],
+                                  FORECAST_EVERY_TUNED, SECOND_SEEDS, ONLINE_TRACKER, ONLINE_TRACKER_TRACK,
+                                  ONLINE_HEAD],
                          ids=lambda p: p.name)
 def test_every_record_agrees_with_its_own_episodes(path):
     recs = records(path)

@@ -5,8 +5,8 @@ import pytest
 
 from agents.compare import compare, episodes_from_records
 
-from .test_navigation_records import (FORECAST_EVERY_TUNED, RECORDS, SOCIAL_FORCE_FIT, TRACK_MISSES, TRACKERS_FP32,
-                                      TUNED_FP32, DROPOUTS_TRACK, assert_rates, records_of_set)
+from .test_navigation_records import (FORECAST_EVERY_TUNED, ONLINE_TRACKER, RECORDS, SOCIAL_FORCE_FIT, TRACK_MISSES,
+                                      TRACKERS_FP32, TUNED_FP32, DROPOUTS_TRACK, assert_rates, records_of_set)
 
 ONLINE = "forecast_mpc_constant_velocity_online"
 EVERY3 = "forecast_mpc_crowdmac_tracks_tuned@every3+constant_velocity_coast"
@@ -36,8 +36,18 @@ QUOTED_TRACK = {
 }
 
 
-def _check(path, rate: str, other: str, other_path, want) -> None:
-    res = compare(episodes_from_records(path, f"{ONLINE}:{rate}"), episodes_from_records(other_path, f"{other}:{rate}"))
+HEAD = "forecast_mpc_crowdmac_tracks_online"
+QUOTED_HEAD = {
+    (ONLINE, ONLINE_TRACKER, "0"): ((27, 47), (10, 15), 0.42),
+    (ONLINE, ONLINE_TRACKER, "0.3"): ((54, 86), (62, 58), 0.78),
+    ("forecast_mpc_crowdmac_tracks", TUNED_FP32, "0"): ((56, 29), (7, 28), 5.1e-4),
+    ("forecast_mpc_crowdmac_tracks", TUNED_FP32, "0.3"): ((115, 46), (46, 110), 3.2e-7),
+    ("forecast_mpc_social_force_fit", SOCIAL_FORCE_FIT, "0.3"): ((134, 67), (55, 106), 7.1e-5),
+}
+
+
+def _check(path, rate: str, other: str, other_path, want, agent: str = ONLINE) -> None:
+    res = compare(episodes_from_records(path, f"{agent}:{rate}"), episodes_from_records(other_path, f"{other}:{rate}"))
     (s_a, s_b), (c_a, c_b), p = want
     assert (res["successes"]["a_only"], res["successes"]["b_only"]) == (s_a, s_b), (other, rate)
     assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == (c_a, c_b), (other, rate)
@@ -60,3 +70,14 @@ def test_the_online_tracker_under_persistent_dropouts():
     assert all(r["miss_mode"] == "track" for r in recs.values())
     for (other, other_path), want in QUOTED_TRACK.items():
         _check(path, "0.3", other, other_path, want)
+
+
+def test_crowdmac_beside_the_online_tracker_adds_caution_not_safety():
+    """The tracks head fine-tuned beside the online tracker: level collisions, fewer arrivals."""
+    path, recs = records_of_set("online_head_fp32")
+    assert_rates({f"{a}:{rate:g}": r for (a, rate), r in recs.items()},
+                 {f"{HEAD}:0": (0.020, 0.878, 0.102), f"{HEAD}:0.3": (0.186, 0.730, 0.084)})
+    for (other, other_path, rate), want in QUOTED_HEAD.items():
+        _check(path, rate, other, other_path, want, agent=HEAD)
+    res = compare(episodes_from_records(path, f"{HEAD}:0.3"), episodes_from_records(ONLINE_TRACKER, f"{ONLINE}:0.3"))
+    assert res["successes"]["p_value"] == pytest.approx(0.0086, rel=0.06)
