@@ -60,7 +60,7 @@ def available(crowdmac: bool | None = None) -> list[str]:
     names = ["straight", "reactive", "forecast_mpc_persistence", "forecast_mpc_constant_velocity",
              "forecast_mpc_constant_velocity_tuned", "forecast_mpc_constant_velocity_coast",
              "forecast_mpc_constant_velocity_coast_tuned", "forecast_mpc_constant_velocity_online",
-             "forecast_mpc_social_force", "forecast_mpc_social_force_tuned",
+             "forecast_mpc_constant_velocity_online_tuned", "forecast_mpc_social_force", "forecast_mpc_social_force_tuned",
              "forecast_mpc_social_force_fit", "forecast_mpc_social_force_fit_tuned",
              "forecast_mpc_oracle"]
     names += (["forecast_mpc"] if crowdmac else []) + (["forecast_mpc_crowdmac_refined"] if crowdmac and refiner else [])

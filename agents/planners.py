@@ -324,6 +324,15 @@ SOCIAL_FORCE_TUNED = MPCParams(threshold=0.42, w_progress=3.0, w_hard=3.0)  # di
 # miss 0); 0.42 gave 87.5-92.0% success there. On the test seeds: docs/navigation.md.
 SOCIAL_FORCE_FIT_TUNED = MPCParams(w_progress=1.0, w_hard=3.0)  # threshold 0.5, discount 0.8, the candidates: as FORECAST_TUNED
 
+# The online tracker (``forecast_mpc_constant_velocity_online_tuned``): the trackers' grid and rule (CV_TUNED
+# above), 25 Dec, 2-core AMD EPYC: agents.tune --planner forecast_mpc_constant_velocity_online --episodes 200
+# (seeds 0-199), threshold {0.42, 0.5, 0.6} x w_progress {1, 2, 3} x w_hard {3, 6}, one process per miss rate
+# (runs/s40/tune_online_m*.jsonl), best mean success: 94.0 / 83.5% success, 4.0 / 14.5% collisions at miss 0 /
+# 0.3 (the shared setting 91.5 / 79.5%; the next three points within 0.7 points of mean success). Threshold
+# 0.6 turned arrivals into collisions (10.5-13.5% at miss 0, 26.5-31% at 0.3). On the test seeds:
+# docs/navigation.md.
+ONLINE_TUNED = MPCParams(w_progress=2.0, w_hard=3.0)  # threshold 0.5, discount 0.8, the candidates: as FORECAST_TUNED
+
 # Planners whose name is not ``forecast_mpc_<forecaster>`` on FORECAST_TUNED: (params, forecaster).
 NAMED_PLANNERS: dict[str, tuple[MPCParams, str | None]] = {
     "reactive": (REACTIVE_TUNED, None),
@@ -342,6 +351,7 @@ NAMED_PLANNERS: dict[str, tuple[MPCParams, str | None]] = {
     "forecast_mpc_constant_velocity_coast_tuned": (CV_TUNED, "constant_velocity_coast"),
     "forecast_mpc_social_force_tuned": (SOCIAL_FORCE_TUNED, "social_force"),  # the coasting tracks, social force
     "forecast_mpc_social_force_fit_tuned": (SOCIAL_FORCE_FIT_TUNED, "social_force_fit"),  # desired velocities solved
+    "forecast_mpc_constant_velocity_online_tuned": (ONLINE_TUNED, "constant_velocity_online"),  # tracks kept frame to frame
 }
 
 

@@ -297,6 +297,12 @@ def sources_online_tracker_track() -> list[Source]:
     return _planner_sources(("forecast_mpc_constant_velocity_online",), "s40/test/{name}_track_{r:g}", rates=(0.3,))
 
 
+def sources_online_tracker_tuned() -> list[Source]:
+    """The online tracker's planner with its own caution (``ONLINE_TUNED``), iid misses at 0 and 0.3
+    (``runs/s40/test``, 25 Dec)."""
+    return _planner_sources(("forecast_mpc_constant_velocity_online_tuned",), "s40/test/{name}_iid_{r:g}")
+
+
 def sources_online_head_fp32() -> list[Source]:
     """The tracks head fine-tuned beside the online tracker (``crowdmac_tracks_online``), shared setting,
     iid misses at 0 and 0.3, ``CROWDMAC_DTYPE=fp32`` (``runs/s40/test``, 25 Dec)."""
@@ -406,6 +412,10 @@ SETS = {
                              "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts (miss_mode "
                              "track, rate 0.3, mean 5 frames), 2-core AMD EPYC, 25 Dec 2026: "
                              "forecast_mpc_constant_velocity_online with the shared planner setting."),
+    "online_tracker_tuned": (sources_online_tracker_tuned, "docs/records/online_tracker_tuned.json",
+                             "500-episode test records (seeds 1000-1499, crossing, iid misses at 0 and 0.3), 2-core AMD "
+                             "EPYC, 25 Dec 2026: forecast_mpc_constant_velocity_online_tuned (the online tracker with "
+                             "its own caution, ONLINE_TUNED, tuned on seeds 0-199)."),
     "online_head_fp32": (sources_online_head_fp32, "docs/records/online_head_fp32.json",
                          "500-episode test records (seeds 1000-1499, crossing, iid misses at 0 and 0.3), 2-core AMD "
                          "EPYC with AVX512-BF16, CrowdMAC forced to fp32 (CROWDMAC_DTYPE=fp32), 25 Dec 2026: "

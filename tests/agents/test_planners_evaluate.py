@@ -428,3 +428,10 @@ def test_the_online_tracker_and_the_head_beside_it_are_in_the_default_run_with_t
                      ("forecast_mpc_crowdmac_tracks_online", "crowdmac_tracks_online")):
         p = make_planner(name)
         assert p.params == FORECAST_TUNED and p.forecaster == fc and agents.forecaster_of(name) == fc
+    # and the tracker with its own caution (the trackers' grid and rule, seeds 0-199), right after it
+    from agents.planners import ONLINE_TUNED
+
+    p = make_planner("forecast_mpc_constant_velocity_online_tuned")
+    assert p.params == ONLINE_TUNED and p.forecaster == "constant_velocity_online"
+    assert (ONLINE_TUNED.threshold, ONLINE_TUNED.w_progress, ONLINE_TUNED.w_hard) == (0.5, 2.0, 3.0)
+    assert without.index("forecast_mpc_constant_velocity_online_tuned") == without.index("forecast_mpc_constant_velocity_online") + 1

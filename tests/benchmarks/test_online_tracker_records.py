@@ -5,8 +5,9 @@ import pytest
 
 from agents.compare import compare, episodes_from_records
 
-from .test_navigation_records import (FORECAST_EVERY_TUNED, ONLINE_TRACKER, RECORDS, SOCIAL_FORCE_FIT, TRACK_MISSES,
-                                      TRACKERS_FP32, TUNED_FP32, DROPOUTS_TRACK, assert_rates, records_of_set)
+from .test_navigation_records import (FORECAST_EVERY_TUNED, ONLINE_HEAD, ONLINE_TRACKER, RECORDS, SOCIAL_FORCE_FIT,
+                                      TRACK_MISSES, TRACKERS_FP32, TUNED_FP32, DROPOUTS_TRACK, assert_rates,
+                                      records_of_set)
 
 ONLINE = "forecast_mpc_constant_velocity_online"
 EVERY3 = "forecast_mpc_crowdmac_tracks_tuned@every3+constant_velocity_coast"
@@ -81,3 +82,28 @@ def test_crowdmac_beside_the_online_tracker_adds_caution_not_safety():
         _check(path, rate, other, other_path, want, agent=HEAD)
     res = compare(episodes_from_records(path, f"{HEAD}:0.3"), episodes_from_records(ONLINE_TRACKER, f"{ONLINE}:0.3"))
     assert res["successes"]["p_value"] == pytest.approx(0.0086, rel=0.06)
+
+
+TUNED = "forecast_mpc_constant_velocity_online_tuned"
+QUOTED_TUNED = {
+    (ONLINE, ONLINE_TRACKER, "0"): ((31, 13), (15, 10), 0.42),
+    (ONLINE, ONLINE_TRACKER, "0.3"): ((49, 35), (37, 40), 0.82),
+    ("forecast_mpc_social_force_fit_tuned", SOCIAL_FORCE_FIT, "0"): ((22, 17), (17, 16), 1.0),
+    ("forecast_mpc_social_force_fit_tuned", SOCIAL_FORCE_FIT, "0.3"): ((143, 42), (46, 112), 1.6e-7),
+    ("forecast_mpc_crowdmac_tracks_tuned", TUNED_FP32, "0.3"): ((134, 49), (50, 129), 3.1e-9),
+    ("forecast_mpc_constant_velocity_coast_tuned", TRACKERS_FP32, "0.3"): ((137, 38), (39, 131), 7.9e-13),
+    (HEAD, ONLINE_HEAD, "0.3"): ((97, 51), (59, 66), 0.59),
+    ("forecast_mpc_oracle", RECORDS, "0"): ((15, 23), (20, 4), 0.0015),
+}
+
+
+def test_the_online_tracker_with_its_own_caution_arrives_as_often_as_the_oracle_planner():
+    path, recs = records_of_set("online_tracker_tuned")
+    assert_rates({f"{a}:{rate:g}": r for (a, rate), r in recs.items()},
+                 {f"{TUNED}:0": (0.040, 0.954, 0.006), f"{TUNED}:0.3": (0.172, 0.822, 0.006)})
+    for (other, other_path, rate), want in QUOTED_TUNED.items():
+        _check(path, rate, other, other_path, want, agent=TUNED)
+    # the quoted success tests: against the shared setting at 0, and against the oracle planner at 0
+    for other, other_path, p in ((ONLINE, ONLINE_TRACKER, 0.0096), ("forecast_mpc_oracle", RECORDS, 0.26)):
+        res = compare(episodes_from_records(path, f"{TUNED}:0"), episodes_from_records(other_path, f"{other}:0"))
+        assert res["successes"]["p_value"] == pytest.approx(p, rel=0.06), other
