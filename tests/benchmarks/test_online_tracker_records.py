@@ -55,31 +55,32 @@ def _check(path, rate: str, other: str, other_path, want, agent: str = ONLINE) -
     assert res["collisions"]["p_value"] == pytest.approx(p, rel=0.06), (other, rate)
 
 
+def _check_set(name: str, agent: str, rates: dict, quoted: dict):
+    """Collector set ``name``: exactly ``agent``'s records at the quoted (collision, success, timeout)
+    rates, and each quoted pair against it; returns the set's file."""
+    path, recs = records_of_set(name)
+    assert all(r["shipped"] for r in recs.values())  # planners: nothing to train
+    assert_rates({f"{a}:{rate:g}": r for (a, rate), r in recs.items()}, {f"{agent}:{k}": v for k, v in rates.items()})
+    for (other, other_path, rate), want in quoted.items():
+        _check(path, rate, other, other_path, want, agent=agent)
+    return path
+
+
 def test_the_online_tracker_gives_the_quoted_rates_and_paired_tests():
-    path, recs = records_of_set("online_tracker")
-    assert not any(r["shipped"] is False for r in recs.values())
-    assert_rates({f"{a}:{rate:g}": r for (a, rate), r in recs.items()},
-                 {f"{ONLINE}:0": (0.030, 0.918, 0.052), f"{ONLINE}:0.3": (0.178, 0.794, 0.028),
-                  f"{ONLINE}:0.5": (0.478, 0.510, 0.012)})
-    for (other, other_path, rate), want in QUOTED_IID.items():
-        _check(path, rate, other, other_path, want)
+    _check_set("online_tracker", ONLINE, {"0": (0.030, 0.918, 0.052), "0.3": (0.178, 0.794, 0.028),
+                                          "0.5": (0.478, 0.510, 0.012)}, QUOTED_IID)
 
 
 def test_the_online_tracker_under_persistent_dropouts():
-    path, recs = records_of_set("online_tracker_track")
-    assert_rates({f"{a}:{rate:g}": r for (a, rate), r in recs.items()}, {f"{ONLINE}:0.3": (0.476, 0.524, 0.0)})
-    assert all(r["miss_mode"] == "track" for r in recs.values())
-    for (other, other_path), want in QUOTED_TRACK.items():
-        _check(path, "0.3", other, other_path, want)
+    path = _check_set("online_tracker_track", ONLINE, {"0.3": (0.476, 0.524, 0.0)},
+                      {(other, other_path, "0.3"): want for (other, other_path), want in QUOTED_TRACK.items()})
+    assert all(r["miss_mode"] == "track" for r in records_of_set("online_tracker_track")[1].values())
+    assert path.name == "online_tracker_track.json"
 
 
 def test_crowdmac_beside_the_online_tracker_adds_caution_not_safety():
     """The tracks head fine-tuned beside the online tracker: level collisions, fewer arrivals."""
-    path, recs = records_of_set("online_head_fp32")
-    assert_rates({f"{a}:{rate:g}": r for (a, rate), r in recs.items()},
-                 {f"{HEAD}:0": (0.020, 0.878, 0.102), f"{HEAD}:0.3": (0.186, 0.730, 0.084)})
-    for (other, other_path, rate), want in QUOTED_HEAD.items():
-        _check(path, rate, other, other_path, want, agent=HEAD)
+    path = _check_set("online_head_fp32", HEAD, {"0": (0.020, 0.878, 0.102), "0.3": (0.186, 0.730, 0.084)}, QUOTED_HEAD)
     res = compare(episodes_from_records(path, f"{HEAD}:0.3"), episodes_from_records(ONLINE_TRACKER, f"{ONLINE}:0.3"))
     assert res["successes"]["p_value"] == pytest.approx(0.0086, rel=0.06)
 
@@ -98,11 +99,8 @@ QUOTED_TUNED = {
 
 
 def test_the_online_tracker_with_its_own_caution_arrives_as_often_as_the_oracle_planner():
-    path, recs = records_of_set("online_tracker_tuned")
-    assert_rates({f"{a}:{rate:g}": r for (a, rate), r in recs.items()},
-                 {f"{TUNED}:0": (0.040, 0.954, 0.006), f"{TUNED}:0.3": (0.172, 0.822, 0.006)})
-    for (other, other_path, rate), want in QUOTED_TUNED.items():
-        _check(path, rate, other, other_path, want, agent=TUNED)
+    path = _check_set("online_tracker_tuned", TUNED, {"0": (0.040, 0.954, 0.006), "0.3": (0.172, 0.822, 0.006)},
+                      QUOTED_TUNED)
     # the quoted success tests: against the shared setting at 0, and against the oracle planner at 0
     for other, other_path, p in ((ONLINE, ONLINE_TRACKER, 0.0096), ("forecast_mpc_oracle", RECORDS, 0.26)):
         res = compare(episodes_from_records(path, f"{TUNED}:0"), episodes_from_records(other_path, f"{other}:0"))
