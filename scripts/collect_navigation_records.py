@@ -221,7 +221,8 @@ def sources_plan_policy_fp32() -> list[Source]:
 # runs/s3[34]/agents/dag8ppo_plan_<fc>_s<seed>; seed 2's runs/s35/agents/dagger_ppo_plan_<fc>_s2 is named as shipped)
 DAGGER_FORECASTS = ("past", "crowdmac_tracks", "oracle")
 RUN_NAMES = {**{f"dagger_plan_{fc}": f"dag8_plan_{fc}" for fc in DAGGER_FORECASTS},
-             **{f"dagger_ppo_plan_{fc}": f"dag8ppo_plan_{fc}" for fc in DAGGER_FORECASTS}}
+             **{f"dagger_ppo_plan_{fc}": f"dag8ppo_plan_{fc}" for fc in DAGGER_FORECASTS},
+             "ppo_plan_constant_velocity_online": "ppo_plan_online"}  # runs/s40/agents/ppo_plan_online_s<seed>
 
 
 def sources_plan_dagger_fp32() -> list[Source]:
@@ -301,6 +302,14 @@ def sources_online_tracker_tuned() -> list[Source]:
     """The online tracker's planner with its own caution (``ONLINE_TUNED``), iid misses at 0 and 0.3
     (``runs/s40/test``, 25 Dec)."""
     return _planner_sources(("forecast_mpc_constant_velocity_online_tuned",), "s40/test/{name}_iid_{r:g}")
+
+
+def sources_plan_online() -> list[Source]:
+    """The plan policy by PPO on the online tracker's forecasts (the ppo_plan_crowdmac_tracks recipe: 40k
+    steps on a pool of 40 crowds), training seeds 0-2, best.zip, iid misses at 0 and 0.3 (``runs/s40/test``,
+    25 Dec; not shipped)."""
+    return [("ppo_plan_constant_velocity_online", seed, False,
+             {r: _pair(f"s40/test/ppo_plan_online_s{seed}_m{r:g}") for r in (0.0, 0.3)}) for seed in (0, 1, 2)]
 
 
 def sources_online_head_fp32() -> list[Source]:
@@ -416,6 +425,11 @@ SETS = {
                              "500-episode test records (seeds 1000-1499, crossing, iid misses at 0 and 0.3), 2-core AMD "
                              "EPYC, 25 Dec 2026: forecast_mpc_constant_velocity_online_tuned (the online tracker with "
                              "its own caution, ONLINE_TUNED, tuned on seeds 0-199)."),
+    "plan_online": (sources_plan_online, "docs/records/plan_online.json",
+                    "500-episode test records (seeds 1000-1499, crossing, iid misses at 0 and 0.3), 2-core AMD EPYC, "
+                    "25 Dec 2026: ppo_plan_constant_velocity_online, the plan policy (agents/plan_policy.py) trained "
+                    "by PPO on the online tracker's forecasts with the ppo_plan_crowdmac_tracks recipe (40k steps, "
+                    "pool of 40 crowds), training seeds 0-2, the best validation check of each; not shipped."),
     "online_head_fp32": (sources_online_head_fp32, "docs/records/online_head_fp32.json",
                          "500-episode test records (seeds 1000-1499, crossing, iid misses at 0 and 0.3), 2-core AMD "
                          "EPYC with AVX512-BF16, CrowdMAC forced to fp32 (CROWDMAC_DTYPE=fp32), 25 Dec 2026: "

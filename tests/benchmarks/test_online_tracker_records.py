@@ -105,3 +105,35 @@ def test_the_online_tracker_with_its_own_caution_arrives_as_often_as_the_oracle_
     for other, other_path, p in ((ONLINE, ONLINE_TRACKER, 0.0096), ("forecast_mpc_oracle", RECORDS, 0.26)):
         res = compare(episodes_from_records(path, f"{TUNED}:0"), episodes_from_records(other_path, f"{other}:0"))
         assert res["successes"]["p_value"] == pytest.approx(p, rel=0.06), other
+
+
+PLAN_ONLINE = "ppo_plan_constant_velocity_online"
+# seed: (collision, success, timeout) at miss 0 and 0.3; collisions this only / ppo_plan_past only / ppo_plan_crowdmac_tracks
+QUOTED_PLAN = {0: ((0.190, 0.718, 0.092), (0.262, 0.672, 0.066), ((3, 379), (61, 86)), ((4, 358), (66, 145))),
+               1: ((0.220, 0.700, 0.080), (0.274, 0.642, 0.084), ((2, 376), (75, 93)), ((3, 352), (57, 143))),
+               2: ((0.190, 0.670, 0.140), (0.242, 0.654, 0.104), ((4, 370), (51, 101)), ((2, 357), (54, 135)))}
+
+
+def test_ppo_on_the_online_trackers_forecasts_closes_most_of_the_gap_to_the_oracle():
+    from .test_navigation_records import PLAN_POLICY, records
+
+    path, recs = records_of_set("plan_online")
+    assert not any(r["shipped"] for r in recs.values())
+    by_cell = {}
+    for seed, (m0, m3, pairs0, pairs3) in QUOTED_PLAN.items():
+        for rate, rates, pairs in (("0", m0, pairs0), ("0.3", m3, pairs3)):
+            r = next(x for x in records(path) if x["training_seed"] == seed and f"{x['miss_rate']:g}" == rate)
+            assert (r["collision_rate"], r["success_rate"], r["timeout_rate"]) == pytest.approx(rates), (seed, rate)
+            a = episodes_from_records(path, f"{PLAN_ONLINE}_s{seed}:{rate}")
+            for other, want in zip(("ppo_plan_past", "ppo_plan_crowdmac_tracks"), pairs):
+                res = compare(a, episodes_from_records(PLAN_POLICY, f"{other}_s{seed}:{rate}"))
+                assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want, (seed, rate, other)
+                by_cell.setdefault((other, rate), []).append(res)
+    from agents.compare import pooled
+
+    # pooled over the seeds, against PPO on CrowdMAC + tracker: 23.7% / 38.7% fewer collisions
+    for rate, (a_only, b_only, p, cut) in {"0": (187, 280, 2e-5, 0.237), "0.3": (177, 423, 3.4e-24, 0.387)}.items():
+        res = pooled(by_cell[("ppo_plan_crowdmac_tracks", rate)])
+        assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == (a_only, b_only)
+        assert res["collisions"]["p_value"] == pytest.approx(p, rel=0.1)
+        assert res["collision_reduction"] == pytest.approx(cut, abs=5e-4)
