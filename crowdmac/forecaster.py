@@ -7,6 +7,7 @@ unpickles anything. A corrupt, truncated or mismatched file raises ``ValueError`
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 from pathlib import Path
@@ -154,14 +155,24 @@ def _check_past(past: np.ndarray, t_obs: int, img: int) -> np.ndarray:
 TRACKS_INPUT = "constant_velocity_coast"  # the tracker the first tracks heads were trained beside (RefinerConfig's default)
 
 
+@functools.lru_cache(maxsize=8)
+def tracker_forecaster(name: str):
+    """The forecaster ``name`` of ``crowdnav_env.forecasters.FORECASTERS``, built once per process
+    (the tracks heads' input: :func:`crowdmac.refine.track_forecast`)."""
+    from crowdnav_env.forecasters import resolve_forecaster  # noqa: PLC0415
+
+    return resolve_forecaster(name)
+
+
 def check_tracker(name: str) -> str:
-    """``name`` if it is a forecaster of ``crowdnav_env.forecasters.FORECASTERS`` that reads the
-    detector's points and is not learned or the oracle (what a tracks head may read), else ValueError."""
+    """``name`` if it is a forecaster of ``crowdnav_env.forecasters.FORECASTERS`` on the detector's
+    points (``from_points``, the route ``run_forecast`` takes for them: what a tracks head reads),
+    else ValueError."""
     from crowdnav_env.forecasters import FORECASTERS  # noqa: PLC0415
 
-    ok = sorted(n for n in FORECASTERS if n.startswith(("constant_velocity", "social_force")))
-    if name not in ok:
-        raise ValueError(f"tracker={name!r}: the tracks input must be a forecaster of the detections, one of {ok}")
+    if name not in FORECASTERS or not hasattr(tracker_forecaster(name), "from_points"):
+        raise ValueError(f"tracker={name!r}: the tracks input must be a forecaster of the detector's points "
+                         "(with from_points), e.g. constant_velocity_coast or constant_velocity_online")
     return name
 
 

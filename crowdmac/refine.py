@@ -20,7 +20,6 @@ has native bf16, runs without gradients, which keeps training cheap on a CPU).
 from __future__ import annotations
 
 import csv
-import functools
 import json
 import time
 from dataclasses import asdict, dataclass
@@ -32,7 +31,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from crowdmac.forecaster import TRACKS_INPUT, check_tracker, read_safetensors, write_safetensors
+from crowdmac.forecaster import TRACKS_INPUT, check_tracker, read_safetensors, tracker_forecaster, write_safetensors
 from crowdnav_env.cli import parse_dataclass
 from crowdnav_env.forecasters import run_forecast
 
@@ -205,13 +204,6 @@ class Args:
     """0: MSE (the conditional mean); in (0, 1): pinball loss, a per-pixel upper quantile of the future"""
 
 
-@functools.lru_cache(maxsize=4)
-def _tracker(name: str):
-    from crowdnav_env.forecasters import resolve_forecaster  # noqa: PLC0415
-
-    return resolve_forecaster(name)
-
-
 def track_forecast(points: Sequence[Sequence[np.ndarray]], past: torch.Tensor,
                    tracker: str = TRACKS_INPUT) -> torch.Tensor:
     """The tracker input of a ``track_frames`` refiner: forecaster ``tracker``'s forecast ``(B, 12, H, W)``
@@ -223,7 +215,7 @@ def track_forecast(points: Sequence[Sequence[np.ndarray]], past: torch.Tensor,
     pipeline does best (a person 1.2 s ahead keeps 0.93 of their peak, CrowdMAC's forecast about
     half), while what it cannot do, bring back people missed for several frames, is what a model
     of the whole crowd can. The refiner sees both and learns where to trust which."""
-    return torch.from_numpy(run_forecast(_tracker(tracker), np.asarray(past), list(points)))  # (B, 12, H, W)
+    return torch.from_numpy(run_forecast(tracker_forecaster(tracker), np.asarray(past), list(points)))  # (B, 12, H, W)
 
 
 def validate_refiner(model, refiner: ConvRefiner, ds, limit: int) -> tuple[float, float]:

@@ -73,10 +73,10 @@ class OnlineTrackerForecaster(ConstantVelocityForecaster):
             raise ValueError(f"masses for {len(masses)} frames, points for {len(frames)}")
         pos, vel, wts = np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)
         missed = np.zeros(0, dtype=np.int64)  # frames since the track was last seen
+        confirmed = np.zeros(0, dtype=bool)  # seen twice or more
         seen: list[list[tuple[int, np.ndarray]]] = []  # per track: its last detections (frame, px)
         for t, (det, det_w) in enumerate(zip(frames, masses, strict=True)):
             pos, missed = pos + vel, missed + 1  # predicted one frame on
-            confirmed = np.array([len(s) >= 2 for s in seen], dtype=bool)
             taken = np.zeros(len(det), dtype=bool)
             if len(pos) and len(det):
                 dist = np.hypot(pos[:, None, 0] - det[None, :, 0], pos[:, None, 1] - det[None, :, 1])  # (K, M)
@@ -85,7 +85,7 @@ class OnlineTrackerForecaster(ConstantVelocityForecaster):
                 ti, di = np.nonzero(score <= 1.0)
                 # greedy assignment: confirmed tracks first (a known velocity is the better claim), then closest
                 busy = np.zeros(len(pos), dtype=bool)
-                for o in np.lexsort((score[ti, di], ~confirmed[ti])):
+                for o in np.lexsort((score[ti, di], ~confirmed[ti])):  # the order is fixed before any update
                     a, b = ti[o], di[o]
                     if busy[a] or taken[b]:
                         continue
@@ -94,16 +94,16 @@ class OnlineTrackerForecaster(ConstantVelocityForecaster):
                     t0, p0 = seen[a][0]
                     vel[a] = (det[b] - p0) / (t - t0)
                     pos[a], missed[a], wts[a] = det[b], 0, det_w[b]
-            confirmed = np.array([len(s) >= 2 for s in seen], dtype=bool)
+                confirmed = confirmed | busy  # a matched track has been seen twice
             alive = missed <= np.where(confirmed, self.coast_frames, self.ONE_OFF_FRAMES)
-            pos, vel, wts, missed = pos[alive], vel[alive], wts[alive], missed[alive]
+            pos, vel, wts, missed, confirmed = pos[alive], vel[alive], wts[alive], missed[alive], confirmed[alive]
             seen = [s for s, a in zip(seen, alive) if a]
             new = det[~taken]
             pos = np.concatenate([pos, new])
             vel = np.concatenate([vel, np.zeros_like(new)])
             wts = np.concatenate([wts, np.asarray(det_w, dtype=np.float64)[~taken]])
             missed = np.concatenate([missed, np.zeros(len(new), dtype=np.int64)])
+            confirmed = np.concatenate([confirmed, np.zeros(len(new), dtype=bool)])
             seen += [[(t, p)] for p in new]
-        confirmed = np.array([len(s) >= 2 for s in seen], dtype=bool)
         report = confirmed | (missed == 0)
         return pos[report], vel[report], wts[report]
