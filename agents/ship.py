@@ -35,6 +35,8 @@ SHIPPED = {
     "ppo_plan_past": ("past", "persistence"),  # the current map held still
     "ppo_plan_crowdmac_tracks": ("forecast", "crowdmac_tracks"),
     "ppo_plan_oracle": ("forecast", "oracle"),
+    # the same on the online tracker's forecasts (no CrowdMAC): the best PPO agent on what the robot detects
+    "ppo_plan_constant_velocity_online": ("forecast", "constant_velocity_online"),
     # the same plan policy taught by DAgger (agents/imitation.py) to pick the plan the oracle MPC picks;
     # no PPO steps after it (--timesteps 0)
     "dagger_plan_past": ("past", "persistence"),
@@ -44,6 +46,9 @@ SHIPPED = {
     "dagger_ppo_plan_past": ("past", "persistence"),
     "dagger_ppo_plan_crowdmac_tracks": ("forecast", "crowdmac_tracks"),
     "dagger_ppo_plan_oracle": ("forecast", "oracle"),
+    # both stages on the online tracker's forecasts (its DAgger stage is trained on the way, not shipped)
+    "dagger_plan_constant_velocity_online": ("forecast", "constant_velocity_online"),
+    "dagger_ppo_plan_constant_velocity_online": ("forecast", "constant_velocity_online"),
     # the same two stages with a teacher that reads the student's own input (forecast_mpc_<forecaster>;
     # for past, forecast_mpc_persistence); trained and evaluated at seed 0, not shipped (docs/navigation.md)
     "dagger_own_plan_past": ("past", "persistence"),

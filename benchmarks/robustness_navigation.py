@@ -34,15 +34,21 @@ DAGGER_PPO_COMPARISON = ("dagger_ppo_plan_crowdmac_tracks", "dagger_ppo_plan_pas
 # current map held still); the oracle agents are the ones above: their teacher already reads their input
 DAGGER_OWN_COMPARISON = ("dagger_own_plan_crowdmac_tracks", "dagger_own_plan_past", "dagger_plan_oracle")
 DAGGER_OWN_PPO_COMPARISON = ("dagger_own_ppo_plan_crowdmac_tracks", "dagger_own_ppo_plan_past", "dagger_ppo_plan_oracle")
+# The plan policy's three recipes on the online tracker's forecasts (no learned forecaster), each against the
+# past-only and oracle agents of its recipe (the DAgger student alone is trained on the way, not shipped)
+ONLINE_COMPARISONS = (("ppo_plan_constant_velocity_online", "ppo_plan_past", "ppo_plan_oracle"),
+                      ("dagger_plan_constant_velocity_online", "dagger_plan_past", "dagger_plan_oracle"),
+                      ("dagger_ppo_plan_constant_velocity_online", "dagger_ppo_plan_past", "dagger_ppo_plan_oracle"))
 # (policy, baseline, oracle) triples of ppo_comparison, each seed for seed
 PPO_COMPARISONS = (*((name, "ppo_past", "ppo_oracle") for name in FORECAST_POLICIES),
                    (LAYOUT_CONTROL, "ppo_past", "ppo_oracle"),
                    *((name, LAYOUT_CONTROL, "ppo_oracle") for name in FORECAST_POLICIES), PLAN_COMPARISON,
-                   DAGGER_COMPARISON, DAGGER_PPO_COMPARISON, DAGGER_OWN_COMPARISON, DAGGER_OWN_PPO_COMPARISON)
+                   DAGGER_COMPARISON, DAGGER_PPO_COMPARISON, DAGGER_OWN_COMPARISON, DAGGER_OWN_PPO_COMPARISON,
+                   *ONLINE_COMPARISONS)
 # every shipped seed of these is evaluated
 POLICY_SEEDS_COMPARED = ("ppo_past", *FORECAST_POLICIES, LAYOUT_CONTROL, "ppo_oracle", *PLAN_COMPARISON,
                          *DAGGER_COMPARISON, *DAGGER_PPO_COMPARISON, *DAGGER_OWN_COMPARISON[:2],
-                         *DAGGER_OWN_PPO_COMPARISON[:2])
+                         *DAGGER_OWN_PPO_COMPARISON[:2], *(triple[0] for triple in ONLINE_COMPARISONS))
 DEFAULT_EPISODES = 4  # per (agent, miss rate) in the default run, sized to fit 5 minutes on the slowest 2-core
 # machine measured (docs/speed.md); docs/results: 20; --episodes 500 for the protocol
 

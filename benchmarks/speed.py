@@ -12,8 +12,8 @@
 * ppo: PPO training env-steps/s with CrowdMAC ``forecast`` observations (plain and refined, new
   crowds every episode, then crowd pools whose forecasts are remembered) against ``past`` ones,
   back to back in one process: the forecasting overhead (needs stable-baselines3; ~4 min). The same
-  for the plan policy on CrowdMAC + tracker forecasts, new crowds and the shipped agents' pool ratio
-  (``--ppo-policy cnn|plans|both``).
+  for the plan policy on CrowdMAC + tracker forecasts (``--plan-forecaster`` another), new crowds and
+  the shipped agents' pool ratio (``--ppo-policy cnn|plans|both``).
 
 Numbers depend on what else the machine is doing: the JSON records the load average.
 """
@@ -141,7 +141,7 @@ def env_part(seconds: float) -> dict:
 
 
 def main(argv: list[str] | None = None) -> None:
-    from crowdnav_env.forecasters import forecast_every_arg
+    from crowdnav_env.forecasters import FORECASTERS, forecast_every_arg
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--part", choices=["env", "forecast", "ppo", "all"], default="all")
@@ -157,6 +157,9 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--plan-forecast-between", default=None,
                    help="with --plan-forecast-every K > 1: also time each such K with this cheaper forecaster fused in "
                         "at the steps between (agents.train --forecast-between), e.g. constant_velocity_coast")
+    p.add_argument("--plan-forecaster", default="crowdmac_tracks",
+                   help="the plan policy's forecast obs: crowdmac_tracks (what ppo_plan_crowdmac_tracks trains on), or "
+                        "any other forecaster name, e.g. constant_velocity_online (ppo_plan_constant_velocity_online)")
     p.add_argument("--plan-pools", type=int, nargs="+", default=[0, 4],
                    help="crowd pools of the plan policy's forecast-obs runs (0: a new crowd every episode)")
     p.add_argument("--plan-prefill", action="store_true",
@@ -166,6 +169,8 @@ def main(argv: list[str] | None = None) -> None:
     args = p.parse_args(argv)
     if args.plan_forecast_between and max(args.plan_forecast_every) == 1:
         p.error("--plan-forecast-between is fused in at the steps between forecasts: give a --plan-forecast-every K > 1")
+    if args.plan_forecaster not in FORECASTERS:
+        p.error(f"--plan-forecaster {args.plan_forecaster!r}: unknown; valid: {sorted(FORECASTERS)}")
     if args.plan_prefill and not any(args.plan_pools):
         p.error("--plan-prefill forecasts a crowd pool up front: give a --plan-pools size > 0")
     out = {"load_average_1min": os.getloadavg()[0], "cpu_count": os.cpu_count()}
@@ -186,6 +191,7 @@ def main(argv: list[str] | None = None) -> None:
         else:
             from benchmarks.speed_forecast import ppo_part
             out["ppo"] = ppo_part(policies=("cnn", "plans") if args.ppo_policy == "both" else (args.ppo_policy,),
+                                  plan_forecaster=args.plan_forecaster,
                                   plan_repeats=args.plan_repeats, plan_forecast_every=tuple(args.plan_forecast_every),
                                   plan_forecast_between=args.plan_forecast_between,
                                   plan_pools=tuple(args.plan_pools), plan_prefill=args.plan_prefill)

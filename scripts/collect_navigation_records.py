@@ -307,9 +307,18 @@ def sources_online_tracker_tuned() -> list[Source]:
 def sources_plan_online() -> list[Source]:
     """The plan policy by PPO on the online tracker's forecasts (the ppo_plan_crowdmac_tracks recipe: 40k
     steps on a pool of 40 crowds), training seeds 0-2, best.zip, iid misses at 0 and 0.3 (``runs/s40/test``,
-    25 Dec; not shipped)."""
-    return [("ppo_plan_constant_velocity_online", seed, False,
+    25 Dec). Shipped as ``agents/trained/ppo_plan_constant_velocity_online_s<seed>`` (the optimiser-free copy of
+    each best.zip; the copy of seed 0 gave the same 500 outcomes and steps at miss 0.3, ``runs/s41``)."""
+    return [("ppo_plan_constant_velocity_online", seed, True,
              {r: _pair(f"s40/test/ppo_plan_online_s{seed}_m{r:g}") for r in (0.0, 0.3)}) for seed in (0, 1, 2)]
+
+
+def sources_dagger_online() -> list[Source]:
+    """The plan policy taught by DAgger from the oracle planner, then trained by PPO (the
+    dagger_ppo_plan_crowdmac_tracks recipe), on the online tracker's forecasts, training seeds 0-2, each
+    shipped file, iid misses at 0 and 0.3 (``runs/s41/test``, 25 Dec)."""
+    return [("dagger_ppo_plan_constant_velocity_online", seed, True,
+             {r: _pair(f"s41/test/dagger_ppo_plan_online_s{seed}_m{r:g}") for r in (0.0, 0.3)}) for seed in (0, 1, 2)]
 
 
 def sources_online_head_fp32() -> list[Source]:
@@ -429,7 +438,12 @@ SETS = {
                     "500-episode test records (seeds 1000-1499, crossing, iid misses at 0 and 0.3), 2-core AMD EPYC, "
                     "25 Dec 2026: ppo_plan_constant_velocity_online, the plan policy (agents/plan_policy.py) trained "
                     "by PPO on the online tracker's forecasts with the ppo_plan_crowdmac_tracks recipe (40k steps, "
-                    "pool of 40 crowds), training seeds 0-2, the best validation check of each; not shipped."),
+                    "pool of 40 crowds), training seeds 0-2, the best validation check of each; shipped."),
+    "dagger_online": (sources_dagger_online, "docs/records/dagger_online.json",
+                      "500-episode test records (seeds 1000-1499, crossing, iid misses at 0 and 0.3), 2-core AMD "
+                      "EPYC, 25 Dec 2026: dagger_ppo_plan_constant_velocity_online, the plan policy taught by DAgger "
+                      "to pick the oracle planner's plan (8 rounds of 80 episodes), then trained by PPO (40k steps, "
+                      "pool of 40 crowds), on the online tracker's forecasts; training seeds 0-2, shipped."),
     "online_head_fp32": (sources_online_head_fp32, "docs/records/online_head_fp32.json",
                          "500-episode test records (seeds 1000-1499, crossing, iid misses at 0 and 0.3), 2-core AMD "
                          "EPYC with AVX512-BF16, CrowdMAC forced to fp32 (CROWDMAC_DTYPE=fp32), 25 Dec 2026: "

@@ -154,15 +154,19 @@ def test_shipped_plan_agents_train_with_the_plan_policy():
     plan_agents = [n for n in SHIPPED if policy_of(n) == "plans"]
     assert sorted(plan_agents) == ["dagger_own_plan_crowdmac_tracks", "dagger_own_plan_past",
                                    "dagger_own_ppo_plan_crowdmac_tracks", "dagger_own_ppo_plan_past",
+                                   "dagger_plan_constant_velocity_online",
                                    "dagger_plan_crowdmac_tracks", "dagger_plan_oracle", "dagger_plan_past",
+                                   "dagger_ppo_plan_constant_velocity_online",
                                    "dagger_ppo_plan_crowdmac_tracks", "dagger_ppo_plan_oracle", "dagger_ppo_plan_past",
+                                   "ppo_plan_constant_velocity_online",
                                    "ppo_plan_crowdmac_tracks", "ppo_plan_oracle", "ppo_plan_past"]
     assert policy_of("ppo_past") == "cnn"
     from benchmarks.robustness_navigation import (DAGGER_COMPARISON, DAGGER_OWN_COMPARISON, DAGGER_OWN_PPO_COMPARISON,
-                                                  DAGGER_PPO_COMPARISON, PLAN_COMPARISON, POLICY_SEEDS_COMPARED)
+                                                  DAGGER_PPO_COMPARISON, ONLINE_COMPARISONS, PLAN_COMPARISON,
+                                                  POLICY_SEEDS_COMPARED)
 
     assert set().union(PLAN_COMPARISON, DAGGER_COMPARISON, DAGGER_PPO_COMPARISON, DAGGER_OWN_COMPARISON,
-                       DAGGER_OWN_PPO_COMPARISON) == set(plan_agents)
+                       DAGGER_OWN_PPO_COMPARISON, *ONLINE_COMPARISONS) == set(plan_agents)
     assert set(plan_agents) <= set(POLICY_SEEDS_COMPARED)
     for stem in agents.shipped():  # PolicyAgent.load reads the policy kind from the sidecar
         if stem.startswith(("ppo_plan_", "dagger_plan_", "dagger_ppo_plan_")):

@@ -3,6 +3,7 @@ planners on the same test seeds (docs/navigation.md, "A tracker that keeps its t
 
 import pytest
 
+import agents
 from agents.compare import compare, episodes_from_records
 
 from .test_navigation_records import (FORECAST_EVERY_TUNED, ONLINE_HEAD, ONLINE_TRACKER, RECORDS, SOCIAL_FORCE_FIT,
@@ -118,7 +119,8 @@ def test_ppo_on_the_online_trackers_forecasts_closes_most_of_the_gap_to_the_orac
     from .test_navigation_records import PLAN_POLICY, records
 
     path, recs = records_of_set("plan_online")
-    assert not any(r["shipped"] for r in recs.values())
+    assert all(r["shipped"] for r in recs.values())
+    assert set(agents.seeds_of(PLAN_ONLINE)) == {f"{PLAN_ONLINE}_s{seed}" for seed in QUOTED_PLAN}
     by_cell = {}
     for seed, (m0, m3, pairs0, pairs3) in QUOTED_PLAN.items():
         for rate, rates, pairs in (("0", m0, pairs0), ("0.3", m3, pairs3)):

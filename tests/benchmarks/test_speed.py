@@ -96,3 +96,14 @@ def test_speed_cli_refuses_plan_options_that_would_time_nothing():
                 ["--plan-prefill", "--plan-pools", "0"]):
         with pytest.raises(SystemExit):
             main(["--part", "ppo", *bad])
+
+
+def test_speed_cli_times_the_plan_policy_on_the_forecaster_named(monkeypatch):
+    from benchmarks.speed import main
+
+    seen = {}
+    monkeypatch.setattr(speed_forecast, "ppo_part", lambda **kw: seen.update(kw) or {})
+    main(["--part", "ppo", "--ppo-policy", "plans", "--plan-forecaster", "constant_velocity_online"])
+    assert seen["plan_forecaster"] == "constant_velocity_online" and seen["policies"] == ("plans",)
+    with pytest.raises(SystemExit):
+        main(["--part", "ppo", "--plan-forecaster", "no_such_forecaster"])
