@@ -29,6 +29,7 @@ ONLINE_TRACKER_TRACK = RECORDS.with_name("online_tracker_track.json")
 ONLINE_HEAD = RECORDS.with_name("online_head_fp32.json")
 ONLINE_TUNED = RECORDS.with_name("online_tracker_tuned.json")
 PLAN_ONLINE = RECORDS.with_name("plan_online.json")
+DAGGER_ONLINE = RECORDS.with_name("dagger_online.json")
 KEYS = {"agent", "miss_mode", "miss_rate", "episodes", "success_rate", "collision_rate", "timeout_rate",
         "nav_time_s", "path_length_m", "min_distance_m", "discomfort_freq"}
 
@@ -77,7 +78,7 @@ def assert_rates(by_key: dict, quoted: dict) -> None:
                                   DROPOUTS_TRACK, DROPOUTS_RETUNED, MAX_COAST, SOCIAL_FORCE,
                                   SOCIAL_FORCE_FIT, PLAN_POLICY, PLAN_DAGGER, FORECAST_EVERY,
                                   FORECAST_EVERY_TUNED, SECOND_SEEDS, ONLINE_TRACKER, ONLINE_TRACKER_TRACK,
-                                  ONLINE_HEAD, ONLINE_TUNED, PLAN_ONLINE],
+                                  ONLINE_HEAD, ONLINE_TUNED, PLAN_ONLINE, DAGGER_ONLINE],
                          ids=lambda p: p.name)
 def test_every_record_agrees_with_its_own_episodes(path):
     recs = records(path)

@@ -139,3 +139,37 @@ def test_ppo_on_the_online_trackers_forecasts_closes_most_of_the_gap_to_the_orac
         assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == (a_only, b_only)
         assert res["collisions"]["p_value"] == pytest.approx(p, rel=0.1)
         assert res["collision_reduction"] == pytest.approx(cut, abs=5e-4)
+
+
+DAGGER_ONLINE = "dagger_ppo_plan_constant_velocity_online"
+# seed: (collision, success, timeout) at miss 0 and 0.3
+QUOTED_DAGGER = {0: ((0.054, 0.888, 0.058), (0.138, 0.800, 0.062)),
+                 1: ((0.074, 0.886, 0.040), (0.154, 0.822, 0.024)),
+                 2: ((0.030, 0.880, 0.090), (0.154, 0.782, 0.064))}
+# collisions this only / the other only, per seed 0 / 1 / 2 at miss 0.3 (the planner's record is one run, so
+# its three comparisons share its episodes and are not pooled)
+QUOTED_DAGGER_PAIRS = {
+    ("dagger_ppo_plan_past", True): ((16, 351), (11, 364), (15, 344)),
+    ("dagger_ppo_plan_crowdmac_tracks", True): ((47, 129), (51, 160), (39, 167)),
+    ("ppo_plan_constant_velocity_online", True): ((43, 105), (44, 104), (38, 82)),
+    ("forecast_mpc_constant_velocity_online", False): ((41, 61), (61, 73), (52, 64)),
+}
+
+
+def test_imitation_then_ppo_on_the_online_tracker_is_the_learned_agent_that_collides_least():
+    from .test_navigation_records import DAGGER_ONLINE as DAGGER_ONLINE_PATH, PLAN_DAGGER, PLAN_ONLINE, records
+
+    path, recs = records_of_set("dagger_online")
+    assert path == DAGGER_ONLINE_PATH and all(r["shipped"] for r in recs.values())
+    assert set(agents.seeds_of(DAGGER_ONLINE)) == {f"{DAGGER_ONLINE}_s{seed}" for seed in QUOTED_DAGGER}
+    for seed, quoted in QUOTED_DAGGER.items():
+        for rate, rates in zip(("0", "0.3"), quoted):
+            r = next(x for x in records(path) if x["training_seed"] == seed and f"{x['miss_rate']:g}" == rate)
+            assert (r["collision_rate"], r["success_rate"], r["timeout_rate"]) == pytest.approx(rates), (seed, rate)
+    files = {"dagger_ppo_plan_past": PLAN_DAGGER, "dagger_ppo_plan_crowdmac_tracks": PLAN_DAGGER,
+             "ppo_plan_constant_velocity_online": PLAN_ONLINE, "forecast_mpc_constant_velocity_online": ONLINE_TRACKER}
+    for (other, per_seed), wants in QUOTED_DAGGER_PAIRS.items():
+        for seed, want in enumerate(wants):
+            res = compare(episodes_from_records(path, f"{DAGGER_ONLINE}_s{seed}:0.3"),
+                          episodes_from_records(files[other], f"{other}_s{seed}:0.3" if per_seed else f"{other}:0.3"))
+            assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want, (seed, other)
