@@ -35,7 +35,7 @@ SHIPPED = {
     "ppo_plan_past": ("past", "persistence"),  # the current map held still
     "ppo_plan_crowdmac_tracks": ("forecast", "crowdmac_tracks"),
     "ppo_plan_oracle": ("forecast", "oracle"),
-    # the same on the online tracker's forecasts (no CrowdMAC): the best PPO agent on what the robot detects
+    # the same on the online tracker's forecasts (constant_velocity_online: no learned forecaster)
     "ppo_plan_constant_velocity_online": ("forecast", "constant_velocity_online"),
     # the same plan policy taught by DAgger (agents/imitation.py) to pick the plan the oracle MPC picks;
     # no PPO steps after it (--timesteps 0)

@@ -150,7 +150,8 @@ def plan_rows(timesteps: int, n_envs: int, forecaster: str, pools: tuple[int, ..
               forecast_every: tuple[int, ...] = (1,), between: str | None = None, prefill: bool = False,
               prefill_threads: int = 2) -> dict:
     """The plan policy's PPO env-steps/s with past obs against ``forecaster`` (by default the shipped
-    ``ppo_plan_crowdmac_tracks``'s; ``speed.py --plan-forecaster``) on each crowd pool of ``pools`` (0: a new crowd every episode).
+    ``ppo_plan_crowdmac_tracks``'s; ``speed.py --plan-forecaster``) on each crowd pool of ``pools``
+    (0: a new crowd every episode).
 
     ``repeats`` rounds of a past-obs run, each followed by the pooled runs (the new-crowd run in
     the first round only: it is slow and far from the goal), so that each overhead comes from two
