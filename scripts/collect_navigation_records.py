@@ -316,9 +316,20 @@ def sources_plan_online() -> list[Source]:
 def sources_dagger_online() -> list[Source]:
     """The plan policy taught by DAgger from the oracle planner, then trained by PPO (the
     dagger_ppo_plan_crowdmac_tracks recipe), on the online tracker's forecasts, training seeds 0-2, each
-    shipped file, iid misses at 0 and 0.3 (``runs/s41/test``, 25 Dec)."""
+    shipped file, iid misses at 0, 0.3 and 0.5; and its DAgger stage alone (the run's best.zip, not
+    shipped) at 0 and 0.3 (``runs/s41/test``, 25 Dec)."""
+    return [*(("dagger_ppo_plan_constant_velocity_online", seed, True,
+               {r: _pair(f"s41/test/dagger_ppo_plan_online_s{seed}_m{r:g}") for r in (0.0, 0.3, 0.5)})
+              for seed in (0, 1, 2)),
+            *(("dagger_plan_constant_velocity_online", seed, False,
+               {r: _pair(f"s41/test/dagger_plan_online_s{seed}_m{r:g}") for r in (0.0, 0.3)}) for seed in (0, 1, 2))]
+
+
+def sources_dagger_online_track() -> list[Source]:
+    """``dagger_ppo_plan_constant_velocity_online`` s0-s2 under persistent dropouts (``miss_mode`` track,
+    rate 0.3, mean 5 frames; ``runs/s41/test``, 25 Dec)."""
     return [("dagger_ppo_plan_constant_velocity_online", seed, True,
-             {r: _pair(f"s41/test/dagger_ppo_plan_online_s{seed}_m{r:g}") for r in (0.0, 0.3)}) for seed in (0, 1, 2)]
+             {0.3: _pair(f"s41/test/dagger_ppo_plan_online_s{seed}_track0.3")}) for seed in (0, 1, 2)]
 
 
 def sources_online_head_fp32() -> list[Source]:
@@ -443,7 +454,13 @@ SETS = {
                       "500-episode test records (seeds 1000-1499, crossing, iid misses at 0 and 0.3), 2-core AMD "
                       "EPYC, 25 Dec 2026: dagger_ppo_plan_constant_velocity_online, the plan policy taught by DAgger "
                       "to pick the oracle planner's plan (8 rounds of 80 episodes), then trained by PPO (40k steps, "
-                      "pool of 40 crowds), on the online tracker's forecasts; training seeds 0-2, shipped."),
+                      "pool of 40 crowds), on the online tracker's forecasts; training seeds 0-2, shipped; also at "
+                      "miss 0.5. And its DAgger stage alone (dagger_plan_constant_velocity_online, not shipped) at 0 "
+                      "and 0.3."),
+    "dagger_online_track": (sources_dagger_online_track, "docs/records/dagger_online_track.json",
+                            "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts (miss_mode "
+                            "track, rate 0.3, mean 5 frames), 2-core AMD EPYC, 25 Dec 2026: "
+                            "dagger_ppo_plan_constant_velocity_online s0-s2 (shipped)."),
     "online_head_fp32": (sources_online_head_fp32, "docs/records/online_head_fp32.json",
                          "500-episode test records (seeds 1000-1499, crossing, iid misses at 0 and 0.3), 2-core AMD "
                          "EPYC with AVX512-BF16, CrowdMAC forced to fp32 (CROWDMAC_DTYPE=fp32), 25 Dec 2026: "
@@ -455,7 +472,8 @@ SETS = {
                                  "21 Dec 2026: forecast_mpc_crowdmac_tracks_dropouts with the shared planner setting "
                                  "and with TRACKS_TUNED, on the same forecasts."),
 }
-MISS_MODE = {"track_misses_fp32": "track", "dropouts_head_track_fp32": "track", "online_tracker_track": "track"}  # the sets not of iid misses
+MISS_MODE = {"track_misses_fp32": "track", "dropouts_head_track_fp32": "track", "online_tracker_track": "track",
+             "dagger_online_track": "track"}  # the sets not of iid misses
 FIRST_SEED = {"second_seeds_fp32": 1500}  # the sets not on the test seeds 1000-1499
 ABOUT_CODES = (" outcomes: one letter per seed in order (S success, C collision, T timeout); "
                "steps: the episode lengths (0.4 s each).")

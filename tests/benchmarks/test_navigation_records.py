@@ -30,6 +30,7 @@ ONLINE_HEAD = RECORDS.with_name("online_head_fp32.json")
 ONLINE_TUNED = RECORDS.with_name("online_tracker_tuned.json")
 PLAN_ONLINE = RECORDS.with_name("plan_online.json")
 DAGGER_ONLINE = RECORDS.with_name("dagger_online.json")
+DAGGER_ONLINE_TRACK = RECORDS.with_name("dagger_online_track.json")
 KEYS = {"agent", "miss_mode", "miss_rate", "episodes", "success_rate", "collision_rate", "timeout_rate",
         "nav_time_s", "path_length_m", "min_distance_m", "discomfort_freq"}
 
@@ -78,13 +79,14 @@ def assert_rates(by_key: dict, quoted: dict) -> None:
                                   DROPOUTS_TRACK, DROPOUTS_RETUNED, MAX_COAST, SOCIAL_FORCE,
                                   SOCIAL_FORCE_FIT, PLAN_POLICY, PLAN_DAGGER, FORECAST_EVERY,
                                   FORECAST_EVERY_TUNED, SECOND_SEEDS, ONLINE_TRACKER, ONLINE_TRACKER_TRACK,
-                                  ONLINE_HEAD, ONLINE_TUNED, PLAN_ONLINE, DAGGER_ONLINE],
+                                  ONLINE_HEAD, ONLINE_TUNED, PLAN_ONLINE, DAGGER_ONLINE,
+                                  DAGGER_ONLINE_TRACK],
                          ids=lambda p: p.name)
 def test_every_record_agrees_with_its_own_episodes(path):
     recs = records(path)
     assert len({(r["agent"], r["training_seed"], r["miss_rate"]) for r in recs}) == len(recs)
-    mode = "track" if path in (TRACK_MISSES, DROPOUTS_TRACK, ONLINE_TRACKER_TRACK) else "iid"
-    rates = (0.0, 0.3, 0.5) if path == ONLINE_TRACKER else (0.0, 0.3)
+    mode = "track" if path in (TRACK_MISSES, DROPOUTS_TRACK, ONLINE_TRACKER_TRACK, DAGGER_ONLINE_TRACK) else "iid"
+    rates = (0.0, 0.3, 0.5) if path in (ONLINE_TRACKER, DAGGER_ONLINE) else (0.0, 0.3)
     n = 500
     for r in recs:
         assert KEYS <= set(r) and r["episodes"] == len(r["outcomes"]) == len(r["steps"]) == n

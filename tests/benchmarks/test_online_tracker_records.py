@@ -142,10 +142,17 @@ def test_ppo_on_the_online_trackers_forecasts_closes_most_of_the_gap_to_the_orac
 
 
 DAGGER_ONLINE = "dagger_ppo_plan_constant_velocity_online"
-# seed: (collision, success, timeout) at miss 0 and 0.3
-QUOTED_DAGGER = {0: ((0.054, 0.888, 0.058), (0.138, 0.800, 0.062)),
-                 1: ((0.074, 0.886, 0.040), (0.154, 0.822, 0.024)),
-                 2: ((0.030, 0.880, 0.090), (0.154, 0.782, 0.064))}
+STUDENT_ONLINE = "dagger_plan_constant_velocity_online"  # its DAgger stage alone, not shipped
+# seed: (collision, success, timeout) at miss 0, 0.3 and 0.5 (the student: 0 and 0.3)
+QUOTED_DAGGER = {0: ((0.054, 0.888, 0.058), (0.138, 0.800, 0.062), (0.456, 0.524, 0.020)),
+                 1: ((0.074, 0.886, 0.040), (0.154, 0.822, 0.024), (0.418, 0.570, 0.012)),
+                 2: ((0.030, 0.880, 0.090), (0.154, 0.782, 0.064), (0.470, 0.502, 0.028))}
+QUOTED_STUDENT = {0: ((0.246, 0.752, 0.002), (0.338, 0.660, 0.002)),
+                  1: ((0.176, 0.824, 0.000), (0.304, 0.694, 0.002)),
+                  2: ((0.202, 0.794, 0.004), (0.342, 0.650, 0.008))}
+# collision rates under persistent dropouts (track, 0.3), seeds 0 / 1 / 2, and collisions this only / the
+# planner on the same forecast only (47.6%)
+QUOTED_DAGGER_TRACK = {0: (0.462, (75, 82)), 1: (0.466, (103, 108)), 2: (0.448, (69, 83))}
 # collisions this only / the other only, per seed 0 / 1 / 2 at miss 0.3 (the planner's record is one run, so
 # its three comparisons share its episodes and are not pooled)
 QUOTED_DAGGER_PAIRS = {
@@ -160,12 +167,15 @@ def test_imitation_then_ppo_on_the_online_tracker_is_the_learned_agent_that_coll
     from .test_navigation_records import DAGGER_ONLINE as DAGGER_ONLINE_PATH, PLAN_DAGGER, PLAN_ONLINE, records
 
     path, recs = records_of_set("dagger_online")
-    assert path == DAGGER_ONLINE_PATH and all(r["shipped"] for r in recs.values())
+    assert path == DAGGER_ONLINE_PATH
+    assert {r["agent"]: r["shipped"] for r in recs.values()} == {DAGGER_ONLINE: True, STUDENT_ONLINE: False}
     assert set(agents.seeds_of(DAGGER_ONLINE)) == {f"{DAGGER_ONLINE}_s{seed}" for seed in QUOTED_DAGGER}
-    for seed, quoted in QUOTED_DAGGER.items():
-        for rate, rates in zip(("0", "0.3"), quoted):
-            r = next(x for x in records(path) if x["training_seed"] == seed and f"{x['miss_rate']:g}" == rate)
-            assert (r["collision_rate"], r["success_rate"], r["timeout_rate"]) == pytest.approx(rates), (seed, rate)
+    for agent, quoted_by_seed in ((DAGGER_ONLINE, QUOTED_DAGGER), (STUDENT_ONLINE, QUOTED_STUDENT)):
+        for seed, quoted in quoted_by_seed.items():
+            for rate, rates in zip(("0", "0.3", "0.5"), quoted):
+                r = next(x for x in records(path)
+                         if x["agent"] == agent and x["training_seed"] == seed and f"{x['miss_rate']:g}" == rate)
+                assert (r["collision_rate"], r["success_rate"], r["timeout_rate"]) == pytest.approx(rates), (seed, rate)
     files = {"dagger_ppo_plan_past": PLAN_DAGGER, "dagger_ppo_plan_crowdmac_tracks": PLAN_DAGGER,
              "ppo_plan_constant_velocity_online": PLAN_ONLINE, "forecast_mpc_constant_velocity_online": ONLINE_TRACKER}
     for (other, per_seed), wants in QUOTED_DAGGER_PAIRS.items():
@@ -173,3 +183,24 @@ def test_imitation_then_ppo_on_the_online_tracker_is_the_learned_agent_that_coll
             res = compare(episodes_from_records(path, f"{DAGGER_ONLINE}_s{seed}:0.3"),
                           episodes_from_records(files[other], f"{other}_s{seed}:0.3" if per_seed else f"{other}:0.3"))
             assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want, (seed, other)
+
+    # the students alone, seed for seed against their PPO stage: pooled (student only / PPO stage only)
+    from agents.compare import pooled
+
+    for rate, want in {"0": (283, 50), "0.3": (387, 118)}.items():
+        res = pooled([compare(episodes_from_records(path, f"{STUDENT_ONLINE}_s{seed}:{rate}"),
+                              episodes_from_records(path, f"{DAGGER_ONLINE}_s{seed}:{rate}")) for seed in QUOTED_DAGGER])
+        assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want, rate
+
+
+def test_imitation_then_ppo_on_the_online_tracker_is_level_with_its_planner_under_dropouts():
+    from .test_navigation_records import ONLINE_TRACKER_TRACK, records
+
+    path, recs = records_of_set("dagger_online_track")
+    assert all(r["shipped"] and r["miss_mode"] == "track" for r in recs.values())
+    for seed, (rate, want) in QUOTED_DAGGER_TRACK.items():
+        r = next(x for x in records(path) if x["training_seed"] == seed)
+        assert r["collision_rate"] == pytest.approx(rate)
+        res = compare(episodes_from_records(path, f"{DAGGER_ONLINE}_s{seed}:0.3"),
+                      episodes_from_records(ONLINE_TRACKER_TRACK, f"{ONLINE}:0.3"))
+        assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want, seed
