@@ -332,6 +332,15 @@ def sources_dagger_online_track() -> list[Source]:
              {0.3: _pair(f"s41/test/dagger_ppo_plan_online_s{seed}_track0.3")}) for seed in (0, 1, 2)]
 
 
+def sources_dagger_online_second() -> list[Source]:
+    """The second seed set (1500-1999) at iid 0.3: the online tracker's planner (shared and tuned caution)
+    and ``dagger_ppo_plan_constant_velocity_online`` s0-s2 (``runs/s41/second``, 25 Dec)."""
+    return [*_planner_sources(("forecast_mpc_constant_velocity_online", "forecast_mpc_constant_velocity_online_tuned"),
+                              "s41/second/{name}_m{r:g}", rates=(0.3,)),
+            *(("dagger_ppo_plan_constant_velocity_online", seed, True,
+               {0.3: _pair(f"s41/second/dagger_ppo_plan_constant_velocity_online_s{seed}_m0.3")}) for seed in (0, 1, 2))]
+
+
 def sources_online_head_fp32() -> list[Source]:
     """The tracks head fine-tuned beside the online tracker (``crowdmac_tracks_online``), shared setting,
     iid misses at 0 and 0.3, ``CROWDMAC_DTYPE=fp32`` (``runs/s40/test``, 25 Dec)."""
@@ -461,6 +470,10 @@ SETS = {
                             "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts (miss_mode "
                             "track, rate 0.3, mean 5 frames), 2-core AMD EPYC, 25 Dec 2026: "
                             "dagger_ppo_plan_constant_velocity_online s0-s2 (shipped)."),
+    "dagger_online_second": (sources_dagger_online_second, "docs/records/dagger_online_second.json",
+                             "500-episode records on the second seed set (1500-1999, crossing, iid misses at 0.3), "
+                             "2-core AMD EPYC, 25 Dec 2026: forecast_mpc_constant_velocity_online[_tuned] and "
+                             "dagger_ppo_plan_constant_velocity_online s0-s2 (shipped)."),
     "online_head_fp32": (sources_online_head_fp32, "docs/records/online_head_fp32.json",
                          "500-episode test records (seeds 1000-1499, crossing, iid misses at 0 and 0.3), 2-core AMD "
                          "EPYC with AVX512-BF16, CrowdMAC forced to fp32 (CROWDMAC_DTYPE=fp32), 25 Dec 2026: "
@@ -474,7 +487,7 @@ SETS = {
 }
 MISS_MODE = {"track_misses_fp32": "track", "dropouts_head_track_fp32": "track", "online_tracker_track": "track",
              "dagger_online_track": "track"}  # the sets not of iid misses
-FIRST_SEED = {"second_seeds_fp32": 1500}  # the sets not on the test seeds 1000-1499
+FIRST_SEED = {"second_seeds_fp32": 1500, "dagger_online_second": 1500}  # the sets not on the test seeds 1000-1499
 ABOUT_CODES = (" outcomes: one letter per seed in order (S success, C collision, T timeout); "
                "steps: the episode lengths (0.4 s each).")
 

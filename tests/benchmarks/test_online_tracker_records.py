@@ -204,3 +204,18 @@ def test_imitation_then_ppo_on_the_online_tracker_is_level_with_its_planner_unde
         res = compare(episodes_from_records(path, f"{DAGGER_ONLINE}_s{seed}:0.3"),
                       episodes_from_records(ONLINE_TRACKER_TRACK, f"{ONLINE}:0.3"))
         assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want, seed
+
+
+def test_on_a_second_seed_set_the_online_dagger_agents_are_level_with_their_planner():
+    from .test_navigation_records import records
+
+    path, recs = records_of_set("dagger_online_second")
+    assert all(r["first_seed"] == 1500 and r["miss_rate"] == 0.3 for r in records(path))
+    assert recs[(ONLINE, 0.3)]["collision_rate"] == pytest.approx(0.122)
+    for seed, (rate, want) in {0: (0.144, (52, 41)), 1: (0.132, (54, 49)), 2: (0.118, (45, 47))}.items():
+        r = next(x for x in records(path) if x["training_seed"] == seed)
+        assert r["collision_rate"] == pytest.approx(rate)
+        res = compare(episodes_from_records(path, f"{DAGGER_ONLINE}_s{seed}:0.3"),
+                      episodes_from_records(path, f"{ONLINE}:0.3"))
+        assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want
+        assert res["collisions"]["p_value"] > 0.05
