@@ -222,7 +222,8 @@ def sources_plan_policy_fp32() -> list[Source]:
 DAGGER_FORECASTS = ("past", "crowdmac_tracks", "oracle")
 RUN_NAMES = {**{f"dagger_plan_{fc}": f"dag8_plan_{fc}" for fc in DAGGER_FORECASTS},
              **{f"dagger_ppo_plan_{fc}": f"dag8ppo_plan_{fc}" for fc in DAGGER_FORECASTS},
-             "ppo_plan_constant_velocity_online": "ppo_plan_online"}  # runs/s40/agents/ppo_plan_online_s<seed>
+             "ppo_plan_constant_velocity_online": "ppo_plan_online",  # runs/s40/agents/ppo_plan_online_s<seed>
+             "dagger_ppo_plan_constant_velocity_online_80k": "dagger_ppo_online_80k"}  # runs/s41/agents/..._s0
 
 
 def sources_plan_dagger_fp32() -> list[Source]:
@@ -316,13 +317,16 @@ def sources_plan_online() -> list[Source]:
 def sources_dagger_online() -> list[Source]:
     """The plan policy taught by DAgger from the oracle planner, then trained by PPO (the
     dagger_ppo_plan_crowdmac_tracks recipe), on the online tracker's forecasts, training seeds 0-2, each
-    shipped file, iid misses at 0, 0.3 and 0.5; and its DAgger stage alone (the run's best.zip, not
-    shipped) at 0 and 0.3 (``runs/s41/test``, 25 Dec)."""
+    shipped file, iid misses at 0, 0.3 and 0.5; its DAgger stage alone (the run's best.zip, not
+    shipped) at 0 and 0.3; and seed 0's PPO stage continued to 80k steps (``..._80k``, the best
+    validation check of the longer run, 60k; not shipped) at 0 and 0.3 (``runs/s41/test``, 25 Dec)."""
     return [*(("dagger_ppo_plan_constant_velocity_online", seed, True,
                {r: _pair(f"s41/test/dagger_ppo_plan_online_s{seed}_m{r:g}") for r in (0.0, 0.3, 0.5)})
               for seed in (0, 1, 2)),
             *(("dagger_plan_constant_velocity_online", seed, False,
-               {r: _pair(f"s41/test/dagger_plan_online_s{seed}_m{r:g}") for r in (0.0, 0.3)}) for seed in (0, 1, 2))]
+               {r: _pair(f"s41/test/dagger_plan_online_s{seed}_m{r:g}") for r in (0.0, 0.3)}) for seed in (0, 1, 2)),
+            ("dagger_ppo_plan_constant_velocity_online_80k", 0, False,
+             {r: _pair(f"s41/test/dagger_ppo_plan_online_80k_s0_m{r:g}") for r in (0.0, 0.3)})]
 
 
 def sources_dagger_online_track() -> list[Source]:
@@ -465,7 +469,8 @@ SETS = {
                       "to pick the oracle planner's plan (8 rounds of 80 episodes), then trained by PPO (40k steps, "
                       "pool of 40 crowds), on the online tracker's forecasts; training seeds 0-2, shipped; also at "
                       "miss 0.5. And its DAgger stage alone (dagger_plan_constant_velocity_online, not shipped) at 0 "
-                      "and 0.3."),
+                      "and 0.3, and seed 0 with its PPO stage continued to 80k steps (..._80k, best check 60k; not "
+                      "shipped) at 0 and 0.3."),
     "dagger_online_track": (sources_dagger_online_track, "docs/records/dagger_online_track.json",
                             "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts (miss_mode "
                             "track, rate 0.3, mean 5 frames), 2-core AMD EPYC, 25 Dec 2026: "

@@ -150,6 +150,9 @@ QUOTED_DAGGER = {0: ((0.054, 0.888, 0.058), (0.138, 0.800, 0.062), (0.456, 0.524
 QUOTED_STUDENT = {0: ((0.246, 0.752, 0.002), (0.338, 0.660, 0.002)),
                   1: ((0.176, 0.824, 0.000), (0.304, 0.694, 0.002)),
                   2: ((0.202, 0.794, 0.004), (0.342, 0.650, 0.008))}
+# seed 0's PPO stage continued to 80k steps (its best validation check, 60k): no better on the test seeds
+LONGER_ONLINE = "dagger_ppo_plan_constant_velocity_online_80k"
+QUOTED_LONGER = {0: ((0.084, 0.882, 0.034), (0.198, 0.770, 0.032))}
 # collision rates under persistent dropouts (track, 0.3), seeds 0 / 1 / 2, and collisions this only / the
 # planner on the same forecast only (47.6%)
 QUOTED_DAGGER_TRACK = {0: (0.462, (75, 82)), 1: (0.466, (103, 108)), 2: (0.448, (69, 83))}
@@ -168,9 +171,11 @@ def test_imitation_then_ppo_on_the_online_tracker_is_the_learned_agent_that_coll
 
     path, recs = records_of_set("dagger_online")
     assert path == DAGGER_ONLINE_PATH
-    assert {r["agent"]: r["shipped"] for r in recs.values()} == {DAGGER_ONLINE: True, STUDENT_ONLINE: False}
+    assert {r["agent"]: r["shipped"] for r in recs.values()} == {DAGGER_ONLINE: True, STUDENT_ONLINE: False,
+                                                                 LONGER_ONLINE: False}
     assert set(agents.seeds_of(DAGGER_ONLINE)) == {f"{DAGGER_ONLINE}_s{seed}" for seed in QUOTED_DAGGER}
-    for agent, quoted_by_seed in ((DAGGER_ONLINE, QUOTED_DAGGER), (STUDENT_ONLINE, QUOTED_STUDENT)):
+    for agent, quoted_by_seed in ((DAGGER_ONLINE, QUOTED_DAGGER), (STUDENT_ONLINE, QUOTED_STUDENT),
+                                  (LONGER_ONLINE, QUOTED_LONGER)):
         for seed, quoted in quoted_by_seed.items():
             for rate, rates in zip(("0", "0.3", "0.5"), quoted):
                 r = next(x for x in records(path)
@@ -184,6 +189,10 @@ def test_imitation_then_ppo_on_the_online_tracker_is_the_learned_agent_that_coll
                           episodes_from_records(files[other], f"{other}_s{seed}:0.3" if per_seed else f"{other}:0.3"))
             assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == want, (seed, other)
 
+    # the longer run's pick against the shipped seed 0 at 0.3: more collisions (68 / 38)
+    res = compare(episodes_from_records(path, f"{LONGER_ONLINE}_s0:0.3"),
+                  episodes_from_records(path, f"{DAGGER_ONLINE}_s0:0.3"))
+    assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == (68, 38)
     # the students alone, seed for seed against their PPO stage: pooled (student only / PPO stage only)
     from agents.compare import pooled
 
