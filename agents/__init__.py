@@ -41,35 +41,37 @@ def _split_seed(stem: str) -> tuple[str, int | None]:
     return (base, int(seed)) if sep and seed.isdigit() else (stem, None)
 
 
+# The planners on each CrowdMAC variant, listed by available() when its files are shipped
+CROWDMAC_PLANNERS: dict[str, tuple[str, ...]] = {
+    "crowdmac": ("forecast_mpc",),
+    "crowdmac_refined": ("forecast_mpc_crowdmac_refined",),
+    "crowdmac_tracks": ("forecast_mpc_crowdmac_tracks", "forecast_mpc_crowdmac_tracks_tuned"),
+    "crowdmac_tracks_dropouts": ("forecast_mpc_crowdmac_tracks_dropouts", "forecast_mpc_crowdmac_tracks_dropouts_tuned"),
+    "crowdmac_tracks_online": ("forecast_mpc_crowdmac_tracks_online",),
+}
+
+
 def available(crowdmac: bool | None = None) -> list[str]:
     """Every loadable agent name: planners (``forecast_mpc*`` with the forecasters worth comparing)
     and shipped policies by base name (``ppo_past``, ...). ``crowdmac=None``: include what needs
-    CrowdMAC only when its weights (and, for ``crowdmac_refined`` / ``crowdmac_tracks[_dropouts|_online]``, the
-    refiner's) exist; a shipped policy needs the forecaster named in its sidecar."""
-    refiner = tracks = dropouts = online = crowdmac
+    a CrowdMAC variant only when its weights and refinement head exist (``crowdmac.head_shipped``);
+    a shipped policy needs the forecaster named in its sidecar."""
     if crowdmac is None:
         try:
             import crowdmac as cm
 
-            crowdmac, refiner = cm.weights_path("sim").exists(), cm.refiner_path("sim").exists()
-            tracks = cm.refiner_path("sim", tracks=True).exists()
-            dropouts = cm.refiner_path("sim", dropouts=True).exists()
-            online = cm.refiner_path("sim", online=True).exists()
+            ready = {fc: cm.head_shipped(fc) for fc in CROWDMAC_PLANNERS}
         except ImportError:
-            crowdmac = refiner = tracks = dropouts = online = False
+            ready = dict.fromkeys(CROWDMAC_PLANNERS, False)
+    else:
+        ready = dict.fromkeys(CROWDMAC_PLANNERS, crowdmac)
     names = ["straight", "reactive", "forecast_mpc_persistence", "forecast_mpc_constant_velocity",
              "forecast_mpc_constant_velocity_tuned", "forecast_mpc_constant_velocity_coast",
              "forecast_mpc_constant_velocity_coast_tuned", "forecast_mpc_constant_velocity_online",
              "forecast_mpc_constant_velocity_online_tuned", "forecast_mpc_social_force", "forecast_mpc_social_force_tuned",
              "forecast_mpc_social_force_fit", "forecast_mpc_social_force_fit_tuned",
              "forecast_mpc_oracle"]
-    names += (["forecast_mpc"] if crowdmac else []) + (["forecast_mpc_crowdmac_refined"] if crowdmac and refiner else [])
-    names += ["forecast_mpc_crowdmac_tracks", "forecast_mpc_crowdmac_tracks_tuned"] if crowdmac and tracks else []
-    names += ["forecast_mpc_crowdmac_tracks_dropouts", "forecast_mpc_crowdmac_tracks_dropouts_tuned"] \
-        if crowdmac and dropouts else []
-    names += ["forecast_mpc_crowdmac_tracks_online"] if crowdmac and online else []
-    ready = {"crowdmac": crowdmac, "crowdmac_refined": crowdmac and refiner, "crowdmac_tracks": crowdmac and tracks,
-             "crowdmac_tracks_dropouts": crowdmac and dropouts, "crowdmac_tracks_online": crowdmac and online}
+    names += [planner for fc, planners in CROWDMAC_PLANNERS.items() if ready[fc] for planner in planners]
     bases = sorted({_split_seed(s)[0] for s in shipped()})
     return names + [b for b in bases if ready.get(_shipped_forecaster(b), True)]
 

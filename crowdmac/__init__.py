@@ -51,6 +51,16 @@ HEADS: dict[str, dict[str, bool | str]] = {
     "crowdmac_tracks_online": {"online": True}}
 
 
+def head_shipped(forecaster: str, name: str = "sim") -> bool:
+    """Whether the files that CrowdMAC variant ``forecaster`` (a key of :data:`HEADS`) loads from weights
+    ``name`` are shipped: the weights, and the refinement head its switches name (:func:`refiner_path`)."""
+    switches = HEADS[forecaster]
+    files = [weights_path(name)]
+    if any(switches.get(k) for k in ("refined", "tracks", "dropouts", "online")):
+        files.append(refiner_path(name, **{k: bool(switches.get(k)) for k in ("tracks", "dropouts", "online")}))
+    return all(f.exists() for f in files)
+
+
 def load_pretrained(name: str = "sim", refined: bool = False, tracks: bool = False, share_base: bool = False,
                     dropouts: bool = False, online: bool = False, **kwargs) -> CrowdMACForecaster:
     """A ready forecaster from shipped weights; kwargs go to :class:`CrowdMACForecaster`.
@@ -89,4 +99,4 @@ def load_pretrained(name: str = "sim", refined: bool = False, tracks: bool = Fal
 
 
 __all__ = ["ABLATIONS", "CONFIGS", "PRETRAINED", "CrowdMAC", "CrowdMACConfig", "CrowdMACForecaster",
-           "load_pretrained", "load_weights", "refiner_path", "save_weights", "weights_path"]
+           "head_shipped", "load_pretrained", "load_weights", "refiner_path", "save_weights", "weights_path"]

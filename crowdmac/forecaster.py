@@ -214,10 +214,11 @@ class CrowdMACForecaster:
         if refiner is not None and self.cfg.visible_weight <= 0:
             raise ValueError("a refiner needs a CrowdMAC trained with visible_weight > 0 (it reads the decoded past)")
         self.refiner = None if refiner is None else refiner.eval().to(dtype)
-        trained_beside = getattr(getattr(refiner, "cfg", None), "tracker", TRACKS_INPUT)
         if tracker is not None and not self.needs_points:
             raise ValueError(f"tracker={tracker!r} is the input of a refiner that reads a tracker; this forecaster has none")
-        self.tracker = check_tracker(trained_beside if tracker is None else tracker)
+        # the forecaster of the detections whose forecast the refiner reads (None: it reads none)
+        trained_beside = getattr(getattr(self.refiner, "cfg", None), "tracker", TRACKS_INPUT)
+        self.tracker = check_tracker(tracker or trained_beside) if self.needs_points else None
 
     @torch.inference_mode()
     def _run(self, past: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:

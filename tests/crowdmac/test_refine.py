@@ -227,3 +227,15 @@ def test_pinball_loss_is_minimised_by_the_quantile():
     assert float(training_loss(torch.zeros(3), torch.ones(3))) == pytest.approx(1.0)  # MSE by default
     with pytest.raises(ValueError, match="quantile"):
         training_loss(torch.zeros(1), torch.zeros(1), 1.5)
+
+
+def test_head_shipped_asks_for_the_files_each_variant_loads(monkeypatch, tmp_path):
+    from crowdnav_env.forecasters import resolve_forecaster
+
+    assert all(crowdmac.head_shipped(fc) for fc in crowdmac.HEADS)  # every variant ships with the package
+    real = crowdmac.refiner_path
+    monkeypatch.setattr(crowdmac, "refiner_path",
+                        lambda name, **kw: tmp_path / "gone" if kw.get("online") else real(name, **kw))
+    assert not crowdmac.head_shipped("crowdmac_tracks_online")  # its head is missing
+    assert crowdmac.head_shipped("crowdmac_tracks") and crowdmac.head_shipped("crowdmac")  # theirs are not
+    assert resolve_forecaster("crowdmac").tracker is None  # no refiner that reads a tracker
