@@ -325,6 +325,23 @@ class CrowdNavEnv(gym.Env):
         """Maps of all pedestrians (what a perfect detector would see) for the 8 observed frames."""
         return np.stack([self.grid.rasterize(pos[active]) for pos, active, _ in self._detected])
 
+    def detection_ids(self) -> list[np.ndarray]:
+        """Which pedestrian each detection of :meth:`detections` is, per observed frame: int arrays
+        ``(M_t,)`` in the same order, -1 for a false positive.
+
+        Why: a tracker given these has perfect data association, so comparing it with one that links
+        detections itself separates the cost of linking from the cost of the detections themselves
+        (``benchmarks/experiments/tracking_ceiling.py``). Ground truth: no agent may read it.
+        """
+        return [np.concatenate([np.flatnonzero(det.detected), np.full(det.num_false_positives, -1)])
+                for _, _, det in self._detected]
+
+    def true_positions(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every pedestrian now, detected or not: positions ``(N, 2)`` in metres, indexed as
+        :meth:`detection_ids`, and whether each one is in the scene ``(N,)``. Ground truth."""
+        pos, active, _ = self._detected[-1]
+        return pos.copy(), active.copy()
+
     def true_future_positions(self, n: int) -> list[np.ndarray]:
         """True positions ``(N_t, 2)`` of the next ``n`` frames.
 

@@ -264,6 +264,20 @@ def test_env_feeds_constant_velocity_the_detections():
     assert obs["forecast"][0].sum() == pytest.approx(obs["density"][-1].sum(), rel=0.02)
 
 
+def test_detection_ids_name_the_pedestrian_behind_each_detection():
+    env = CrowdNavEnv(miss_rate=0.3, false_positive_rate=1.5)
+    env.reset(seed=3)
+    for _ in range(4):
+        env.step(np.zeros(2))
+    pos, active = env.true_positions()
+    ids, dets = env.detection_ids(), env.detections()
+    assert len(ids) == len(dets) == 8
+    assert any((i == -1).any() for i in ids) and any(len(i) < active.sum() for i in ids)
+    last = ids[-1]
+    assert len(last) == len(dets[-1]) and active[last[last >= 0]].all()
+    np.testing.assert_allclose(dets[-1][last >= 0], pos[last[last >= 0]])
+
+
 def test_reset_options_last_one_episode():
     env = CrowdNavEnv()
     env.reset(seed=0, options={"miss_rate": 1.0})

@@ -1,0 +1,162 @@
+"""Experiment: how much of the planner's gap at 30% misses could a better tracker close?
+
+    python benchmarks/experiments/tracking_ceiling.py --seeds 0-199 --miss-rate 0.3 --json runs/ceiling.json
+
+The planner `forecast_mpc_constant_velocity_online_tuned` collides 17.2% at 30% per-frame misses on
+the test seeds and 4.0% at miss 0, where the true future gives 1.0%. This runs the same planner (same
+caution, same straight-line forecast drawn from tracks) on tracks given more and more ground truth, on
+the same seeds, so each step's effect is paired:
+
+* ``online``: the online tracker on the detections (`crowdnav_env/online_tracker.py`), the baseline;
+* ``ids``: tracks built from each detection's true identity (`CrowdNavEnv.detection_ids`), i.e. with
+  perfect data association, and otherwise the online tracker's rules: velocity from the last two
+  detections, a missed track coasting 3 frames, a track seen once kept only while it is seen;
+* ``ids+position_now``: those tracks, with every tracked person placed where they truly are now
+  (`CrowdNavEnv.true_positions`), velocities still from the detections;
+* ``ids+frame_now``: the latest frame without misses (everyone in it detected, older frames as
+  detected), so the velocity of a person missed just now also runs up to where they are now.
+
+The last two read what no detector reports (where the people missed in the latest frame are): they
+bound what a tracker of these detections could give this planner, not something an agent could use.
+A pedestrian's index is reused when they respawn on the far side, so an identity's history is cut at
+any jump faster than ``TELEPORT_PX`` per frame.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from agents.evaluate import mcnemar_exact, parse_seeds, run_episode, seed_chunks, wilson
+from agents.planners import make_planner
+from agents.workers import spawn_map
+from crowdnav_env.density import rasterize_px
+from crowdnav_env.env import CrowdNavEnv
+from crowdnav_env.forecasters import T_PRED
+
+PLANNER = "forecast_mpc_constant_velocity_online_tuned"
+VARIANTS = ("online", "ids", "ids+position_now", "ids+frame_now")
+COAST_FRAMES = 3  # as OnlineTrackerForecaster
+TELEPORT_PX = 6.0  # px per frame: faster than anyone walks (2.2 m/s = 2.2 px), so a respawn
+
+
+def identity_tracks(frames: list[np.ndarray], ids: list[np.ndarray], now: tuple[np.ndarray, np.ndarray] | None = None,
+                    position_now: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Positions now and velocities (px, px/frame) of the tracks given each detection's identity.
+
+    ``frames`` / ``ids``: per observed frame the detections (M_t, 2) px and who each is (-1: false
+    positive, dropped). ``now``: (positions (N, 2) px, ids (N,)) of everyone present now; with
+    ``position_now`` only the position now is taken from it, else it replaces the latest frame."""
+    if now is not None and not position_now:
+        frames, ids = frames[:-1] + [now[0]], ids[:-1] + [now[1]]
+    last = len(frames) - 1
+    hist: dict[int, list[tuple[int, np.ndarray]]] = {}
+    for t, (pts, who) in enumerate(zip(frames, ids, strict=True)):
+        for p, i in zip(np.asarray(pts, dtype=np.float64).reshape(-1, 2), who):
+            if i < 0:
+                continue
+            h = hist.setdefault(int(i), [])
+            if h and np.hypot(*(p - h[-1][1])) > TELEPORT_PX * (t - h[-1][0]):
+                h.clear()  # respawned: a new person under the same index
+            h.append((t, p))
+    where_now = {} if now is None or not position_now else dict(zip(now[1].tolist(), now[0]))
+    pos, vel = [], []
+    for i, h in hist.items():
+        t1, p1 = h[-1]
+        gap = last - t1
+        if len(h) == 1:
+            if gap:  # seen once, not in the latest frame: dropped, as the online tracker's one-offs
+                continue
+            v = np.zeros(2)
+        else:
+            if gap > COAST_FRAMES:
+                continue
+            t0, p0 = h[-2]
+            v = (p1 - p0) / (t1 - t0)
+        now_i = where_now.get(i)
+        if now_i is not None and np.hypot(*(now_i - p1)) <= TELEPORT_PX * gap:  # not respawned since
+            pos.append(now_i)
+        else:
+            pos.append(p1 + gap * v)
+        vel.append(v)
+    return np.array(pos).reshape(-1, 2), np.array(vel).reshape(-1, 2)
+
+
+class CeilingEnv(CrowdNavEnv):
+    """CrowdNav-v0 whose ``obs["forecast"]`` is the straight-line forecast of :func:`identity_tracks`."""
+
+    def __init__(self, variant: str, **kwargs) -> None:
+        if variant not in VARIANTS[1:]:
+            raise ValueError(f"variant {variant!r}; valid: {VARIANTS[1:]}")
+        super().__init__(**kwargs)
+        self.variant = variant
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        obs = super()._observation()
+        now = None
+        if self.variant != "ids":
+            pos_m, active = self.true_positions()
+            present = np.flatnonzero(active)
+            now = (self.grid.world_to_px(pos_m[present]), present)
+        pos, vel = identity_tracks(self.detections_px(), self.detection_ids(), now,
+                                   position_now=self.variant == "ids+position_now")
+        size = self.grid.size_px
+        obs["forecast"] = np.stack([rasterize_px(pos + (k + 1) * vel, size, size) for k in range(T_PRED)])
+        return obs
+
+
+_JOB: dict = {}
+
+
+def _init(variant: str, miss_rate: float) -> None:
+    _JOB["planner"] = make_planner(PLANNER)
+    _JOB["env"] = (CrowdNavEnv(miss_rate=miss_rate, forecaster="constant_velocity_online") if variant == "online"
+                   else CeilingEnv(variant, miss_rate=miss_rate))
+
+
+def _run(seeds: list[int]) -> list[dict]:
+    return [run_episode(_JOB["env"], _JOB["planner"], s) for s in seeds]
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seeds", default="0-199", help="episode seeds, e.g. 0-199 (validation) or 1000-1499 (test)")
+    ap.add_argument("--miss-rate", type=float, default=0.3)
+    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--json", type=Path, help="write every variant's rates and per-seed outcomes here "
+                    "(the format of docs/records/tracking_ceiling.json)")
+    args = ap.parse_args(argv)
+    seeds = parse_seeds(args.seeds)
+    out = {"planner": PLANNER, "miss_rate": args.miss_rate, "seeds": args.seeds, "variants": {}}
+    for v in args.variants:
+        parts = spawn_map(_run, seed_chunks(seeds, args.workers), args.workers, _init, (v, args.miss_rate),
+                          desc=v, unit="episode", total=len(seeds), count=len)
+        eps = [e for p in parts for e in p]
+        n = len(eps)
+        rates = {k: sum(e["outcome"] == k for e in eps) / n for k in ("collision", "success", "timeout")}
+        out["variants"][v] = {"rates": rates, "collision_ci": wilson(round(rates["collision"] * n), n),
+                              "outcomes": "".join(e["outcome"][0] for e in eps)}  # c / s / t per seed, in order
+    base = out["variants"].get("online")
+    print(f"{PLANNER} at miss {args.miss_rate}, seeds {args.seeds}")
+    print("| tracks | collision | success | timeout | collisions only here / only online (p) |")
+    print("|---|---|---|---|---|")
+    for v, r in out["variants"].items():
+        rt, ci = r["rates"], r["collision_ci"]
+        pair = ""
+        if base is not None and v != "online":
+            test = mcnemar_exact([o == "c" for o in r["outcomes"]], [o == "c" for o in base["outcomes"]])
+            r["vs_online"] = test
+            pair = f"{test['a_only']} / {test['b_only']} (p = {test['p_value']:.2g})"
+        print(f"| {v} | {rt['collision']:.1%} [{ci[0]:.1%}, {ci[1]:.1%}] | {rt['success']:.1%} | {rt['timeout']:.1%} | {pair} |")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(out, indent=1))
+    return out
+
+
+if __name__ == "__main__":
+    sys.exit(main() and 0)

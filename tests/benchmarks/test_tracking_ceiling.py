@@ -1,0 +1,93 @@
+"""benchmarks/experiments/tracking_ceiling.py: the tracks with perfect association behind its table."""
+
+import numpy as np
+import pytest
+
+from agents.evaluate import run_episode
+from agents.planners import make_planner
+from benchmarks.experiments.tracking_ceiling import PLANNER, CeilingEnv, identity_tracks
+from crowdnav_env.online_tracker import OnlineTrackerForecaster
+
+
+def _walk(ids, starts, vels, frames=8, missed=()):
+    """Detections of people walking straight; ``missed``: (frame, id) pairs left out."""
+    pts, who = [], []
+    for t in range(frames):
+        keep = [(i, s + t * v) for i, s, v in zip(ids, starts, vels) if (t, i) not in missed]
+        pts.append(np.array([p for _, p in keep]).reshape(-1, 2))
+        who.append(np.array([i for i, _ in keep], dtype=np.int64))
+    return pts, who
+
+
+def test_identities_keep_a_newcomer_apart_where_the_online_tracker_makes_a_ghost():
+    # person 0 walks east and is missed at frame 5, just as person 1 appears beside where 0 should be
+    starts, vels = [np.array([10.0, 40.0]), np.array([21.0, 31.0])], [np.array([2.0, 0.0]), np.array([0.0, 2.0])]
+    pts, who = _walk([0, 1], starts, vels, missed={(5, 0)} | {(t, 1) for t in range(5)})
+    pos, vel = identity_tracks(pts, who)
+    np.testing.assert_allclose(pos, [[24.0, 40.0], [21.0, 45.0]])
+    np.testing.assert_allclose(vel, [[2.0, 0.0], [0.0, 2.0]])
+    online_pos, online_vel, _ = OnlineTrackerForecaster().tracks(pts)
+    assert len(online_pos) == 3  # track 0 took person 1's first detection: a third, ghost track
+
+
+def test_coasting_limit_one_offs_false_positives_and_respawns():
+    pts, who = _walk([0, 1, 2], [np.array([5.0, 5.0]), np.array([30.0, 30.0]), np.array([60.0, 10.0])],
+                     [np.array([1.0, 0.0])] * 3, missed={(t, 0) for t in range(4, 8)} | {(t, 2) for t in range(7)})
+    who[3] = np.append(who[3], -1)
+    pts[3] = np.vstack([pts[3], [[70.0, 70.0]]])  # a false positive
+    pts[6][who[6] == 1] = [75.0, 75.0]  # person 1 respawned far away: a new track from frame 6
+    pts[7][who[7] == 1] = [76.0, 75.0]
+    pos, vel = identity_tracks(pts, who)
+    # person 0 missed 4 frames (> the 3 it may coast) is gone; person 2 seen once, now, stands still
+    assert len(pos) == 2
+    np.testing.assert_allclose(sorted(map(tuple, pos)), [(67.0, 10.0), (76.0, 75.0)])
+    np.testing.assert_allclose(vel[np.argmin(pos[:, 0])], [0.0, 0.0])
+    np.testing.assert_allclose(vel[np.argmax(pos[:, 0])], [1.0, 0.0])
+
+
+def test_the_true_latest_frame_places_and_steers_the_missed():
+    pts, who = _walk([0], [np.array([5.0, 5.0])], [np.array([1.0, 0.0])], missed={(7, 0)})
+    now = (np.array([[12.0, 7.0]]), np.array([0]))  # where person 0 really is now
+    pos, vel = identity_tracks(pts, who, now, position_now=True)
+    np.testing.assert_allclose(pos, [[12.0, 7.0]])
+    np.testing.assert_allclose(vel, [[1.0, 0.0]])  # the velocity still from the detections
+    pos, vel = identity_tracks(pts, who, now)
+    np.testing.assert_allclose(pos, [[12.0, 7.0]])
+    np.testing.assert_allclose(vel, [[1.0, 2.0]])  # from the last detection (11, 5) at frame 6 to now
+
+
+def test_an_episode_runs_on_every_variant_and_an_unknown_one_is_refused():
+    for variant in ("ids", "ids+position_now", "ids+frame_now"):
+        env = CeilingEnv(variant, miss_rate=0.3)
+        ep = run_episode(env, make_planner(PLANNER), 1)
+        assert ep["outcome"] in ("success", "collision", "timeout") and ep["steps"] > 0
+    with pytest.raises(ValueError, match="variant"):
+        CeilingEnv("online")
+
+
+def test_the_record_behind_docs_navigation_md():
+    """docs/records/tracking_ceiling.json: each run's rates and paired tests follow from its outcomes, and
+    on the test seeds at 30% misses perfect association, then where the missed are now, each cut collisions."""
+    import json
+    from pathlib import Path
+
+    from agents.evaluate import mcnemar_exact
+
+    runs = json.loads((Path(__file__).resolve().parents[2] / "docs/records/tracking_ceiling.json").read_text())
+    for run in runs:
+        base = run["variants"]["online"]["outcomes"]
+        for name, v in run["variants"].items():
+            n = len(v["outcomes"])
+            assert n == len(base) and set(v["outcomes"]) <= set("cst")
+            assert v["rates"]["collision"] == pytest.approx(v["outcomes"].count("c") / n)
+            if name != "online":
+                test = mcnemar_exact([o == "c" for o in v["outcomes"]], [o == "c" for o in base])
+                assert test == v["vs_online"]
+    test03 = next(r for r in runs if r["seeds"] == "1000-1499" and r["miss_rate"] == 0.3)["variants"]
+    rate = {k: v["rates"]["collision"] for k, v in test03.items()}
+    assert rate["online"] > rate["ids"] > rate["ids+position_now"] > rate["ids+frame_now"]
+    assert test03["ids"]["vs_online"]["p_value"] < 0.05
+    # its baseline is the published planner, episode for episode
+    published = json.loads((Path(__file__).resolve().parents[2] / "docs/records/online_tracker_tuned.json").read_text())
+    rec = next(r for r in published["records"] if r["miss_rate"] == 0.3 and r["agent"] == PLANNER)
+    assert test03["online"]["outcomes"] == rec["outcomes"].lower()
