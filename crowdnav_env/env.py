@@ -308,22 +308,28 @@ class CrowdNavEnv(gym.Env):
             "num_detected": int((det.detected & inside).sum()),
         }
 
+    def _observed(self) -> deque:
+        """The 8 observed frames (true positions, who is present, detections), oldest first."""
+        if not hasattr(self, "_detected"):
+            raise RuntimeError("call reset() before reading the observed frames")
+        return self._detected
+
     def detections(self) -> list[np.ndarray]:
         """What the detector reported in the 8 observed frames: positions ``(M_t, 2)`` in metres.
 
         The maps in ``obs["density"]`` are rasterised from exactly these; trajectory-based
         forecasters (``constant_velocity``) and planners can use them instead of the maps.
         """
-        return [det.positions_m.copy() for _, _, det in self._detected]
+        return [det.positions_m.copy() for _, _, det in self._observed()]
 
     def detections_px(self) -> list[np.ndarray]:
         """:meth:`detections` in map pixels ``(u, v)``, the coordinates of the density maps."""
-        return [self.grid.world_to_px(det.positions_m) for _, _, det in self._detected]
+        return [self.grid.world_to_px(det.positions_m) for _, _, det in self._observed()]
 
     # --- ground truth, for oracles and benchmarks ------------------------------------------------
     def true_density(self) -> np.ndarray:
         """Maps of all pedestrians (what a perfect detector would see) for the 8 observed frames."""
-        return np.stack([self.grid.rasterize(pos[active]) for pos, active, _ in self._detected])
+        return np.stack([self.grid.rasterize(pos[active]) for pos, active, _ in self._observed()])
 
     def detection_ids(self) -> list[np.ndarray]:
         """Which pedestrian each detection of :meth:`detections` is, per observed frame: int arrays
@@ -334,12 +340,12 @@ class CrowdNavEnv(gym.Env):
         (``benchmarks/experiments/tracking_ceiling.py``). Ground truth: no agent may read it.
         """
         return [np.concatenate([np.flatnonzero(det.detected), np.full(det.num_false_positives, -1)])
-                for _, _, det in self._detected]
+                for _, _, det in self._observed()]
 
     def true_positions(self) -> tuple[np.ndarray, np.ndarray]:
         """Every pedestrian now, detected or not: positions ``(N, 2)`` in metres, indexed as
         :meth:`detection_ids`, and whether each one is in the scene ``(N,)``. Ground truth."""
-        pos, active, _ = self._detected[-1]
+        pos, active, _ = self._observed()[-1]
         return pos.copy(), active.copy()
 
     def true_future_positions(self, n: int) -> list[np.ndarray]:

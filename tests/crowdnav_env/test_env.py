@@ -266,6 +266,9 @@ def test_env_feeds_constant_velocity_the_detections():
 
 def test_detection_ids_name_the_pedestrian_behind_each_detection():
     env = CrowdNavEnv(miss_rate=0.3, false_positive_rate=1.5)
+    for read in (env.detections, env.detection_ids, env.true_positions):
+        with pytest.raises(RuntimeError, match="reset"):
+            read()
     env.reset(seed=3)
     for _ in range(4):
         env.step(np.zeros(2))
