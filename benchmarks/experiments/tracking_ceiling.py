@@ -111,10 +111,11 @@ class CeilingEnv(CrowdNavEnv):
 _JOB: dict = {}
 
 
-def _init(variant: str, miss_rate: float) -> None:
+def _init(variant: str, miss_rate: float, miss_mode: str) -> None:
     _JOB["planner"] = make_planner(PLANNER)
-    _JOB["env"] = (CrowdNavEnv(miss_rate=miss_rate, forecaster="constant_velocity_online") if variant == "online"
-                   else CeilingEnv(variant, miss_rate=miss_rate))
+    kw = {"miss_rate": miss_rate, "miss_mode": miss_mode}
+    _JOB["env"] = (CrowdNavEnv(forecaster="constant_velocity_online", **kw) if variant == "online"
+                   else CeilingEnv(variant, **kw))
 
 
 def _run(seeds: list[int]) -> list[dict]:
@@ -125,15 +126,18 @@ def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", default="0-199", help="episode seeds, e.g. 0-199 (validation) or 1000-1499 (test)")
     ap.add_argument("--miss-rate", type=float, default=0.3)
+    ap.add_argument("--miss-mode", default="iid", choices=("iid", "track"),
+                    help="per-frame misses, or persistent dropouts (CrowdNavEnv's miss_mode)")
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", type=Path, help="write every variant's rates and per-seed outcomes here "
                     "(the format of docs/records/tracking_ceiling.json)")
     args = ap.parse_args(argv)
     seeds = parse_seeds(args.seeds)
-    out = {"planner": PLANNER, "miss_rate": args.miss_rate, "seeds": args.seeds, "variants": {}}
+    out = {"planner": PLANNER, "miss_rate": args.miss_rate, "miss_mode": args.miss_mode, "seeds": args.seeds,
+           "variants": {}}
     for v in args.variants:
-        parts = spawn_map(_run, seed_chunks(seeds, args.workers), args.workers, _init, (v, args.miss_rate),
+        parts = spawn_map(_run, seed_chunks(seeds, args.workers), args.workers, _init, (v, args.miss_rate, args.miss_mode),
                           desc=v, unit="episode", total=len(seeds), count=len)
         eps = [e for p in parts for e in p]
         n = len(eps)
@@ -141,7 +145,7 @@ def main(argv: list[str] | None = None) -> dict:
         out["variants"][v] = {"rates": rates, "collision_ci": wilson(round(rates["collision"] * n), n),
                               "outcomes": "".join(e["outcome"][0] for e in eps)}  # c / s / t per seed, in order
     base = out["variants"].get("online")
-    print(f"{PLANNER} at miss {args.miss_rate}, seeds {args.seeds}")
+    print(f"{PLANNER} at {args.miss_mode} miss {args.miss_rate}, seeds {args.seeds}")
     print("| tracks | collision | success | timeout | collisions only here / only online (p) |")
     print("|---|---|---|---|---|")
     for v, r in out["variants"].items():

@@ -83,11 +83,13 @@ def test_the_record_behind_docs_navigation_md():
             if name != "online":
                 test = mcnemar_exact([o == "c" for o in v["outcomes"]], [o == "c" for o in base])
                 assert test == v["vs_online"]
-    test03 = next(r for r in runs if r["seeds"] == "1000-1499" and r["miss_rate"] == 0.3)["variants"]
+    test03 = next(r for r in runs if (r["seeds"], r["miss_mode"], r["miss_rate"]) == ("1000-1499", "iid", 0.3))["variants"]
     rate = {k: v["rates"]["collision"] for k, v in test03.items()}
     assert rate["online"] > rate["ids"] > rate["ids+position_now"] > rate["ids+frame_now"]
     assert test03["ids"]["vs_online"]["p_value"] < 0.05
     # its baseline is the published planner, episode for episode
     published = json.loads((Path(__file__).resolve().parents[2] / "docs/records/online_tracker_tuned.json").read_text())
-    rec = next(r for r in published["records"] if r["miss_rate"] == 0.3 and r["agent"] == PLANNER)
-    assert test03["online"]["outcomes"] == rec["outcomes"].lower()
+    for rate in (0.0, 0.3):
+        run = next(r for r in runs if (r["seeds"], r["miss_mode"], r["miss_rate"]) == ("1000-1499", "iid", rate))
+        rec = next(r for r in published["records"] if r["miss_rate"] == rate and r["agent"] == PLANNER)
+        assert run["variants"]["online"]["outcomes"] == rec["outcomes"].lower()
