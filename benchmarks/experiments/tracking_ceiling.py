@@ -1,6 +1,7 @@
 """Experiment: how much of the planner's gap at 30% misses could a better tracker close?
 
     python benchmarks/experiments/tracking_ceiling.py --seeds 0-199 --miss-rate 0.3 --json runs/ceiling.json
+    python benchmarks/experiments/tracking_ceiling.py --plot docs/records/tracking_ceiling.json   # the figure
 
 The planner `forecast_mpc_constant_velocity_online_tuned` collides 17.2% at 30% per-frame misses on
 the test seeds and 4.0% at miss 0, where the true future gives 1.0%. This runs the same planner (same
@@ -25,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -122,6 +122,42 @@ def _run(seeds: list[int]) -> list[dict]:
     return [run_episode(_JOB["env"], _JOB["planner"], s) for s in seeds]
 
 
+LABELS = {"online": "online tracker (links detections itself)", "ids": "perfect association",
+          "ids+position_now": "+ where the tracked are now", "ids+frame_now": "+ the latest frame complete"}
+
+
+def plot(records_path: Path, out: Path, seeds: str = "1000-1499") -> Path:
+    """Collision rate against iid miss rate, one line per variant, from a records file (a list of runs as
+    ``--json`` writes them), with 95% Wilson intervals; the oracle planner's level is not drawn (1.0%)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = [r for r in json.loads(Path(records_path).read_text()) if r["seeds"] == seeds and r["miss_mode"] == "iid"]
+    if not runs:
+        raise ValueError(f"{records_path}: no iid runs on seeds {seeds}")
+    runs.sort(key=lambda r: r["miss_rate"])
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    for v in VARIANTS:
+        pts = [(r["miss_rate"], r["variants"][v]["rates"]["collision"], r["variants"][v]["collision_ci"])
+               for r in runs if v in r["variants"]]
+        x, y, ci = [p[0] for p in pts], [100 * p[1] for p in pts], [p[2] for p in pts]
+        err = [[yy - 100 * c[0] for yy, c in zip(y, ci)], [100 * c[1] - yy for yy, c in zip(y, ci)]]
+        ax.errorbar(x, y, yerr=err, marker="o", capsize=3, label=LABELS[v])
+    ax.set_xlabel("miss rate (each person, each frame)")
+    ax.set_ylabel("collisions (%)")
+    ax.set_title(f"{PLANNER}, seeds {seeds}", fontsize=9)
+    ax.set_xticks([r["miss_rate"] for r in runs])
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", default="0-199", help="episode seeds, e.g. 0-199 (validation) or 1000-1499 (test)")
@@ -132,7 +168,12 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", type=Path, help="write every variant's rates and per-seed outcomes here "
                     "(the format of docs/records/tracking_ceiling.json)")
+    ap.add_argument("--plot", type=Path, metavar="RECORDS",
+                    help="only draw RECORDS (a list of runs) as collisions against miss rate, next to it as .png")
     args = ap.parse_args(argv)
+    if args.plot:
+        print(f"wrote {plot(args.plot, args.plot.with_suffix('.png'))}")
+        return {}
     seeds = parse_seeds(args.seeds)
     out = {"planner": PLANNER, "miss_rate": args.miss_rate, "miss_mode": args.miss_mode, "seeds": args.seeds,
            "variants": {}}
@@ -163,4 +204,4 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 if __name__ == "__main__":
-    sys.exit(main() and 0)
+    main()

@@ -93,3 +93,18 @@ def test_the_record_behind_docs_navigation_md():
         run = next(r for r in runs if (r["seeds"], r["miss_mode"], r["miss_rate"]) == ("1000-1499", "iid", rate))
         rec = next(r for r in published["records"] if r["miss_rate"] == rate and r["agent"] == PLANNER)
         assert run["variants"]["online"]["outcomes"] == rec["outcomes"].lower()
+
+
+def test_the_figure_is_drawn_from_the_records_and_a_file_without_iid_runs_is_refused(tmp_path):
+    import json
+    from pathlib import Path
+
+    from benchmarks.experiments.tracking_ceiling import plot
+
+    records = Path(__file__).resolve().parents[2] / "docs/records/tracking_ceiling.json"
+    out = plot(records, tmp_path / "ceiling.png")
+    assert out.stat().st_size > 10_000
+    runs = [r for r in json.loads(records.read_text()) if r["miss_mode"] == "track"]
+    (tmp_path / "track.json").write_text(json.dumps(runs))
+    with pytest.raises(ValueError, match="no iid runs"):
+        plot(tmp_path / "track.json", tmp_path / "x.png")
