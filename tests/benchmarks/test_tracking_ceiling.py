@@ -93,6 +93,12 @@ def test_the_record_behind_docs_navigation_md():
         run = next(r for r in runs if (r["seeds"], r["miss_mode"], r["miss_rate"]) == ("1000-1499", "iid", rate))
         rec = next(r for r in published["records"] if r["miss_rate"] == rate and r["agent"] == PLANNER)
         assert run["variants"]["online"]["outcomes"] == rec["outcomes"].lower()
+    # and on the second seed set, where perfect association helps too
+    second = next(r for r in runs if (r["seeds"], r["miss_mode"], r["miss_rate"]) == ("1500-1999", "iid", 0.3))
+    published = json.loads((Path(__file__).resolve().parents[2] / "docs/records/dagger_online_second.json").read_text())
+    rec = next(r for r in published["records"] if r["agent"] == PLANNER and r["first_seed"] == 1500)
+    assert second["variants"]["online"]["outcomes"] == rec["outcomes"].lower()
+    assert second["variants"]["ids"]["vs_online"]["p_value"] < 0.05
 
 
 def test_the_figure_is_drawn_from_the_records_and_a_file_without_iid_runs_is_refused(tmp_path):
