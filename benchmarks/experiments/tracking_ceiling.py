@@ -151,9 +151,8 @@ def plot(records_path: Path, out: Path, seeds: str = "1000-1499") -> Path:
     ax.set_xticks([r["miss_rate"] for r in runs])
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
+    fig.savefig(out, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return out
 
