@@ -19,6 +19,17 @@ the same seeds, so each step's effect is paired:
 
 The last two read what no detector reports (where the people missed in the latest frame are): they
 bound what a tracker of these detections could give this planner, not something an agent could use.
+
+The ``mend_*`` variants are partial oracles: the online tracker's tracks with one kind of its
+failures mended from the identity tracks (a track within ``MATCH_PX`` of an identity track is the
+same person), to show which failures cost collisions:
+
+* ``mend_standing``: a track without velocity (just opened: its person's track broke) gets the
+  identity track's velocity;
+* ``mend_velocity``: a moving track whose velocity is off by more than ``VELOCITY_OK_PX`` gets it;
+* ``mend_missing``: an identity track with no online track near it is added;
+* ``mend_spurious``: an online track with no identity track near it is removed;
+* ``mend_all``: all four.
 A pedestrian's index is reused when they respawn on the far side, so an identity's history is cut at
 any jump faster than ``TELEPORT_PX`` per frame.
 """
@@ -36,11 +47,15 @@ from agents.workers import spawn_map
 from crowdnav_env.density import rasterize_px
 from crowdnav_env.env import CrowdNavEnv
 from crowdnav_env.forecasters import T_PRED
+from crowdnav_env.online_tracker import OnlineTrackerForecaster
 
 PLANNER = "forecast_mpc_constant_velocity_online_tuned"
 VARIANTS = ("online", "ids", "ids+position_now", "ids+frame_now")
+MENDS = ("mend_standing", "mend_velocity", "mend_missing", "mend_spurious", "mend_all")
+MATCH_PX = 1.0  # an online track this close to an identity track is taken to be that person
+VELOCITY_OK_PX = 0.5  # px per frame (0.25 m/s): a velocity further off than this is wrong
 COAST_FRAMES = 3  # as OnlineTrackerForecaster
-TELEPORT_PX = 6.0  # px per frame: faster than anyone walks (2.2 m/s = 2.2 px), so a respawn
+TELEPORT_PX = 6.0  # px per frame: faster than anyone walks (2.2 m/s is 4.4 px a frame), so a respawn
 
 
 def identity_tracks(frames: list[np.ndarray], ids: list[np.ndarray], now: tuple[np.ndarray, np.ndarray] | None = None,
@@ -85,17 +100,48 @@ def identity_tracks(frames: list[np.ndarray], ids: list[np.ndarray], now: tuple[
     return np.array(pos).reshape(-1, 2), np.array(vel).reshape(-1, 2)
 
 
+def mend(pos: np.ndarray, vel: np.ndarray, ref_pos: np.ndarray, ref_vel: np.ndarray, kinds: set[str]
+         ) -> tuple[np.ndarray, np.ndarray]:
+    """The online tracks ``pos``, ``vel`` (px, px/frame) with the failures ``kinds`` (``standing``,
+    ``velocity``, ``missing``, ``spurious``) mended from the identity tracks ``ref_pos``, ``ref_vel``."""
+    pos, vel = pos.copy(), vel.copy()
+    d = np.hypot(ref_pos[:, None, 0] - pos[None, :, 0], ref_pos[:, None, 1] - pos[None, :, 1])  # (R, O)
+    has_near = (d < MATCH_PX).any(1) if d.size else np.zeros(len(ref_pos), bool)  # (R,)
+    for i in np.flatnonzero(has_near):  # the nearest online track of each identity track near one
+        j = int(np.argmin(d[i]))
+        standing = not vel[j].any()
+        wrong = np.hypot(*(vel[j] - ref_vel[i])) > VELOCITY_OK_PX
+        if (standing and "standing" in kinds) or (not standing and wrong and "velocity" in kinds):
+            vel[j] = ref_vel[i]
+    keep = np.ones(len(pos), bool)
+    if "spurious" in kinds:
+        keep = (d < MATCH_PX).any(0) if d.size else np.zeros(len(pos), bool)
+    pos, vel = pos[keep], vel[keep]
+    if "missing" in kinds:
+        pos, vel = np.concatenate([pos, ref_pos[~has_near]]), np.concatenate([vel, ref_vel[~has_near]])
+    return pos, vel
+
+
 class CeilingEnv(CrowdNavEnv):
-    """CrowdNav-v0 whose ``obs["forecast"]`` is the straight-line forecast of :func:`identity_tracks`."""
+    """CrowdNav-v0 whose ``obs["forecast"]`` is the straight-line forecast of :func:`identity_tracks`
+    (or, for a ``mend_*`` variant, of the online tracker's tracks mended from them)."""
 
     def __init__(self, variant: str, **kwargs) -> None:
-        if variant not in VARIANTS[1:]:
-            raise ValueError(f"variant {variant!r}; valid: {VARIANTS[1:]}")
+        valid = VARIANTS[1:] + MENDS
+        if variant not in valid:
+            raise ValueError(f"variant {variant!r}; valid: {valid}")
         super().__init__(**kwargs)
         self.variant = variant
+        self.tracker = OnlineTrackerForecaster()
 
     def _observation(self) -> dict[str, np.ndarray]:
         obs = super()._observation()
+        if self.variant.startswith("mend_"):
+            frames = self.detections_px()
+            pos, vel, _ = self.tracker.tracks(frames)
+            kinds = {"standing", "velocity", "missing", "spurious"} if self.variant == "mend_all" else {self.variant[5:]}
+            pos, vel = mend(pos, vel, *identity_tracks(frames, self.detection_ids()), kinds)
+            return {**obs, "forecast": self._draw(pos, vel)}
         now = None
         if self.variant != "ids":
             pos_m, active = self.true_positions()
@@ -103,9 +149,12 @@ class CeilingEnv(CrowdNavEnv):
             now = (self.grid.world_to_px(pos_m[present]), present)
         pos, vel = identity_tracks(self.detections_px(), self.detection_ids(), now,
                                    position_now=self.variant == "ids+position_now")
+        return {**obs, "forecast": self._draw(pos, vel)}
+
+    def _draw(self, pos: np.ndarray, vel: np.ndarray) -> np.ndarray:
+        """The straight-line forecast of tracks (px, px/frame), drawn as the online tracker's."""
         size = self.grid.size_px
-        obs["forecast"] = np.stack([rasterize_px(pos + (k + 1) * vel, size, size) for k in range(T_PRED)])
-        return obs
+        return np.stack([rasterize_px(pos + (k + 1) * vel, size, size) for k in range(T_PRED)])
 
 
 _JOB: dict = {}
@@ -123,7 +172,8 @@ def _run(seeds: list[int]) -> list[dict]:
 
 
 LABELS = {"online": "online tracker (links detections itself)", "ids": "perfect association",
-          "ids+position_now": "+ where the tracked are now", "ids+frame_now": "+ the latest frame complete"}
+          "ids+position_now": "+ where the tracked are now", "ids+frame_now": "+ the latest frame complete",
+          **{m: f"online, {m[5:]} mended" for m in MENDS}}
 
 
 def plot(records_path: Path, out: Path, seeds: str = "1000-1499") -> Path:
@@ -163,7 +213,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--miss-rate", type=float, default=0.3)
     ap.add_argument("--miss-mode", default="iid", choices=("iid", "track"),
                     help="per-frame misses, or persistent dropouts (CrowdNavEnv's miss_mode)")
-    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
+    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS + MENDS,
+                    help="which tracks (the first is paired with the others if it is 'online')")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", type=Path, help="write every variant's rates and per-seed outcomes here "
                     "(the format of docs/records/tracking_ceiling.json)")

@@ -5,7 +5,7 @@ import pytest
 
 from agents.evaluate import run_episode
 from agents.planners import make_planner
-from benchmarks.experiments.tracking_ceiling import PLANNER, CeilingEnv, identity_tracks
+from benchmarks.experiments.tracking_ceiling import MENDS, PLANNER, CeilingEnv, identity_tracks, mend
 from crowdnav_env.online_tracker import OnlineTrackerForecaster
 
 
@@ -57,7 +57,7 @@ def test_the_true_latest_frame_places_and_steers_the_missed():
 
 
 def test_an_episode_runs_on_every_variant_and_an_unknown_one_is_refused():
-    for variant in ("ids", "ids+position_now", "ids+frame_now"):
+    for variant in ("ids", "ids+position_now", "ids+frame_now", "mend_all"):
         env = CeilingEnv(variant, miss_rate=0.3)
         ep = run_episode(env, make_planner(PLANNER), 1)
         assert ep["outcome"] in ("success", "collision", "timeout") and ep["steps"] > 0
@@ -99,6 +99,10 @@ def test_the_record_behind_docs_navigation_md():
     rec = next(r for r in published["records"] if r["agent"] == PLANNER and r["first_seed"] == 1500)
     assert second["variants"]["online"]["outcomes"] == rec["outcomes"].lower()
     assert second["variants"]["ids"]["vs_online"]["p_value"] < 0.05
+    # the partial oracles at 0.5: the spurious tracks cost nothing, the other failures together a lot
+    mends = next(r for r in runs if (r["seeds"], r["miss_rate"]) == ("0-499", 0.5))["variants"]
+    assert mends["mend_spurious"]["vs_online"]["p_value"] > 0.5 and mends["mend_all"]["vs_online"]["p_value"] < 1e-10
+    assert all(mends[m]["vs_online"]["p_value"] < 0.05 for m in ("mend_standing", "mend_velocity", "mend_missing"))
 
 
 def test_the_figure_is_drawn_from_the_records_and_a_file_without_iid_runs_is_refused(tmp_path):
@@ -114,3 +118,25 @@ def test_the_figure_is_drawn_from_the_records_and_a_file_without_iid_runs_is_ref
     (tmp_path / "track.json").write_text(json.dumps(runs))
     with pytest.raises(ValueError, match="no iid runs"):
         plot(tmp_path / "track.json", tmp_path / "x.png")
+
+
+def test_mending_fixes_one_kind_of_failure_at_a_time():
+    ref_pos = np.array([[10.0, 10.0], [20.0, 20.0], [30.0, 30.0], [40.0, 40.0]])
+    ref_vel = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [2.0, 0.0]])
+    # online: person 0 right, person 1 standing (a broken track), person 2 with a wrong velocity,
+    # person 3 missing, and a spurious track far from everyone
+    pos = np.array([[10.2, 10.0], [20.0, 20.3], [30.0, 30.0], [60.0, 5.0]])
+    vel = np.array([[1.1, 0.0], [0.0, 0.0], [-1.0, 1.0], [1.0, 1.0]])
+    p, v = mend(pos, vel, ref_pos, ref_vel, {"standing"})
+    np.testing.assert_allclose(v, [[1.1, 0.0], [0.0, 1.0], [-1.0, 1.0], [1.0, 1.0]])  # only the standing one
+    p, v = mend(pos, vel, ref_pos, ref_vel, {"velocity"})
+    np.testing.assert_allclose(v, [[1.1, 0.0], [0.0, 0.0], [1.0, 1.0], [1.0, 1.0]])  # 0.1 px off is not wrong
+    p, v = mend(pos, vel, ref_pos, ref_vel, {"missing"})
+    assert len(p) == 5 and (p[-1] == [40.0, 40.0]).all() and (v[-1] == [2.0, 0.0]).all()
+    p, v = mend(pos, vel, ref_pos, ref_vel, {"spurious"})
+    np.testing.assert_allclose(p, pos[:3])
+    p, v = mend(pos, vel, ref_pos, ref_vel, {"standing", "velocity", "missing", "spurious"})
+    np.testing.assert_allclose(v, [[1.1, 0.0], [0.0, 1.0], [1.0, 1.0], [2.0, 0.0]])
+    p, v = mend(np.zeros((0, 2)), np.zeros((0, 2)), ref_pos, ref_vel, {"missing", "spurious"})
+    np.testing.assert_allclose(p, ref_pos)  # no online track at all: every identity track added
+    assert set(MENDS) == {"mend_standing", "mend_velocity", "mend_missing", "mend_spurious", "mend_all"}
