@@ -344,7 +344,8 @@ class CrowdNavEnv(gym.Env):
 
     def true_positions(self) -> tuple[np.ndarray, np.ndarray]:
         """Every pedestrian now, detected or not: positions ``(N, 2)`` in metres, indexed as
-        :meth:`detection_ids`, and whether each one is in the scene ``(N,)``. Ground truth."""
+        :meth:`detection_ids`, and whether each one is in the scene ``(N,)``. Ground truth, so that a
+        benchmark can measure what knowing where the missed people are would be worth to a planner."""
         pos, active, _ = self._observed()[-1]
         return pos.copy(), active.copy()
 

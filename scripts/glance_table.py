@@ -19,23 +19,23 @@ RECORDS = ROOT / "docs/records"
 
 # (what it is, agent, records file)
 ROWS: list[tuple[str, str, str]] = [
-    ("`straight`: heads for the goal, avoids nobody", "straight", "navigation_500.json"),
-    ("`reactive`: avoids the density seen now", "reactive", "navigation_500.json"),
+    ("heads for the goal, avoids nobody", "straight", "navigation_500.json"),
+    ("avoids the density seen now", "reactive", "navigation_500.json"),
     ("sampling MPC + constant velocity on the detections", "forecast_mpc_constant_velocity", "navigation_500.json"),
     ("sampling MPC + CrowdMAC (the paper's model, maps only)", "forecast_mpc", "navigation_500.json"),
-    ("sampling MPC + CrowdMAC reading the coasting tracker (`crowdmac_tracks`)", "forecast_mpc_crowdmac_tracks",
+    ("sampling MPC + CrowdMAC reading the coasting tracker", "forecast_mpc_crowdmac_tracks",
      "navigation_500.json"),
-    ("sampling MPC + the online tracker, its caution tuned (`constant_velocity_online`)",
+    ("sampling MPC + the online tracker, its caution tuned",
      "forecast_mpc_constant_velocity_online_tuned", "online_tracker_tuned.json"),
     ("sampling MPC + the true future (oracle)", "forecast_mpc_oracle", "navigation_500.json"),
-    ("CNN PPO on past maps (`ppo_past`)", "ppo_past", "navigation_500.json"),
-    ("CNN PPO on past maps + `crowdmac_tracks` forecasts (`ppo_crowdmac_tracks`)", "ppo_crowdmac_tracks",
+    ("CNN PPO on past maps", "ppo_past", "navigation_500.json"),
+    ("CNN PPO on past maps + CrowdMAC reading the coasting tracker", "ppo_crowdmac_tracks",
      "navigation_500.json"),
-    ("CNN PPO on past maps + the true future (`ppo_oracle`)", "ppo_oracle", "navigation_500.json"),
-    ("plan policy, imitation then PPO, on past maps (`dagger_ppo_plan_past`)", "dagger_ppo_plan_past",
+    ("CNN PPO on past maps + the true future", "ppo_oracle", "navigation_500.json"),
+    ("plan policy, imitation then PPO, on the current map held still", "dagger_ppo_plan_past",
      "plan_dagger_fp32.json"),
-    ("the same on `crowdmac_tracks` forecasts", "dagger_ppo_plan_crowdmac_tracks", "plan_dagger_fp32.json"),
-    ("the same on the online tracker's forecasts", "dagger_ppo_plan_constant_velocity_online", "dagger_online.json"),
+    ("the same on CrowdMAC reading the coasting tracker", "dagger_ppo_plan_crowdmac_tracks", "plan_dagger_fp32.json"),
+    ("the same on the online tracker's forecast", "dagger_ppo_plan_constant_velocity_online", "dagger_online.json"),
     ("the same on the true future", "dagger_ppo_plan_oracle", "plan_dagger_fp32.json"),
 ]
 RATES = (0.0, 0.3)
@@ -59,16 +59,28 @@ def _pct(values: list[float]) -> str:
     return f"{100 * lo:.1f}%" if lo == hi else f"{100 * lo:.1f}–{100 * hi:.1f}%"
 
 
+def _training_seeds(file: str, agent: str, recs: list[dict]) -> list:
+    """The training seeds of an agent's records at one miss rate; ValueError if one is listed twice."""
+    seeds = [r.get("training_seed") for r in recs]
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"{RECORDS / file}: {agent!r} has two records of one training seed at one miss rate")
+    return seeds
+
+
 def table() -> str:
     """The Markdown table (header, separator, one line per :data:`ROWS` entry)."""
-    lines = ["| agent or planner | seeds | collisions, miss 0 | collisions, miss 0.3 | arrivals, miss 0 |",
-             "|---|---|---|---|---|"]
+    header = ("agent or planner", "name", "training seeds", "collisions, miss 0", "collisions, miss 0.3",
+              "arrivals, miss 0")
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for label, agent, file in ROWS:
         by_rate = {rate: _records(file, agent, rate) for rate in RATES}
-        seeds = len(by_rate[0.0])
+        seeds = {rate: _training_seeds(file, agent, recs) for rate, recs in by_rate.items()}
+        if len({tuple(s) for s in seeds.values()}) > 1:
+            raise ValueError(f"{RECORDS / file}: {agent!r} has other training seeds at other miss rates: {seeds}")
+        n = len(seeds[RATES[0]])
         cells = [_pct([r["collision_rate"] for r in by_rate[rate]]) for rate in RATES]
         arrivals = _pct([r["success_rate"] for r in by_rate[0.0]])
-        lines.append(f"| {label} | {seeds if seeds > 1 else '–'} | {cells[0]} | {cells[1]} | {arrivals} |")
+        lines.append(f"| {label} | `{agent}` | {n if n > 1 else '–'} | {cells[0]} | {cells[1]} | {arrivals} |")
     return "\n".join(lines)
 
 

@@ -26,12 +26,12 @@ same person), to show which failures cost collisions:
 
 * ``mend_standing``: a track without velocity (just opened: its person's track broke) gets the
   identity track's velocity;
-* ``mend_velocity``: a moving track whose velocity is off by more than ``VELOCITY_OK_PX`` gets it;
+* ``mend_velocity``: a moving track whose velocity is off by more than ``VELOCITY_OK_PX_PER_FRAME`` gets it;
 * ``mend_missing``: an identity track with no online track near it is added;
 * ``mend_spurious``: an online track with no identity track near it is removed;
 * ``mend_all``: all four.
 A pedestrian's index is reused when they respawn on the far side, so an identity's history is cut at
-any jump faster than ``TELEPORT_PX`` per frame.
+any jump faster than ``TELEPORT_PX_PER_FRAME`` per frame.
 """
 from __future__ import annotations
 
@@ -53,9 +53,10 @@ PLANNER = "forecast_mpc_constant_velocity_online_tuned"
 VARIANTS = ("online", "ids", "ids+position_now", "ids+frame_now")
 MENDS = ("mend_standing", "mend_velocity", "mend_missing", "mend_spurious", "mend_all")
 MATCH_PX = 1.0  # an online track this close to an identity track is taken to be that person
-VELOCITY_OK_PX = 0.5  # px per frame (0.25 m/s): a velocity further off than this is wrong
-COAST_FRAMES = 3  # as OnlineTrackerForecaster
-TELEPORT_PX = 6.0  # px per frame: faster than anyone walks (2.2 m/s is 4.4 px a frame), so a respawn
+MEND_KINDS = {"standing", "velocity", "missing", "spurious"}
+VELOCITY_OK_PX_PER_FRAME = 0.5  # (0.25 m/s): a velocity further off than this is wrong
+COAST_FRAMES = OnlineTrackerForecaster().coast_frames  # the identity tracks coast as the online tracker's
+TELEPORT_PX_PER_FRAME = 6.0  # faster than anyone walks (2.2 m/s is 4.4 px a frame), so a respawn
 
 
 def identity_tracks(frames: list[np.ndarray], ids: list[np.ndarray], now: tuple[np.ndarray, np.ndarray] | None = None,
@@ -70,11 +71,11 @@ def identity_tracks(frames: list[np.ndarray], ids: list[np.ndarray], now: tuple[
     last = len(frames) - 1
     hist: dict[int, list[tuple[int, np.ndarray]]] = {}
     for t, (pts, who) in enumerate(zip(frames, ids, strict=True)):
-        for p, i in zip(np.asarray(pts, dtype=np.float64).reshape(-1, 2), who):
+        for p, i in zip(np.asarray(pts, dtype=np.float64).reshape(-1, 2), who, strict=True):
             if i < 0:
                 continue
             h = hist.setdefault(int(i), [])
-            if h and np.hypot(*(p - h[-1][1])) > TELEPORT_PX * (t - h[-1][0]):
+            if h and np.hypot(*(p - h[-1][1])) > TELEPORT_PX_PER_FRAME * (t - h[-1][0]):
                 h.clear()  # respawned: a new person under the same index
             h.append((t, p))
     where_now = {} if now is None or not position_now else dict(zip(now[1].tolist(), now[0]))
@@ -92,7 +93,7 @@ def identity_tracks(frames: list[np.ndarray], ids: list[np.ndarray], now: tuple[
             t0, p0 = h[-2]
             v = (p1 - p0) / (t1 - t0)
         now_i = where_now.get(i)
-        if now_i is not None and np.hypot(*(now_i - p1)) <= TELEPORT_PX * gap:  # not respawned since
+        if now_i is not None and np.hypot(*(now_i - p1)) <= TELEPORT_PX_PER_FRAME * max(gap, 1):  # not respawned since
             pos.append(now_i)
         else:
             pos.append(p1 + gap * v)
@@ -100,22 +101,27 @@ def identity_tracks(frames: list[np.ndarray], ids: list[np.ndarray], now: tuple[
     return np.array(pos).reshape(-1, 2), np.array(vel).reshape(-1, 2)
 
 
-def mend(pos: np.ndarray, vel: np.ndarray, ref_pos: np.ndarray, ref_vel: np.ndarray, kinds: set[str]
-         ) -> tuple[np.ndarray, np.ndarray]:
+def mend(pos: np.ndarray, vel: np.ndarray, ref_pos: np.ndarray, ref_vel: np.ndarray, kinds: set[str],
+         match_px: float = MATCH_PX) -> tuple[np.ndarray, np.ndarray]:
     """The online tracks ``pos``, ``vel`` (px, px/frame) with the failures ``kinds`` (``standing``,
-    ``velocity``, ``missing``, ``spurious``) mended from the identity tracks ``ref_pos``, ``ref_vel``."""
+    ``velocity``, ``missing``, ``spurious``) mended from the identity tracks ``ref_pos``, ``ref_vel``;
+    an online track within ``match_px`` of an identity track is taken to be that person.
+
+    Why one kind at a time: mending one and leaving the rest shows what that failure alone costs the
+    planner, which is what a tracker developer needs to know before choosing what to improve."""
+    unknown = set(kinds) - MEND_KINDS
+    if unknown:
+        raise ValueError(f"unknown failure kinds {sorted(unknown)}; valid: {sorted(MEND_KINDS)}")
     pos, vel = pos.copy(), vel.copy()
     d = np.hypot(ref_pos[:, None, 0] - pos[None, :, 0], ref_pos[:, None, 1] - pos[None, :, 1])  # (R, O)
-    has_near = (d < MATCH_PX).any(1) if d.size else np.zeros(len(ref_pos), bool)  # (R,)
+    has_near = (d < match_px).any(1)  # (R,); all False when there are no online tracks
     for i in np.flatnonzero(has_near):  # the nearest online track of each identity track near one
         j = int(np.argmin(d[i]))
         standing = not vel[j].any()
-        wrong = np.hypot(*(vel[j] - ref_vel[i])) > VELOCITY_OK_PX
+        wrong = np.hypot(*(vel[j] - ref_vel[i])) > VELOCITY_OK_PX_PER_FRAME
         if (standing and "standing" in kinds) or (not standing and wrong and "velocity" in kinds):
             vel[j] = ref_vel[i]
-    keep = np.ones(len(pos), bool)
-    if "spurious" in kinds:
-        keep = (d < MATCH_PX).any(0) if d.size else np.zeros(len(pos), bool)
+    keep = (d < match_px).any(0) if "spurious" in kinds else np.ones(len(pos), bool)  # (O,)
     pos, vel = pos[keep], vel[keep]
     if "missing" in kinds:
         pos, vel = np.concatenate([pos, ref_pos[~has_near]]), np.concatenate([vel, ref_vel[~has_near]])
@@ -126,12 +132,14 @@ class CeilingEnv(CrowdNavEnv):
     """CrowdNav-v0 whose ``obs["forecast"]`` is the straight-line forecast of :func:`identity_tracks`
     (or, for a ``mend_*`` variant, of the online tracker's tracks mended from them)."""
 
-    def __init__(self, variant: str, **kwargs) -> None:
+    def __init__(self, variant: str, match_px: float = MATCH_PX, **kwargs) -> None:
         valid = VARIANTS[1:] + MENDS
         if variant not in valid:
             raise ValueError(f"variant {variant!r}; valid: {valid}")
+        if not match_px > 0:
+            raise ValueError(f"match_px={match_px!r}: must be > 0")
         super().__init__(**kwargs)
-        self.variant = variant
+        self.variant, self.match_px = variant, float(match_px)
         self.tracker = OnlineTrackerForecaster()
 
     def _observation(self) -> dict[str, np.ndarray]:
@@ -139,8 +147,8 @@ class CeilingEnv(CrowdNavEnv):
         if self.variant.startswith("mend_"):
             frames = self.detections_px()
             pos, vel, _ = self.tracker.tracks(frames)
-            kinds = {"standing", "velocity", "missing", "spurious"} if self.variant == "mend_all" else {self.variant[5:]}
-            pos, vel = mend(pos, vel, *identity_tracks(frames, self.detection_ids()), kinds)
+            kinds = MEND_KINDS if self.variant == "mend_all" else {self.variant[5:]}
+            pos, vel = mend(pos, vel, *identity_tracks(frames, self.detection_ids()), kinds, self.match_px)
             return {**obs, "forecast": self._draw(pos, vel)}
         now = None
         if self.variant != "ids":
@@ -160,11 +168,11 @@ class CeilingEnv(CrowdNavEnv):
 _JOB: dict = {}
 
 
-def _init(variant: str, miss_rate: float, miss_mode: str) -> None:
+def _init(variant: str, miss_rate: float, miss_mode: str, match_px: float) -> None:
     _JOB["planner"] = make_planner(PLANNER)
     kw = {"miss_rate": miss_rate, "miss_mode": miss_mode}
     _JOB["env"] = (CrowdNavEnv(forecaster="constant_velocity_online", **kw) if variant == "online"
-                   else CeilingEnv(variant, **kw))
+                   else CeilingEnv(variant, match_px=match_px, **kw))
 
 
 def _run(seeds: list[int]) -> list[dict]:
@@ -176,15 +184,29 @@ LABELS = {"online": "online tracker (links detections itself)", "ids": "perfect 
           **{m: f"online, {m[5:]} mended" for m in MENDS}}
 
 
+def read_runs(path: Path) -> list[dict]:
+    """The runs of a records file (a list of runs, as ``--json`` writes them; one run alone is taken
+    too); ValueError naming the file if it is not one."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{path}: not a readable JSON file ({exc})") from None
+    runs = [data] if isinstance(data, dict) else data
+    need = {"seeds", "miss_mode", "miss_rate", "variants"}
+    if not isinstance(runs, list) or not all(isinstance(r, dict) and need <= set(r) for r in runs):
+        raise ValueError(f"{path}: not a tracking_ceiling records file (each run needs the keys {sorted(need)})")
+    return runs
+
+
 def plot(records_path: Path, out: Path, seeds: str = "1000-1499") -> Path:
-    """Collision rate against iid miss rate, one line per variant, from a records file (a list of runs as
-    ``--json`` writes them), with 95% Wilson intervals; the oracle planner's level is not drawn (1.0%)."""
+    """Collision rate against iid miss rate, one line per variant, from a records file (:func:`read_runs`),
+    with 95% Wilson intervals; the oracle planner's level is not drawn (1.0%)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    runs = [r for r in json.loads(Path(records_path).read_text()) if r["seeds"] == seeds and r["miss_mode"] == "iid"]
+    runs = [r for r in read_runs(records_path) if r["seeds"] == seeds and r["miss_mode"] == "iid"]
     if not runs:
         raise ValueError(f"{records_path}: no iid runs on seeds {seeds}")
     runs.sort(key=lambda r: r["miss_rate"])
@@ -216,8 +238,10 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS + MENDS,
                     help="which tracks (the first is paired with the others if it is 'online')")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--json", type=Path, help="write every variant's rates and per-seed outcomes here "
-                    "(the format of docs/records/tracking_ceiling.json)")
+    ap.add_argument("--match-px", type=float, default=MATCH_PX,
+                    help="mend_* variants: an online track this close (px) to an identity track is that person")
+    ap.add_argument("--json", type=Path, help="write this run (every variant's rates and per-seed outcomes) here, "
+                    "as a list of one run: the format of docs/records/tracking_ceiling.json")
     ap.add_argument("--plot", type=Path, metavar="RECORDS",
                     help="only draw RECORDS (a list of runs) as collisions against miss rate, next to it as .png")
     args = ap.parse_args(argv)
@@ -225,10 +249,15 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"wrote {plot(args.plot, args.plot.with_suffix('.png'))}")
         return {}
     seeds = parse_seeds(args.seeds)
-    out = {"planner": PLANNER, "miss_rate": args.miss_rate, "miss_mode": args.miss_mode, "seeds": args.seeds,
-           "variants": {}}
+    command = (f"python benchmarks/experiments/tracking_ceiling.py --seeds {args.seeds} --miss-rate {args.miss_rate:g}"
+               + (f" --miss-mode {args.miss_mode}" if args.miss_mode != "iid" else "")
+               + (f" --variants {' '.join(args.variants)}" if list(args.variants) != list(VARIANTS) else "")
+               + (f" --match-px {args.match_px:g}" if args.match_px != MATCH_PX else "") + " --json OUT")
+    out = {"planner": PLANNER, "miss_mode": args.miss_mode, "miss_rate": args.miss_rate, "seeds": args.seeds,
+           "match_px": args.match_px, "command": command, "variants": {}}
+    job = (args.miss_rate, args.miss_mode, args.match_px)
     for v in args.variants:
-        parts = spawn_map(_run, seed_chunks(seeds, args.workers), args.workers, _init, (v, args.miss_rate, args.miss_mode),
+        parts = spawn_map(_run, seed_chunks(seeds, args.workers), args.workers, _init, (v, *job),
                           desc=v, unit="episode", total=len(seeds), count=len)
         eps = [e for p in parts for e in p]
         n = len(eps)
@@ -246,10 +275,11 @@ def main(argv: list[str] | None = None) -> dict:
             test = mcnemar_exact([o == "c" for o in r["outcomes"]], [o == "c" for o in base["outcomes"]])
             r["vs_online"] = test
             pair = f"{test['a_only']} / {test['b_only']} (p = {test['p_value']:.2g})"
-        print(f"| {v} | {rt['collision']:.1%} [{ci[0]:.1%}, {ci[1]:.1%}] | {rt['success']:.1%} | {rt['timeout']:.1%} | {pair} |")
+        rates_text = f"{rt['collision']:.1%} [{ci[0]:.1%}, {ci[1]:.1%}] | {rt['success']:.1%} | {rt['timeout']:.1%}"
+        print(f"| {v} | {rates_text} | {pair} |")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(out, indent=1))
+        args.json.write_text(json.dumps([out], indent=1))
     return out
 
 

@@ -33,16 +33,16 @@ def test_identities_keep_a_newcomer_apart_where_the_online_tracker_makes_a_ghost
 def test_coasting_limit_one_offs_false_positives_and_respawns():
     pts, who = _walk([0, 1, 2], [np.array([5.0, 5.0]), np.array([30.0, 30.0]), np.array([60.0, 10.0])],
                      [np.array([1.0, 0.0])] * 3, missed={(t, 0) for t in range(4, 8)} | {(t, 2) for t in range(7)})
-    who[3] = np.append(who[3], -1)
-    pts[3] = np.vstack([pts[3], [[70.0, 70.0]]])  # a false positive
-    pts[6][who[6] == 1] = [75.0, 75.0]  # person 1 respawned far away: a new track from frame 6
-    pts[7][who[7] == 1] = [76.0, 75.0]
+    who[7] = np.append(who[7], -1)
+    pts[7] = np.vstack([pts[7], [[70.0, 70.0]]])  # a false positive in the latest frame: not a track
+    pts[7][who[7] == 1] = [75.0, 75.0]  # person 1 respawned far away in the latest frame: seen once
     pos, vel = identity_tracks(pts, who)
-    # person 0 missed 4 frames (> the 3 it may coast) is gone; person 2 seen once, now, stands still
-    assert len(pos) == 2
-    np.testing.assert_allclose(sorted(map(tuple, pos)), [(67.0, 10.0), (76.0, 75.0)])
-    np.testing.assert_allclose(vel[np.argmin(pos[:, 0])], [0.0, 0.0])
-    np.testing.assert_allclose(vel[np.argmax(pos[:, 0])], [1.0, 0.0])
+    # person 0 missed 4 frames (> the 3 it may coast) is gone; persons 1 (respawned) and 2 are
+    # seen once, now, and stand still: no velocity from before the respawn
+    np.testing.assert_allclose(sorted(map(tuple, pos)), [(67.0, 10.0), (75.0, 75.0)])
+    np.testing.assert_allclose(vel, np.zeros((2, 2)))
+    with pytest.raises(ValueError):  # detections and identities out of step
+        identity_tracks(pts, [w[:-1] if len(w) else w for w in who])
 
 
 def test_the_true_latest_frame_places_and_steers_the_missed():
@@ -54,6 +54,9 @@ def test_the_true_latest_frame_places_and_steers_the_missed():
     pos, vel = identity_tracks(pts, who, now)
     np.testing.assert_allclose(pos, [[12.0, 7.0]])
     np.testing.assert_allclose(vel, [[1.0, 2.0]])  # from the last detection (11, 5) at frame 6 to now
+    # the index respawned far away since person 0 was last seen: the old track coasts on instead
+    pos, vel = identity_tracks(pts, who, (np.array([[70.0, 60.0]]), np.array([0])), position_now=True)
+    np.testing.assert_allclose(pos, [[12.0, 5.0]])
 
 
 def test_an_episode_runs_on_every_variant_and_an_unknown_one_is_refused():
@@ -83,25 +86,29 @@ def test_the_record_behind_docs_navigation_md():
             if name != "online":
                 test = mcnemar_exact([o == "c" for o in v["outcomes"]], [o == "c" for o in base])
                 assert test == v["vs_online"]
-    test03 = next(r for r in runs if (r["seeds"], r["miss_mode"], r["miss_rate"]) == ("1000-1499", "iid", 0.3))["variants"]
+    def run_of(seeds: str, mode: str, rate: float) -> dict:
+        return next(r for r in runs if (r["seeds"], r["miss_mode"], r["miss_rate"]) == (seeds, mode, rate))
+
+    test03 = run_of("1000-1499", "iid", 0.3)["variants"]
     rate = {k: v["rates"]["collision"] for k, v in test03.items()}
     assert rate["online"] > rate["ids"] > rate["ids+position_now"] > rate["ids+frame_now"]
     assert test03["ids"]["vs_online"]["p_value"] < 0.05
     # its baseline is the published planner, episode for episode
     published = json.loads((Path(__file__).resolve().parents[2] / "docs/records/online_tracker_tuned.json").read_text())
     for rate in (0.0, 0.3):
-        run = next(r for r in runs if (r["seeds"], r["miss_mode"], r["miss_rate"]) == ("1000-1499", "iid", rate))
+        run = run_of("1000-1499", "iid", rate)
         rec = next(r for r in published["records"] if r["miss_rate"] == rate and r["agent"] == PLANNER)
         assert run["variants"]["online"]["outcomes"] == rec["outcomes"].lower()
     # and on the second seed set, where perfect association helps too
-    second = next(r for r in runs if (r["seeds"], r["miss_mode"], r["miss_rate"]) == ("1500-1999", "iid", 0.3))
+    second = run_of("1500-1999", "iid", 0.3)
     published = json.loads((Path(__file__).resolve().parents[2] / "docs/records/dagger_online_second.json").read_text())
     rec = next(r for r in published["records"] if r["agent"] == PLANNER and r["first_seed"] == 1500)
     assert second["variants"]["online"]["outcomes"] == rec["outcomes"].lower()
     assert second["variants"]["ids"]["vs_online"]["p_value"] < 0.05
     # the partial oracles at 0.5: the spurious tracks cost nothing, the other failures together a lot
-    mends = next(r for r in runs if (r["seeds"], r["miss_rate"]) == ("0-499", 0.5))["variants"]
-    assert mends["mend_spurious"]["vs_online"]["p_value"] > 0.5 and mends["mend_all"]["vs_online"]["p_value"] < 1e-10
+    mends = next(r for r in runs if (r["seeds"], r["miss_rate"], r["match_px"]) == ("0-499", 0.5, 1.0))["variants"]
+    assert mends["mend_spurious"]["vs_online"]["p_value"] > 0.5
+    assert mends["mend_all"]["vs_online"]["p_value"] < 1e-10
     assert all(mends[m]["vs_online"]["p_value"] < 0.05 for m in ("mend_standing", "mend_velocity", "mend_missing"))
 
 
@@ -118,6 +125,9 @@ def test_the_figure_is_drawn_from_the_records_and_a_file_without_iid_runs_is_ref
     (tmp_path / "track.json").write_text(json.dumps(runs))
     with pytest.raises(ValueError, match="no iid runs"):
         plot(tmp_path / "track.json", tmp_path / "x.png")
+    (tmp_path / "bad.json").write_text(json.dumps([{"seeds": "0-9"}]))
+    with pytest.raises(ValueError, match="not a tracking_ceiling records file"):
+        plot(tmp_path / "bad.json", tmp_path / "x.png")
 
 
 def test_mending_fixes_one_kind_of_failure_at_a_time():
@@ -139,4 +149,8 @@ def test_mending_fixes_one_kind_of_failure_at_a_time():
     np.testing.assert_allclose(v, [[1.1, 0.0], [0.0, 1.0], [1.0, 1.0], [2.0, 0.0]])
     p, v = mend(np.zeros((0, 2)), np.zeros((0, 2)), ref_pos, ref_vel, {"missing", "spurious"})
     np.testing.assert_allclose(p, ref_pos)  # no online track at all: every identity track added
+    p, v = mend(pos, vel, ref_pos, ref_vel, {"missing"}, match_px=25.0)  # every identity track has one near
+    assert len(p) == 4
     assert set(MENDS) == {"mend_standing", "mend_velocity", "mend_missing", "mend_spurious", "mend_all"}
+    with pytest.raises(ValueError, match="unknown failure kinds"):
+        mend(pos, vel, ref_pos, ref_vel, {"velocit"})
