@@ -51,14 +51,19 @@ HEADS: dict[str, dict[str, bool | str]] = {
     "crowdmac_tracks_online": {"online": True}}
 
 
+def _head_file(name: str, refined: bool = False, tracks: bool = False, dropouts: bool = False,
+               online: bool = False):
+    """The refinement head that :func:`load_pretrained`'s switches load for weights ``name``, or None."""
+    tracks = tracks or dropouts or online
+    return refiner_path(name, tracks=tracks, dropouts=dropouts, online=online) if refined or tracks else None
+
+
 def head_shipped(forecaster: str, name: str = "sim") -> bool:
     """Whether the files that CrowdMAC variant ``forecaster`` (a key of :data:`HEADS`) loads from weights
-    ``name`` are shipped: the weights, and the refinement head its switches name (:func:`refiner_path`)."""
-    switches = HEADS[forecaster]
-    files = [weights_path(name)]
-    if any(switches.get(k) for k in ("refined", "tracks", "dropouts", "online")):
-        files.append(refiner_path(name, **{k: bool(switches.get(k)) for k in ("tracks", "dropouts", "online")}))
-    return all(f.exists() for f in files)
+    ``name`` are shipped: the weights, and the refinement head its switches name."""
+    switches = {k: bool(v) for k, v in HEADS[forecaster].items() if k != "tracker"}
+    head = _head_file(name, **switches)
+    return weights_path(name).exists() and (head is None or head.exists())
 
 
 def load_pretrained(name: str = "sim", refined: bool = False, tracks: bool = False, share_base: bool = False,
@@ -74,10 +79,10 @@ def load_pretrained(name: str = "sim", refined: bool = False, tracks: bool = Fal
     every forecaster of this process loaded so from weights ``name`` (at one dtype) runs one model
     and computes each base forecast once (``crowdmac.shared_base``; the same numbers)."""
     refiner, tracks = None, tracks or dropouts or online
-    if refined or tracks:
+    path = _head_file(name, refined, tracks, dropouts, online)
+    if path is not None:
         from crowdmac.refine import load_refiner  # noqa: PLC0415
 
-        path = refiner_path(name, tracks, dropouts, online)
         if not path.exists():
             raise ValueError(f"no refiner is shipped for CrowdMAC {name!r} (looked for {path.name})")
         refiner, base = load_refiner(path)

@@ -226,7 +226,13 @@ class ConstantVelocityForecaster:
                     masses: list[np.ndarray] | None = None) -> np.ndarray:
         """Forecast ``(t_pred, H, W)`` from detections: points ``(N_t, 2)`` in pixel (u, v), per frame;
         ``masses``: optional per-frame masses of those points (default 1 each)."""
-        pos, vel, wts = self.tracks(frames, masses)
+        return self.draw(frames, *self.tracks(frames, masses), height, width)
+
+    def draw(self, frames: list[np.ndarray], pos: np.ndarray, vel: np.ndarray, wts: np.ndarray | None,
+             height: int, width: int) -> np.ndarray:
+        """The forecast maps ``(t_pred, H, W)`` of tracks ``pos`` (px), ``vel`` (px/frame) with masses
+        ``wts`` (None: 1 each), moved on by :meth:`move`: how every tracker here turns tracks into maps,
+        so that tracks from elsewhere (a benchmark's ground-truth tracks) are drawn the same way."""
         out = np.zeros((self.t_pred, height, width), dtype=np.float32)
         if pos.shape[0]:
             for k, p in enumerate(self.move(frames, pos, vel)):

@@ -41,12 +41,17 @@ ROWS: list[tuple[str, str, str]] = [
 RATES = (0.0, 0.3)
 
 
-def _records(file: str, agent: str, miss_rate: float) -> list[dict]:
+def _load(file: str) -> list[dict]:
     path = RECORDS / file
     try:
-        recs = json.loads(path.read_text())["records"]
+        return json.loads(path.read_text())["records"]
     except (OSError, ValueError, KeyError) as exc:
         raise ValueError(f"{path}: not a records file ({exc})") from None
+
+
+def _records(recs: list[dict], file: str, agent: str, miss_rate: float) -> list[dict]:
+    """``agent``'s shipped 500-episode records at iid ``miss_rate`` on the test seeds, by training seed."""
+    path = RECORDS / file
     out = [r for r in recs if r["agent"] == agent and r["miss_rate"] == miss_rate and r["miss_mode"] == "iid"
            and r.get("first_seed", 1000) == 1000 and r["episodes"] == 500 and r.get("shipped", True)]
     if not out:
@@ -72,8 +77,9 @@ def table() -> str:
     header = ("agent or planner", "name", "training seeds", "collisions, miss 0", "collisions, miss 0.3",
               "arrivals, miss 0")
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    loaded = {file: _load(file) for file in {file for _, _, file in ROWS}}  # each file read once
     for label, agent, file in ROWS:
-        by_rate = {rate: _records(file, agent, rate) for rate in RATES}
+        by_rate = {rate: _records(loaded[file], file, agent, rate) for rate in RATES}
         seeds = {rate: _training_seeds(file, agent, recs) for rate, recs in by_rate.items()}
         if len({tuple(s) for s in seeds.values()}) > 1:
             raise ValueError(f"{RECORDS / file}: {agent!r} has other training seeds at other miss rates: {seeds}")

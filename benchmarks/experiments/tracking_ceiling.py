@@ -44,9 +44,7 @@ import numpy as np
 from agents.evaluate import mcnemar_exact, parse_seeds, run_episode, seed_chunks, wilson
 from agents.planners import make_planner
 from agents.workers import spawn_map
-from crowdnav_env.density import rasterize_px
 from crowdnav_env.env import CrowdNavEnv
-from crowdnav_env.forecasters import T_PRED
 from crowdnav_env.online_tracker import OnlineTrackerForecaster
 
 PLANNER = "forecast_mpc_constant_velocity_online_tuned"
@@ -149,20 +147,19 @@ class CeilingEnv(CrowdNavEnv):
             pos, vel, _ = self.tracker.tracks(frames)
             kinds = MEND_KINDS if self.variant == "mend_all" else {self.variant[5:]}
             pos, vel = mend(pos, vel, *identity_tracks(frames, self.detection_ids()), kinds, self.match_px)
-            return {**obs, "forecast": self._draw(pos, vel)}
+            return {**obs, "forecast": self._draw(frames, pos, vel)}
         now = None
         if self.variant != "ids":
             pos_m, active = self.true_positions()
             present = np.flatnonzero(active)
             now = (self.grid.world_to_px(pos_m[present]), present)
-        pos, vel = identity_tracks(self.detections_px(), self.detection_ids(), now,
-                                   position_now=self.variant == "ids+position_now")
-        return {**obs, "forecast": self._draw(pos, vel)}
+        frames = self.detections_px()
+        pos, vel = identity_tracks(frames, self.detection_ids(), now, position_now=self.variant == "ids+position_now")
+        return {**obs, "forecast": self._draw(frames, pos, vel)}
 
-    def _draw(self, pos: np.ndarray, vel: np.ndarray) -> np.ndarray:
-        """The straight-line forecast of tracks (px, px/frame), drawn as the online tracker's."""
-        size = self.grid.size_px
-        return np.stack([rasterize_px(pos + (k + 1) * vel, size, size) for k in range(T_PRED)])
+    def _draw(self, frames: list[np.ndarray], pos: np.ndarray, vel: np.ndarray) -> np.ndarray:
+        """Tracks (px, px/frame) as forecast maps, drawn by the online tracker itself."""
+        return self.tracker.draw(frames, pos, vel, None, self.grid.size_px, self.grid.size_px)
 
 
 _JOB: dict = {}
@@ -180,8 +177,7 @@ def _run(seeds: list[int]) -> list[dict]:
 
 
 LABELS = {"online": "online tracker (links detections itself)", "ids": "perfect association",
-          "ids+position_now": "+ where the tracked are now", "ids+frame_now": "+ the latest frame complete",
-          **{m: f"online, {m[5:]} mended" for m in MENDS}}
+          "ids+position_now": "+ where the tracked are now", "ids+frame_now": "+ the latest frame complete"}
 
 
 def read_runs(path: Path) -> list[dict]:
