@@ -70,6 +70,7 @@ def available(crowdmac: bool | None = None) -> list[str]:
              "forecast_mpc_constant_velocity_coast_tuned", "forecast_mpc_constant_velocity_online",
              "forecast_mpc_constant_velocity_online_tuned", "forecast_mpc_social_force", "forecast_mpc_social_force_tuned",
              "forecast_mpc_social_force_fit", "forecast_mpc_social_force_fit_tuned",
+             "forecast_mpc_social_force_fit_online", "forecast_mpc_social_force_fit_online_tuned",
              "forecast_mpc_oracle"]
     names += [planner for fc, planners in CROWDMAC_PLANNERS.items() if ready[fc] for planner in planners]
     bases = sorted({_split_seed(s)[0] for s in shipped()})

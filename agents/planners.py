@@ -333,6 +333,14 @@ SOCIAL_FORCE_FIT_TUNED = MPCParams(w_progress=1.0, w_hard=3.0)  # threshold 0.5,
 # docs/navigation.md.
 ONLINE_TUNED = MPCParams(w_progress=2.0, w_hard=3.0)  # threshold 0.5, discount 0.8, the candidates: as FORECAST_TUNED
 
+# The online tracker's tracks moved by the fitted social force (``forecast_mpc_social_force_fit_online_tuned``):
+# the trackers' grid and rule, 25 Dec, 2-core AMD EPYC: agents.tune --planner forecast_mpc_social_force_fit_online
+# --episodes 200 (seeds 0-199), one process per miss rate (runs/s43/tune_sfo_m*.jsonl), best mean success: 98.0 /
+# 89.0% success, 1.5 / 10.5% collisions at miss 0 / 0.3 (the shared setting 94.0 / 83.0%; ONLINE_TUNED's point
+# 99.0 / 85.0%, 1.5 points of mean success behind). Threshold 0.6 turned arrivals into collisions (6.5-9% at
+# miss 0, 16.5-21% at 0.3). On the test seeds: docs/navigation.md.
+SOCIAL_FORCE_FIT_ONLINE_TUNED = MPCParams(w_progress=3.0, w_hard=3.0)  # threshold 0.5, discount 0.8, the candidates: as FORECAST_TUNED
+
 # Planners whose name is not ``forecast_mpc_<forecaster>`` on FORECAST_TUNED: (params, forecaster).
 NAMED_PLANNERS: dict[str, tuple[MPCParams, str | None]] = {
     "reactive": (REACTIVE_TUNED, None),
@@ -352,6 +360,8 @@ NAMED_PLANNERS: dict[str, tuple[MPCParams, str | None]] = {
     "forecast_mpc_social_force_tuned": (SOCIAL_FORCE_TUNED, "social_force"),  # the coasting tracks, social force
     "forecast_mpc_social_force_fit_tuned": (SOCIAL_FORCE_FIT_TUNED, "social_force_fit"),  # desired velocities solved
     "forecast_mpc_constant_velocity_online_tuned": (ONLINE_TUNED, "constant_velocity_online"),  # tracks kept frame to frame
+    # the online tracker's tracks moved by the fitted social force, its own caution
+    "forecast_mpc_social_force_fit_online_tuned": (SOCIAL_FORCE_FIT_ONLINE_TUNED, "social_force_fit_online"),
 }
 
 

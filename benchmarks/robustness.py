@@ -54,7 +54,7 @@ SIM_MODES = ("iid", "track", "occlusion")
 LEARNED = ("crowdmac", "crowdmac_refined", "crowdmac_tracks", "crowdmac_tracks_dropouts", "crowdmac_tracks_online",
            "crowdmac_nomask", "convlstm")
 BASELINES = ("persistence", "mean", "flow", "constant_velocity", "constant_velocity_coast", "constant_velocity_online",
-             "social_force", "social_force_fit")
+             "social_force", "social_force_fit", "social_force_fit_online")
 DEFAULT_WINDOWS = 8  # per setting in the default run, sized for 5 minutes on a slow 2-core machine (docs/speed.md);
 # docs/results: 32
 

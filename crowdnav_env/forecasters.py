@@ -356,6 +356,8 @@ FORECASTERS: dict[str, Callable[[], Forecaster]] = {
     "social_force": _lazy("crowdnav_env.social_force_forecast", "SocialForceForecaster"),
     # the same, each person's desired velocity solved from the update instead of their mean velocity
     "social_force_fit": _lazy("crowdnav_env.social_force_fit", "SocialForceFitForecaster"),
+    # the online tracker's tracks (constant_velocity_online) moved by that fitted social force
+    "social_force_fit_online": _lazy("crowdnav_env.social_force_fit", "SocialForceFitOnlineForecaster"),
 }
 
 

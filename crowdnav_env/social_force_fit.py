@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .online_tracker import OnlineTrackerForecaster
 from .scenarios import PED_RADIUS_M
 from .simulation import FRAME_S, SUBSTEP_S
 from .social_force import RELAXATION_TIME_S, social_force_velocities
@@ -95,3 +96,31 @@ class SocialForceFitForecaster(SocialForceForecaster):
         their current fit towards their inferred desired velocity, at its speed."""
         desired, inferred = self.inferred_desired(frames, pos, vel)
         return self.future_positions(pos, vel, desired, exact_speed=inferred)
+
+
+class SocialForceFitOnlineForecaster(OnlineTrackerForecaster):
+    """``social_force_fit`` run from the online tracker's tracks instead of the coasting tracker's.
+
+    Why: the two gains come from different places. The online tracker (``constant_velocity_online``)
+    finds who is where now, coasting the people missed in the last frames; the fitted social force
+    moves them on better than a straight line once they are found (it knows the simulator's crowd
+    model, not the goals). Each alone was measured against the other's weakness: the social force
+    on the coasting tracker's tracks loses people under misses, the online tracker's straight lines
+    walk people through each other. Together, on the test seeds with the online tracker's caution
+    (``docs/navigation.md``), fewer collisions than the online tracker at miss 0 and at 30% misses.
+
+    The desired velocities are solved from each track's history found again by
+    :meth:`SocialForceForecaster.follow_back` (``mover``'s ``link_px``, up to its ``coast_frames``
+    missing frames in a row), not from the tracker's own assignments, which keep only the last
+    ``velocity_frames`` detections of a track.
+    """
+
+    name = "social_force_fit_online"
+
+    def __init__(self, mover: SocialForceFitForecaster | None = None, **tracker) -> None:  # tracker: the parent's
+        super().__init__(**tracker)
+        self.mover = SocialForceFitForecaster() if mover is None else mover
+
+    def move(self, frames: list[np.ndarray], pos: np.ndarray, vel: np.ndarray) -> np.ndarray:
+        """The online tracks' positions in each future frame ``(t_pred, N, 2)`` px, by ``mover``."""
+        return self.mover.move(frames, pos, vel)

@@ -50,6 +50,10 @@ coasting tracker between, at the caution tuned for it (``forecast_mpc_crowdmac_t
 ``runs/s38/eval`` (a second session on 24 Dec, ``CROWDMAC_DTYPE=fp32``); ``--set second_seeds_fp32``:
 that planner, the tuned coasting tracker and the tracks planner every step at its tuned caution on
 a second set of 500 seeds, 1500-1999 (used by no tuning or training), ``runs/s39/eval`` (25 Dec);
+``--set social_force_online`` / ``social_force_online_track`` / ``social_force_online_second``: the online
+tracker's tracks moved by the fitted social force (``forecast_mpc_social_force_fit_online`` and ``..._tuned``,
+one shared-forecast run per setting) under iid misses on the test seeds, under dropouts, and on the second
+seed set, ``runs/s43/test`` and ``runs/s43/second`` (25 Dec, ``agents.evaluate --workers 2``);
 ``--keep-recorded`` keeps the records whose folder was lost with its machine."""
 
 from __future__ import annotations
@@ -351,6 +355,25 @@ def sources_online_head_fp32() -> list[Source]:
     return _planner_sources(("forecast_mpc_crowdmac_tracks_online",), "s40/test/{name}_iid_{r:g}")
 
 
+SOCIAL_FORCE_ONLINE = ("forecast_mpc_social_force_fit_online", "forecast_mpc_social_force_fit_online_tuned")
+
+
+def sources_social_force_online() -> list[Source]:
+    """The online tracker's tracks moved by the fitted social force (``social_force_fit_online``), the shared
+    setting and its own caution, iid misses at 0, 0.3 and 0.5 (``runs/s43/test``, 25 Dec)."""
+    return _planner_sources(SOCIAL_FORCE_ONLINE, "s43/test/{name}_iid_{r:g}", rates=(0.0, 0.3, 0.5))
+
+
+def sources_social_force_online_track() -> list[Source]:
+    """The same under persistent dropouts (``--miss-mode track``, rate 0.3; ``runs/s43/test``)."""
+    return _planner_sources(SOCIAL_FORCE_ONLINE, "s43/test/{name}_track_{r:g}", rates=(0.3,))
+
+
+def sources_social_force_online_second() -> list[Source]:
+    """The same on the second seed set (1500-1999) at iid 0.3 (``runs/s43/second``)."""
+    return _planner_sources(SOCIAL_FORCE_ONLINE, "s43/second/{name}_m{r:g}", rates=(0.3,))
+
+
 SETS = {
     "fp32": (sources, "docs/records/navigation_500.json",
              "500-episode test records (seeds 1000-1499, crossing, iid misses), 2-core fp32 machine, 16-17 Dec 2026."),
@@ -489,10 +512,25 @@ SETS = {
                                  "(miss_mode track, rate 0.3, mean 5 frames), 2-core fp32 machine (AMD EPYC, AVX2), "
                                  "21 Dec 2026: forecast_mpc_crowdmac_tracks_dropouts with the shared planner setting "
                                  "and with TRACKS_TUNED, on the same forecasts."),
+    "social_force_online": (sources_social_force_online, "docs/records/social_force_online.json",
+                            "500-episode test records (seeds 1000-1499, crossing, iid misses at 0, 0.3 and 0.5), "
+                            "2-core AMD EPYC, 25 Dec 2026: "
+                            "forecast_mpc_social_force_fit_online (crowdnav_env.social_force_fit.SocialForceFitOnlineForecaster: "
+                            "the online tracker's tracks moved by the social force with each person's desired velocity "
+                            "solved from the crowd model) with the shared planner setting and with its own caution "
+                            "(SOCIAL_FORCE_FIT_ONLINE_TUNED, tuned on seeds 0-199), on the same forecasts."),
+    "social_force_online_track": (sources_social_force_online_track, "docs/records/social_force_online_track.json",
+                                  "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
+                                  "(miss_mode track, rate 0.3, mean 5 frames), 2-core AMD EPYC, 25 Dec 2026: "
+                                  "forecast_mpc_social_force_fit_online[_tuned]."),
+    "social_force_online_second": (sources_social_force_online_second, "docs/records/social_force_online_second.json",
+                                   "500-episode records on the second seed set (1500-1999, crossing, iid misses at "
+                                   "0.3), 2-core AMD EPYC, 25 Dec 2026: forecast_mpc_social_force_fit_online[_tuned]."),
 }
 MISS_MODE = {"track_misses_fp32": "track", "dropouts_head_track_fp32": "track", "online_tracker_track": "track",
-             "dagger_online_track": "track"}  # the sets not of iid misses
-FIRST_SEED = {"second_seeds_fp32": 1500, "dagger_online_second": 1500}  # the sets not on the test seeds 1000-1499
+             "dagger_online_track": "track", "social_force_online_track": "track"}  # the sets not of iid misses
+FIRST_SEED = {"second_seeds_fp32": 1500, "dagger_online_second": 1500,
+              "social_force_online_second": 1500}  # the sets not on the test seeds 1000-1499
 ABOUT_CODES = (" outcomes: one letter per seed in order (S success, C collision, T timeout); "
                "steps: the episode lengths (0.4 s each).")
 

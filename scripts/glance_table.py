@@ -27,6 +27,8 @@ ROWS: list[tuple[str, str, str]] = [
      "navigation_500.json"),
     ("sampling MPC + the online tracker, its caution tuned",
      "forecast_mpc_constant_velocity_online_tuned", "online_tracker_tuned.json"),
+    ("the same tracks moved by the social force (the simulator's crowd model), its caution tuned",
+     "forecast_mpc_social_force_fit_online_tuned", "social_force_online.json"),
     ("sampling MPC + the true future (oracle)", "forecast_mpc_oracle", "navigation_500.json"),
     ("CNN PPO on past maps", "ppo_past", "navigation_500.json"),
     ("CNN PPO on past maps + CrowdMAC reading the coasting tracker", "ppo_crowdmac_tracks",

@@ -32,6 +32,9 @@ PLAN_ONLINE = RECORDS.with_name("plan_online.json")
 DAGGER_ONLINE = RECORDS.with_name("dagger_online.json")
 DAGGER_ONLINE_TRACK = RECORDS.with_name("dagger_online_track.json")
 DAGGER_ONLINE_SECOND = RECORDS.with_name("dagger_online_second.json")  # seeds 1500-1999
+SOCIAL_FORCE_ONLINE = RECORDS.with_name("social_force_online.json")
+SOCIAL_FORCE_ONLINE_TRACK = RECORDS.with_name("social_force_online_track.json")
+SOCIAL_FORCE_ONLINE_SECOND = RECORDS.with_name("social_force_online_second.json")  # seeds 1500-1999
 KEYS = {"agent", "miss_mode", "miss_rate", "episodes", "success_rate", "collision_rate", "timeout_rate",
         "nav_time_s", "path_length_m", "min_distance_m", "discomfort_freq"}
 
@@ -81,17 +84,19 @@ def assert_rates(by_key: dict, quoted: dict) -> None:
                                   SOCIAL_FORCE_FIT, PLAN_POLICY, PLAN_DAGGER, FORECAST_EVERY,
                                   FORECAST_EVERY_TUNED, SECOND_SEEDS, ONLINE_TRACKER, ONLINE_TRACKER_TRACK,
                                   ONLINE_HEAD, ONLINE_TUNED, PLAN_ONLINE, DAGGER_ONLINE,
-                                  DAGGER_ONLINE_TRACK, DAGGER_ONLINE_SECOND],
+                                  DAGGER_ONLINE_TRACK, DAGGER_ONLINE_SECOND, SOCIAL_FORCE_ONLINE,
+                                  SOCIAL_FORCE_ONLINE_TRACK, SOCIAL_FORCE_ONLINE_SECOND],
                          ids=lambda p: p.name)
 def test_every_record_agrees_with_its_own_episodes(path):
     recs = records(path)
     assert len({(r["agent"], r["training_seed"], r["miss_rate"]) for r in recs}) == len(recs)
-    mode = "track" if path in (TRACK_MISSES, DROPOUTS_TRACK, ONLINE_TRACKER_TRACK, DAGGER_ONLINE_TRACK) else "iid"
-    rates = (0.0, 0.3, 0.5) if path in (ONLINE_TRACKER, DAGGER_ONLINE) else (0.0, 0.3)
+    mode = ("track" if path in (TRACK_MISSES, DROPOUTS_TRACK, ONLINE_TRACKER_TRACK, DAGGER_ONLINE_TRACK,
+                                SOCIAL_FORCE_ONLINE_TRACK) else "iid")
+    rates = (0.0, 0.3, 0.5) if path in (ONLINE_TRACKER, DAGGER_ONLINE, SOCIAL_FORCE_ONLINE) else (0.0, 0.3)
     n = 500
     for r in recs:
         assert KEYS <= set(r) and r["episodes"] == len(r["outcomes"]) == len(r["steps"]) == n
-        first = 1500 if path in (SECOND_SEEDS, DAGGER_ONLINE_SECOND) else 1000
+        first = 1500 if path in (SECOND_SEEDS, DAGGER_ONLINE_SECOND, SOCIAL_FORCE_ONLINE_SECOND) else 1000
         assert r["miss_mode"] == mode and r["first_seed"] == first and r["miss_rate"] in rates
         for code, key in (("S", "success_rate"), ("C", "collision_rate"), ("T", "timeout_rate")):
             assert r["outcomes"].count(code) / n == pytest.approx(r[key], abs=1e-12), (r["agent"], key)

@@ -54,7 +54,7 @@ def test_find_people_counts_two_people_standing_together():
 
 
 @pytest.mark.parametrize("name", ["persistence", "mean", "flow", "constant_velocity", "constant_velocity_coast",
-                                  "social_force", "social_force_fit"])
+                                  "social_force", "social_force_fit", "social_force_fit_online"])
 def test_baselines_follow_the_protocol_and_reject_bad_input(name):
     f = resolve_forecaster(name)
     past = np.random.default_rng(0).random((2, 8, 80, 80)).astype(np.float32) * 0.01

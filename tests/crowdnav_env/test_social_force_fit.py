@@ -7,7 +7,8 @@ from crowdnav_env.env import CrowdNavEnv
 from crowdnav_env.forecasters import resolve_forecaster
 from crowdnav_env.scenarios import PED_RADIUS_M
 from crowdnav_env.social_force import ANISOTROPY, PED_REPULSION_MPS2, PED_REPULSION_RANGE_M
-from crowdnav_env.social_force_fit import SocialForceFitForecaster, social_accelerations
+from crowdnav_env.online_tracker import OnlineTrackerForecaster
+from crowdnav_env.social_force_fit import SocialForceFitForecaster, SocialForceFitOnlineForecaster, social_accelerations
 from crowdnav_env.social_force_forecast import SocialForceForecaster
 
 
@@ -64,11 +65,12 @@ def test_a_track_without_three_detections_in_a_row_keeps_the_mean_velocity():
     np.testing.assert_allclose(fit.move(walk, pos, vel), SocialForceForecaster().move(walk, pos, vel), atol=1e-9)
 
 
-def test_social_force_fit_in_the_env_is_deterministic_and_named():
-    assert resolve_forecaster("social_force_fit").name == "social_force_fit"
+@pytest.mark.parametrize("name", ["social_force_fit", "social_force_fit_online"])
+def test_social_force_fit_in_the_env_is_deterministic_and_named(name):
+    assert resolve_forecaster(name).name == name
     runs = []
     for _ in range(2):
-        env = CrowdNavEnv(forecaster="social_force_fit", miss_rate=0.3)
+        env = CrowdNavEnv(forecaster=name, miss_rate=0.3)
         obs, _ = env.reset(seed=3)
         for _ in range(9):
             obs, *_ = env.step(np.zeros(2, np.float32))
@@ -85,3 +87,28 @@ def test_exact_speed_takes_the_desired_speed():
     fast = sf.future_positions(pos, vel, want)  # the larger of desired and current
     assert np.diff(slow[:, 0, 0])[-1] == pytest.approx(1.0, rel=0.02)
     assert np.diff(fast[:, 0, 0])[-1] == pytest.approx(2.0, rel=0.02)
+
+
+def test_fit_online_moves_the_online_trackers_tracks_by_the_fitted_social_force():
+    # two people walking head-on, 0.06 m off one line; the second is missed in the last frame
+    frames = [np.array([[10.0 + 2 * t, 40.0], [50.0 - 2 * t, 40.3]]) for t in range(8)]  # px, 2 px/frame
+    frames[-1] = frames[-1][:1]
+    both, online, fit = SocialForceFitOnlineForecaster(), OnlineTrackerForecaster(), SocialForceFitForecaster()
+    pos, vel, wts = both.tracks(frames)
+    for mine, theirs in zip((pos, vel, wts), online.tracks(frames)):
+        np.testing.assert_array_equal(mine, theirs)  # the online tracker's tracks, the missed one coasted
+    np.testing.assert_allclose(pos, [[24.0, 40.0], [36.0, 40.3]])
+    future = both.move(frames, pos, vel)  # (12, 2, 2) px
+    np.testing.assert_array_equal(future, fit.move(frames, pos, vel))
+    gap_px = lambda f: np.hypot(*(np.asarray(f)[:, 0] - np.asarray(f)[:, 1]).T).min()
+    radius_px = PED_RADIUS_M / WorldGrid().resolution_m
+    assert gap_px(online.move(frames, pos, vel)) < 0.5  # straight lines: through each other
+    assert gap_px(future) > radius_px  # the social force: they give way (measured 1.9 px, radius 1.5)
+    maps = both.from_points(frames, 80, 80)
+    assert maps.shape == (12, 80, 80) and maps[0].sum() == pytest.approx(2.0, rel=1e-3)
+
+
+def test_fit_online_takes_the_trackers_arguments_and_checks_them():
+    assert SocialForceFitOnlineForecaster(coast_frames=1).coast_frames == 1
+    with pytest.raises(ValueError, match="gate_px"):
+        SocialForceFitOnlineForecaster(gate_px=0)

@@ -1,0 +1,71 @@
+"""docs/records/social_force_online*.json: the online tracker's tracks moved by the fitted social force,
+against the recorded planners on the same seeds (docs/navigation.md, "The online tracker's tracks moved
+by the social force")."""
+
+import pytest
+
+from agents.compare import compare, episodes_from_records
+
+from .test_navigation_records import (DAGGER_ONLINE, DAGGER_ONLINE_SECOND, ONLINE_TRACKER, ONLINE_TRACKER_TRACK,
+                                      ONLINE_TUNED, RECORDS, SOCIAL_FORCE_FIT, records_of_set)
+
+SHARED = "forecast_mpc_social_force_fit_online"
+TUNED = "forecast_mpc_social_force_fit_online_tuned"
+ONLINE = "forecast_mpc_constant_velocity_online"
+# (this planner, other planner, its records file, miss rate): ((successes this only, other only), (collisions ...), collision p)
+QUOTED = {
+    (TUNED, f"{ONLINE}_tuned", ONLINE_TUNED, "0"): ((22, 7), (4, 19), 0.0026),
+    (TUNED, f"{ONLINE}_tuned", ONLINE_TUNED, "0.3"): ((56, 33), (30, 56), 0.0067),
+    (TUNED, "forecast_mpc_oracle", RECORDS, "0"): ((12, 5), (5, 4), 1.0),
+    (TUNED, "forecast_mpc_social_force_fit_tuned", SOCIAL_FORCE_FIT, "0"): ((22, 2), (2, 16), 0.0013),
+    (TUNED, "forecast_mpc_social_force_fit_tuned", SOCIAL_FORCE_FIT, "0.3"): ((149, 25), (26, 118), 3.4e-15),
+    (TUNED, ONLINE, ONLINE_TRACKER, "0.5"): ((79, 69), (71, 76), 0.74),
+    (SHARED, ONLINE, ONLINE_TRACKER, "0"): ((28, 14), (6, 12), 0.24),
+    (SHARED, ONLINE, ONLINE_TRACKER, "0.3"): ((61, 47), (34, 63), 0.0042),
+    (SHARED, ONLINE, ONLINE_TRACKER, "0.5"): ((60, 76), (77, 64), 0.31),
+    (TUNED, SHARED, None, "0"): ((22, 3), (2, 6), 0.29),
+}
+
+
+def _pair(a: str, path_a, b: str, path_b, rate: str) -> dict:
+    return compare(episodes_from_records(path_a, f"{a}:{rate}"), episodes_from_records(path_b, f"{b}:{rate}"))
+
+
+def test_the_social_force_on_the_online_tracks_gives_the_quoted_rates_and_paired_tests():
+    path, recs = records_of_set("social_force_online")
+    want = {(SHARED, 0.0): (0.018, 0.946, 0.036), (SHARED, 0.3): (0.120, 0.822, 0.058),
+            (SHARED, 0.5): (0.504, 0.478, 0.018), (TUNED, 0.0): (0.010, 0.984, 0.006),
+            (TUNED, 0.3): (0.120, 0.868, 0.012), (TUNED, 0.5): (0.468, 0.530, 0.002)}
+    assert set(recs) == set(want)
+    for key, rates in want.items():
+        r = recs[key]
+        assert (r["collision_rate"], r["success_rate"], r["timeout_rate"]) == pytest.approx(rates), key
+    for (me, other, other_path, rate), ((s_a, s_b), (c_a, c_b), p) in QUOTED.items():
+        res = _pair(me, path, other, other_path or path, rate)
+        assert (res["successes"]["a_only"], res["successes"]["b_only"]) == (s_a, s_b), (me, other, rate)
+        assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == (c_a, c_b), (me, other, rate)
+        assert res["collisions"]["p_value"] == pytest.approx(p, rel=0.06), (me, other, rate)
+    # at miss 0 it arrives as often as the oracle planner (98.4% against 97.0%), and more often than the online tracker
+    assert _pair(TUNED, path, "forecast_mpc_oracle", RECORDS, "0")["successes"]["p_value"] == pytest.approx(0.14, rel=0.06)
+    assert _pair(TUNED, path, f"{ONLINE}_tuned", ONLINE_TUNED, "0")["successes"]["p_value"] == pytest.approx(0.0081, rel=0.06)
+    # at 0.3 its collisions are level with the imitation-then-PPO agents on the online tracker (each seed)
+    for seed, (c_a, c_b) in {0: (39, 48), 1: (44, 61), 2: (44, 61)}.items():
+        res = _pair(TUNED, path, f"dagger_ppo_plan_constant_velocity_online_s{seed}", DAGGER_ONLINE, "0.3")
+        assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == (c_a, c_b) and res["collisions"]["p_value"] > 0.05
+
+
+def test_under_dropouts_and_on_the_second_seed_set():
+    path, recs = records_of_set("social_force_online_track")
+    assert all(r["miss_mode"] == "track" for r in recs.values())
+    assert {a: round(r["collision_rate"], 3) for (a, _), r in recs.items()} == {SHARED: 0.436, TUNED: 0.442}
+    for me, (c_a, c_b, p) in {SHARED: (56, 76, 0.098), TUNED: (56, 73, 0.16)}.items():
+        res = _pair(me, path, ONLINE, ONLINE_TRACKER_TRACK, "0.3")
+        assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == (c_a, c_b)
+        assert res["collisions"]["p_value"] == pytest.approx(p, rel=0.06)
+    path, recs = records_of_set("social_force_online_second")
+    assert all(r["first_seed"] == 1500 for r in recs.values())
+    assert {a: round(r["collision_rate"], 3) for (a, _), r in recs.items()} == {SHARED: 0.096, TUNED: 0.098}
+    for me, other, (c_a, c_b, p) in ((TUNED, f"{ONLINE}_tuned", (21, 40, 0.02)), (SHARED, ONLINE, (30, 43, 0.16))):
+        res = _pair(me, path, other, DAGGER_ONLINE_SECOND, "0.3")
+        assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == (c_a, c_b)
+        assert res["collisions"]["p_value"] == pytest.approx(p, rel=0.06)
