@@ -54,6 +54,8 @@ a second set of 500 seeds, 1500-1999 (used by no tuning or training), ``runs/s39
 tracker's tracks moved by the fitted social force (``forecast_mpc_social_force_fit_online`` and ``..._tuned``,
 one shared-forecast run per setting) under iid misses on the test seeds, under dropouts, and on the second
 seed set, ``runs/s43/test`` and ``runs/s43/second`` (25 Dec, ``agents.evaluate --workers 2``);
+``--set dagger_online_swap``: the shipped ``dagger_ppo_plan_constant_velocity_online`` s0-s2 evaluated on
+those forecasts instead of the ones they were trained on (``--forecaster social_force_fit_online``), ``runs/s43/swap``;
 ``--keep-recorded`` keeps the records whose folder was lost with its machine."""
 
 from __future__ import annotations
@@ -227,7 +229,9 @@ DAGGER_FORECASTS = ("past", "crowdmac_tracks", "oracle")
 RUN_NAMES = {**{f"dagger_plan_{fc}": f"dag8_plan_{fc}" for fc in DAGGER_FORECASTS},
              **{f"dagger_ppo_plan_{fc}": f"dag8ppo_plan_{fc}" for fc in DAGGER_FORECASTS},
              "ppo_plan_constant_velocity_online": "ppo_plan_online",  # runs/s40/agents/ppo_plan_online_s<seed>
-             "dagger_ppo_plan_constant_velocity_online_80k": "dagger_ppo_online_80k"}  # runs/s41/agents/..._s0
+             "dagger_ppo_plan_constant_velocity_online_80k": "dagger_ppo_online_80k",  # runs/s41/agents/..._s0
+             # evaluated by its shipped name with --forecaster social_force_fit_online (sources_dagger_online_swap)
+             "dagger_ppo_plan_constant_velocity_online@social_force_fit_online": "dagger_ppo_plan_constant_velocity_online"}
 
 
 def sources_plan_dagger_fp32() -> list[Source]:
@@ -372,6 +376,18 @@ def sources_social_force_online_track() -> list[Source]:
 def sources_social_force_online_second() -> list[Source]:
     """The same on the second seed set (1500-1999) at iid 0.3 (``runs/s43/second``)."""
     return _planner_sources(SOCIAL_FORCE_ONLINE, "s43/second/{name}_m{r:g}", rates=(0.3,))
+
+
+
+SWAPPED = "dagger_ppo_plan_constant_velocity_online@social_force_fit_online"
+
+
+def sources_dagger_online_swap() -> list[Source]:
+    """The shipped ``dagger_ppo_plan_constant_velocity_online`` s0-s2, trained on the online tracker's
+    forecasts, evaluated on ``social_force_fit_online`` forecasts instead (``agents.evaluate --forecaster
+    social_force_fit_online``), iid misses at 0 and 0.3 (``runs/s43/swap``, 25 Dec)."""
+    return [(SWAPPED, seed, False, {r: _pair(f"s43/swap/dagger_s{seed}_sfo_m{r:g}") for r in (0.0, 0.3)})
+            for seed in (0, 1, 2)]
 
 
 SETS = {
@@ -519,6 +535,11 @@ SETS = {
                             "the online tracker's tracks moved by the social force with each person's desired velocity "
                             "solved from the crowd model) with the shared planner setting and with its own caution "
                             "(SOCIAL_FORCE_FIT_ONLINE_TUNED, tuned on seeds 0-199), on the same forecasts."),
+    "dagger_online_swap": (sources_dagger_online_swap, "docs/records/dagger_online_swap.json",
+                           "500-episode test records (seeds 1000-1499, crossing, iid misses at 0 and 0.3), 2-core AMD "
+                           "EPYC, 25 Dec 2026: dagger_ppo_plan_constant_velocity_online s0-s2 (trained on the online "
+                           "tracker's forecasts, shipped) evaluated on social_force_fit_online forecasts "
+                           "(--forecaster social_force_fit_online; @social_force_fit_online)."),
     "social_force_online_track": (sources_social_force_online_track, "docs/records/social_force_online_track.json",
                                   "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
                                   "(miss_mode track, rate 0.3, mean 5 frames), 2-core AMD EPYC, 25 Dec 2026: "

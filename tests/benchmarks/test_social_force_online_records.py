@@ -4,10 +4,10 @@ by the social force")."""
 
 import pytest
 
-from agents.compare import compare, episodes_from_records
+from agents.compare import compare, episodes_from_records, pooled
 
 from .test_navigation_records import (DAGGER_ONLINE, DAGGER_ONLINE_SECOND, ONLINE_TRACKER, ONLINE_TRACKER_TRACK,
-                                      ONLINE_TUNED, RECORDS, SOCIAL_FORCE_FIT, records_of_set)
+                                      ONLINE_TUNED, RECORDS, SOCIAL_FORCE_FIT, records, records_of_set)
 
 SHARED = "forecast_mpc_social_force_fit_online"
 TUNED = "forecast_mpc_social_force_fit_online_tuned"
@@ -69,3 +69,32 @@ def test_under_dropouts_and_on_the_second_seed_set():
         res = _pair(me, path, other, DAGGER_ONLINE_SECOND, "0.3")
         assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == (c_a, c_b)
         assert res["collisions"]["p_value"] == pytest.approx(p, rel=0.06)
+
+
+SWAPPED = "dagger_ppo_plan_constant_velocity_online@social_force_fit_online"
+
+
+def test_the_imitation_then_ppo_agents_collide_less_on_these_forecasts_than_on_their_own():
+    """Trained on the online tracker's straight lines, run on this forecast instead (--forecaster)."""
+    path, _ = records_of_set("dagger_online_swap")
+    assert not any(r["shipped"] for r in records(path))  # an evaluation of the shipped files, not new agents
+    want = {(0, 0.0): (0.022, 0.938, 0.040), (0, 0.3): (0.114, 0.828, 0.058), (1, 0.0): (0.020, 0.950, 0.030),
+            (1, 0.3): (0.086, 0.884, 0.030), (2, 0.0): (0.030, 0.890, 0.080), (2, 0.3): (0.112, 0.820, 0.068)}
+    got = {(r["training_seed"], r["miss_rate"]): (r["collision_rate"], r["success_rate"], r["timeout_rate"])
+           for r in records(path)}
+    assert set(got) == set(want)
+    for key, rates in want.items():
+        assert got[key] == pytest.approx(rates), key
+    # pooled over the seeds: (collisions this only, other only, p) against the same agents on their own forecasts,
+    # and against the planner on this forecast (the collisions level at 0.3)
+    quoted = {("0", "own"): (30, 73, 2.7e-5), ("0.3", "own"): (84, 151, 1.5e-5), ("0.3", "planner"): (109, 133, 0.14)}
+    for (rate, against), (a_only, b_only, p) in quoted.items():
+        res = []
+        for seed in (0, 1, 2):
+            mine = episodes_from_records(path, f"{SWAPPED}_s{seed}:{rate}")
+            other = (episodes_from_records(DAGGER_ONLINE, f"dagger_ppo_plan_constant_velocity_online_s{seed}:{rate}")
+                     if against == "own" else episodes_from_records(path.with_name("social_force_online.json"), f"{TUNED}:{rate}"))
+            res.append(compare(mine, other))
+        pl = pooled(res)["collisions"]
+        assert (pl["a_only"], pl["b_only"]) == (a_only, b_only), (rate, against)
+        assert pl["p_value"] == pytest.approx(p, rel=0.1), (rate, against)
