@@ -32,6 +32,10 @@ same person), to show which failures cost collisions:
 * ``mend_all``: all four.
 A pedestrian's index is reused when they respawn on the far side, so an identity's history is cut at
 any jump faster than ``TELEPORT_PX_PER_FRAME`` per frame.
+
+``--mover social_force_fit`` moves every variant's tracks on by the fitted social force instead of a
+straight line (``social_force_fit_online``), with that planner's own caution
+(``forecast_mpc_social_force_fit_online_tuned``): the same ceiling for the better forecast.
 """
 from __future__ import annotations
 
@@ -46,8 +50,13 @@ from agents.planners import make_planner
 from agents.workers import spawn_map
 from crowdnav_env.env import CrowdNavEnv
 from crowdnav_env.online_tracker import OnlineTrackerForecaster
+from crowdnav_env.social_force_fit import SocialForceFitOnlineForecaster
 
 PLANNER = "forecast_mpc_constant_velocity_online_tuned"
+# how the tracks are moved on -> (the planner with its own caution, its forecaster, the tracker that draws)
+MOVERS = {"straight": (PLANNER, "constant_velocity_online", OnlineTrackerForecaster),
+          "social_force_fit": ("forecast_mpc_social_force_fit_online_tuned", "social_force_fit_online",
+                               SocialForceFitOnlineForecaster)}
 VARIANTS = ("online", "ids", "ids+position_now", "ids+frame_now")
 MENDS = ("mend_standing", "mend_velocity", "mend_missing", "mend_spurious", "mend_all")
 MATCH_PX = 1.0  # an online track this close to an identity track is taken to be that person
@@ -130,15 +139,17 @@ class CeilingEnv(CrowdNavEnv):
     """CrowdNav-v0 whose ``obs["forecast"]`` is the straight-line forecast of :func:`identity_tracks`
     (or, for a ``mend_*`` variant, of the online tracker's tracks mended from them)."""
 
-    def __init__(self, variant: str, match_px: float = MATCH_PX, **kwargs) -> None:
+    def __init__(self, variant: str, match_px: float = MATCH_PX, mover: str = "straight", **kwargs) -> None:
         valid = VARIANTS[1:] + MENDS
         if variant not in valid:
             raise ValueError(f"variant {variant!r}; valid: {valid}")
         if not match_px > 0:
             raise ValueError(f"match_px={match_px!r}: must be > 0")
+        if mover not in MOVERS:
+            raise ValueError(f"mover {mover!r}; valid: {sorted(MOVERS)}")
         super().__init__(**kwargs)
         self.variant, self.match_px = variant, float(match_px)
-        self.tracker = OnlineTrackerForecaster()
+        self.tracker = MOVERS[mover][2]()
 
     def _observation(self) -> dict[str, np.ndarray]:
         obs = super()._observation()
@@ -158,18 +169,19 @@ class CeilingEnv(CrowdNavEnv):
         return {**obs, "forecast": self._draw(frames, pos, vel)}
 
     def _draw(self, frames: list[np.ndarray], pos: np.ndarray, vel: np.ndarray) -> np.ndarray:
-        """Tracks (px, px/frame) as forecast maps, drawn by the online tracker itself."""
+        """Tracks (px, px/frame) as forecast maps, drawn (and moved on) by the online tracker itself."""
         return self.tracker.draw(frames, pos, vel, None, self.grid.size_px, self.grid.size_px)
 
 
 _JOB: dict = {}
 
 
-def _init(variant: str, miss_rate: float, miss_mode: str, match_px: float) -> None:
-    _JOB["planner"] = make_planner(PLANNER)
+def _init(variant: str, miss_rate: float, miss_mode: str, match_px: float, mover: str = "straight") -> None:
+    planner, forecaster, _ = MOVERS[mover]
+    _JOB["planner"] = make_planner(planner)
     kw = {"miss_rate": miss_rate, "miss_mode": miss_mode}
-    _JOB["env"] = (CrowdNavEnv(forecaster="constant_velocity_online", **kw) if variant == "online"
-                   else CeilingEnv(variant, match_px=match_px, **kw))
+    _JOB["env"] = (CrowdNavEnv(forecaster=forecaster, **kw) if variant == "online"
+                   else CeilingEnv(variant, match_px=match_px, mover=mover, **kw))
 
 
 def _run(seeds: list[int]) -> list[dict]:
@@ -202,7 +214,8 @@ def plot(records_path: Path, out: Path, seeds: str = "1000-1499") -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    runs = [r for r in read_runs(records_path) if r["seeds"] == seeds and r["miss_mode"] == "iid"]
+    runs = [r for r in read_runs(records_path)
+            if r["seeds"] == seeds and r["miss_mode"] == "iid" and r.get("planner", PLANNER) == PLANNER]
     if not runs:
         raise ValueError(f"{records_path}: no iid runs on seeds {seeds}")
     runs.sort(key=lambda r: r["miss_rate"])
@@ -236,6 +249,9 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--match-px", type=float, default=MATCH_PX,
                     help="mend_* variants: an online track this close (px) to an identity track is that person")
+    ap.add_argument("--mover", default="straight", choices=sorted(MOVERS),
+                    help="how the tracks are moved on: a straight line, or the fitted social force "
+                         "(social_force_fit_online, with its planner's own caution)")
     ap.add_argument("--json", type=Path, help="write this run (every variant's rates and per-seed outcomes) here, "
                     "as a list of one run: the format of docs/records/tracking_ceiling.json")
     ap.add_argument("--plot", type=Path, metavar="RECORDS",
@@ -248,10 +264,12 @@ def main(argv: list[str] | None = None) -> dict:
     command = (f"python benchmarks/experiments/tracking_ceiling.py --seeds {args.seeds} --miss-rate {args.miss_rate:g}"
                + (f" --miss-mode {args.miss_mode}" if args.miss_mode != "iid" else "")
                + (f" --variants {' '.join(args.variants)}" if list(args.variants) != list(VARIANTS) else "")
-               + (f" --match-px {args.match_px:g}" if args.match_px != MATCH_PX else "") + " --json OUT")
-    out = {"planner": PLANNER, "miss_mode": args.miss_mode, "miss_rate": args.miss_rate, "seeds": args.seeds,
+               + (f" --match-px {args.match_px:g}" if args.match_px != MATCH_PX else "")
+               + (f" --mover {args.mover}" if args.mover != "straight" else "") + " --json OUT")
+    planner = MOVERS[args.mover][0]
+    out = {"planner": planner, "mover": args.mover, "miss_mode": args.miss_mode, "miss_rate": args.miss_rate, "seeds": args.seeds,
            "match_px": args.match_px, "command": command, "variants": {}}
-    job = (args.miss_rate, args.miss_mode, args.match_px)
+    job = (args.miss_rate, args.miss_mode, args.match_px, args.mover)
     for v in args.variants:
         parts = spawn_map(_run, seed_chunks(seeds, args.workers), args.workers, _init, (v, *job),
                           desc=v, unit="episode", total=len(seeds), count=len)
@@ -261,7 +279,7 @@ def main(argv: list[str] | None = None) -> dict:
         out["variants"][v] = {"rates": rates, "collision_ci": wilson(round(rates["collision"] * n), n),
                               "outcomes": "".join(e["outcome"][0] for e in eps)}  # c / s / t per seed, in order
     base = out["variants"].get("online")
-    print(f"{PLANNER} at {args.miss_mode} miss {args.miss_rate}, seeds {args.seeds}")
+    print(f"{planner} at {args.miss_mode} miss {args.miss_rate}, seeds {args.seeds}")
     print("| tracks | collision | success | timeout | collisions only here / only online (p) |")
     print("|---|---|---|---|---|")
     for v, r in out["variants"].items():

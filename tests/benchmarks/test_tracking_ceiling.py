@@ -68,6 +68,25 @@ def test_an_episode_runs_on_every_variant_and_an_unknown_one_is_refused():
         CeilingEnv("online")
 
 
+def test_the_social_force_mover_moves_the_same_tracks_differently():
+    from benchmarks.experiments.tracking_ceiling import MOVERS
+
+    maps = {}
+    for mover in MOVERS:
+        env = CeilingEnv("ids", miss_rate=0.3, mover=mover)
+        env.reset(seed=1000)
+        for _ in range(10):
+            obs, *_ = env.step(np.zeros(2, np.float32))
+        maps[mover] = obs["forecast"]  # (12, H, W)
+        env.close()
+    # the same people now (first frame ahead nearly equal), then moved apart by the crowd model
+    straight, social = maps["straight"], maps["social_force_fit"]
+    assert straight[0].sum() == pytest.approx(social[0].sum(), rel=0.05)
+    assert np.abs(straight[0] - social[0]).sum() < np.abs(straight[-1] - social[-1]).sum()
+    with pytest.raises(ValueError, match="mover"):
+        CeilingEnv("ids", mover="kalman")
+
+
 def test_the_record_behind_docs_navigation_md():
     """docs/records/tracking_ceiling.json: each run's rates and paired tests follow from its outcomes, and
     on the test seeds at 30% misses perfect association, then where the missed are now, each cut collisions."""
@@ -86,8 +105,9 @@ def test_the_record_behind_docs_navigation_md():
             if name != "online":
                 test = mcnemar_exact([o == "c" for o in v["outcomes"]], [o == "c" for o in base])
                 assert test == v["vs_online"]
+
     def run_of(seeds: str, mode: str, rate: float) -> dict:
-        return next(r for r in runs if (r["seeds"], r["miss_mode"], r["miss_rate"]) == (seeds, mode, rate))
+        return next(r for r in runs if (r["seeds"], r["miss_mode"], r["miss_rate"], r["planner"]) == (seeds, mode, rate, PLANNER))
 
     test03 = run_of("1000-1499", "iid", 0.3)["variants"]
     rate = {k: v["rates"]["collision"] for k, v in test03.items()}
@@ -110,6 +130,18 @@ def test_the_record_behind_docs_navigation_md():
     assert mends["mend_spurious"]["vs_online"]["p_value"] > 0.5
     assert mends["mend_all"]["vs_online"]["p_value"] < 1e-10
     assert all(mends[m]["vs_online"]["p_value"] < 0.05 for m in ("mend_standing", "mend_velocity", "mend_missing"))
+    # the tracks moved by the fitted social force: its baseline is that published planner, and linking still pays
+    from benchmarks.experiments.tracking_ceiling import MOVERS
+
+    social_planner = MOVERS["social_force_fit"][0]
+    social = next(r for r in runs if r["planner"] == social_planner and r["seeds"] == "1000-1499")
+    assert social["mover"] == "social_force_fit" and social["miss_rate"] == 0.3
+    published = json.loads((Path(__file__).resolve().parents[2] / "docs/records/social_force_online.json").read_text())
+    rec = next(r for r in published["records"] if r["agent"] == social_planner and r["miss_rate"] == 0.3)
+    assert social["variants"]["online"]["outcomes"] == rec["outcomes"].lower()
+    rate = {k: v["rates"]["collision"] for k, v in social["variants"].items()}
+    assert rate == pytest.approx({"online": 0.120, "ids": 0.080, "ids+position_now": 0.068, "ids+frame_now": 0.032})
+    assert social["variants"]["ids"]["vs_online"]["p_value"] < 0.05
 
 
 def test_the_figure_is_drawn_from_the_records_and_a_file_without_iid_runs_is_refused(tmp_path):
