@@ -136,8 +136,9 @@ def mend(pos: np.ndarray, vel: np.ndarray, ref_pos: np.ndarray, ref_vel: np.ndar
 
 
 class CeilingEnv(CrowdNavEnv):
-    """CrowdNav-v0 whose ``obs["forecast"]`` is the straight-line forecast of :func:`identity_tracks`
-    (or, for a ``mend_*`` variant, of the online tracker's tracks mended from them)."""
+    """CrowdNav-v0 whose ``obs["forecast"]`` is the forecast of :func:`identity_tracks` (or, for a
+    ``mend_*`` variant, of the online tracker's tracks mended from them), moved on as ``mover`` says
+    (:data:`MOVERS`: a straight line, or the fitted social force)."""
 
     def __init__(self, variant: str, match_px: float = MATCH_PX, mover: str = "straight", **kwargs) -> None:
         valid = VARIANTS[1:] + MENDS
@@ -267,8 +268,8 @@ def main(argv: list[str] | None = None) -> dict:
                + (f" --match-px {args.match_px:g}" if args.match_px != MATCH_PX else "")
                + (f" --mover {args.mover}" if args.mover != "straight" else "") + " --json OUT")
     planner = MOVERS[args.mover][0]
-    out = {"planner": planner, "mover": args.mover, "miss_mode": args.miss_mode, "miss_rate": args.miss_rate, "seeds": args.seeds,
-           "match_px": args.match_px, "command": command, "variants": {}}
+    out = {"planner": planner, "mover": args.mover, "miss_mode": args.miss_mode, "miss_rate": args.miss_rate,
+           "seeds": args.seeds, "match_px": args.match_px, "command": command, "variants": {}}
     job = (args.miss_rate, args.miss_mode, args.match_px, args.mover)
     for v in args.variants:
         parts = spawn_map(_run, seed_chunks(seeds, args.workers), args.workers, _init, (v, *job),
