@@ -106,21 +106,22 @@ class SocialForceFitOnlineForecaster(OnlineTrackerForecaster):
     moves them on better than a straight line once they are found (it knows the simulator's crowd
     model, not the goals). Each alone was measured against the other's weakness: the social force
     on the coasting tracker's tracks loses people under misses, the online tracker's straight lines
-    walk people through each other. Together, on the test seeds with the online tracker's caution
-    (``docs/navigation.md``), fewer collisions than the online tracker at miss 0 and at 30% misses.
+    walk people through each other. Together, with a caution tuned on validation seeds
+    (``forecast_mpc_social_force_fit_online_tuned``), fewer collisions on the test seeds than the
+    online tracker at miss 0 and at 30% misses, not at 50% or under dropouts (``docs/navigation.md``).
 
     The desired velocities are solved from each track's history found again by
-    :meth:`SocialForceForecaster.follow_back` (``mover``'s ``link_px``, up to its ``coast_frames``
-    missing frames in a row), not from the tracker's own assignments, which keep only the last
-    ``velocity_frames`` detections of a track.
+    :meth:`SocialForceForecaster.follow_back` (``fit``'s ``link_px``, bridging up to the tracker's
+    ``coast_frames`` missing frames in a row), not from the tracker's own assignments, which keep
+    only the last ``velocity_frames`` detections of a track.
     """
 
     name = "social_force_fit_online"
 
-    def __init__(self, mover: SocialForceFitForecaster | None = None, **tracker) -> None:  # tracker: the parent's
+    def __init__(self, link_px: float = 2.0, **tracker) -> None:  # tracker: the parent's arguments
         super().__init__(**tracker)
-        self.mover = SocialForceFitForecaster() if mover is None else mover
+        self.fit = SocialForceFitForecaster(link_px=link_px, coast_frames=self.coast_frames)
 
     def move(self, frames: list[np.ndarray], pos: np.ndarray, vel: np.ndarray) -> np.ndarray:
-        """The online tracks' positions in each future frame ``(t_pred, N, 2)`` px, by ``mover``."""
-        return self.mover.move(frames, pos, vel)
+        """The online tracks' positions in each future frame ``(t_pred, N, 2)`` px, by the fitted social force."""
+        return self.fit.move(frames, pos, vel)

@@ -223,6 +223,8 @@ def sources_plan_policy_fp32() -> list[Source]:
               for name, seed, k, rates in longer)]
 
 
+# the shipped online-tracker agents evaluated on the social-force forecast (sources_dagger_online_swap)
+SWAPPED = "dagger_ppo_plan_constant_velocity_online@social_force_fit_online"
 # agents evaluated from run folders named otherwise than the agent (runs/s33/agents/dag8_plan_<fc>_s<seed>,
 # runs/s3[34]/agents/dag8ppo_plan_<fc>_s<seed>; seed 2's runs/s35/agents/dagger_ppo_plan_<fc>_s2 is named as shipped)
 DAGGER_FORECASTS = ("past", "crowdmac_tracks", "oracle")
@@ -231,7 +233,7 @@ RUN_NAMES = {**{f"dagger_plan_{fc}": f"dag8_plan_{fc}" for fc in DAGGER_FORECAST
              "ppo_plan_constant_velocity_online": "ppo_plan_online",  # runs/s40/agents/ppo_plan_online_s<seed>
              "dagger_ppo_plan_constant_velocity_online_80k": "dagger_ppo_online_80k",  # runs/s41/agents/..._s0
              # evaluated by its shipped name with --forecaster social_force_fit_online (sources_dagger_online_swap)
-             "dagger_ppo_plan_constant_velocity_online@social_force_fit_online": "dagger_ppo_plan_constant_velocity_online"}
+             SWAPPED: "dagger_ppo_plan_constant_velocity_online"}
 
 
 def sources_plan_dagger_fp32() -> list[Source]:
@@ -378,8 +380,6 @@ def sources_social_force_online_second() -> list[Source]:
     return _planner_sources(SOCIAL_FORCE_ONLINE, "s43/second/{name}_m{r:g}", rates=(0.3,))
 
 
-
-SWAPPED = "dagger_ppo_plan_constant_velocity_online@social_force_fit_online"
 
 
 def sources_dagger_online_swap() -> list[Source]:
@@ -531,7 +531,8 @@ SETS = {
     "social_force_online": (sources_social_force_online, "docs/records/social_force_online.json",
                             "500-episode test records (seeds 1000-1499, crossing, iid misses at 0, 0.3 and 0.5), "
                             "2-core AMD EPYC, 25 Dec 2026: "
-                            "forecast_mpc_social_force_fit_online (crowdnav_env.social_force_fit.SocialForceFitOnlineForecaster: "
+                            "forecast_mpc_social_force_fit_online (crowdnav_env.social_force_fit."
+                            "SocialForceFitOnlineForecaster: "
                             "the online tracker's tracks moved by the social force with each person's desired velocity "
                             "solved from the crowd model) with the shared planner setting and with its own caution "
                             "(SOCIAL_FORCE_FIT_ONLINE_TUNED, tuned on seeds 0-199), on the same forecasts."),

@@ -5,8 +5,8 @@
 
 The planner `forecast_mpc_constant_velocity_online_tuned` collides 17.2% at 30% per-frame misses on
 the test seeds and 4.0% at miss 0, where the true future gives 1.0%. This runs the same planner (same
-caution, same straight-line forecast drawn from tracks) on tracks given more and more ground truth, on
-the same seeds, so each step's effect is paired:
+caution, same straight-line forecast drawn from tracks; ``--mover`` below changes the forecast) on
+tracks given more and more ground truth, on the same seeds, so each step's effect is paired:
 
 * ``online``: the online tracker on the detections (`crowdnav_env/online_tracker.py`), the baseline;
 * ``ids``: tracks built from each detection's true identity (`CrowdNavEnv.detection_ids`), i.e. with
@@ -35,7 +35,9 @@ any jump faster than ``TELEPORT_PX_PER_FRAME`` per frame.
 
 ``--mover social_force_fit`` moves every variant's tracks on by the fitted social force instead of a
 straight line (``social_force_fit_online``), with that planner's own caution
-(``forecast_mpc_social_force_fit_online_tuned``): the same ceiling for the better forecast.
+(``forecast_mpc_social_force_fit_online_tuned``): the same ceiling for the better forecast. The
+desired velocities are still solved from histories re-linked from the detections
+(``SocialForceForecaster.follow_back``), not from the identities: the identities fix the tracks now.
 """
 from __future__ import annotations
 
@@ -49,14 +51,13 @@ from agents.evaluate import mcnemar_exact, parse_seeds, run_episode, seed_chunks
 from agents.planners import make_planner
 from agents.workers import spawn_map
 from crowdnav_env.env import CrowdNavEnv
+from crowdnav_env.forecasters import resolve_forecaster
 from crowdnav_env.online_tracker import OnlineTrackerForecaster
-from crowdnav_env.social_force_fit import SocialForceFitOnlineForecaster
 
 PLANNER = "forecast_mpc_constant_velocity_online_tuned"
-# how the tracks are moved on -> (the planner with its own caution, its forecaster, the tracker that draws)
-MOVERS = {"straight": (PLANNER, "constant_velocity_online", OnlineTrackerForecaster),
-          "social_force_fit": ("forecast_mpc_social_force_fit_online_tuned", "social_force_fit_online",
-                               SocialForceFitOnlineForecaster)}
+# how the tracks are moved on -> (the planner with its own caution, its forecaster: an online tracker that draws)
+MOVERS = {"straight": (PLANNER, "constant_velocity_online"),
+          "social_force_fit": ("forecast_mpc_social_force_fit_online_tuned", "social_force_fit_online")}
 VARIANTS = ("online", "ids", "ids+position_now", "ids+frame_now")
 MENDS = ("mend_standing", "mend_velocity", "mend_missing", "mend_spurious", "mend_all")
 MATCH_PX = 1.0  # an online track this close to an identity track is taken to be that person
@@ -150,7 +151,8 @@ class CeilingEnv(CrowdNavEnv):
             raise ValueError(f"mover {mover!r}; valid: {sorted(MOVERS)}")
         super().__init__(**kwargs)
         self.variant, self.match_px = variant, float(match_px)
-        self.tracker = MOVERS[mover][2]()
+        self.tracker = resolve_forecaster(MOVERS[mover][1])
+        assert isinstance(self.tracker, OnlineTrackerForecaster)  # identity_tracks copies its coasting rules
 
     def _observation(self) -> dict[str, np.ndarray]:
         obs = super()._observation()
@@ -170,7 +172,7 @@ class CeilingEnv(CrowdNavEnv):
         return {**obs, "forecast": self._draw(frames, pos, vel)}
 
     def _draw(self, frames: list[np.ndarray], pos: np.ndarray, vel: np.ndarray) -> np.ndarray:
-        """Tracks (px, px/frame) as forecast maps, drawn (and moved on) by the online tracker itself."""
+        """Tracks (px, px/frame) as forecast maps, drawn (and moved on) by ``self.tracker``."""
         return self.tracker.draw(frames, pos, vel, None, self.grid.size_px, self.grid.size_px)
 
 
@@ -178,7 +180,7 @@ _JOB: dict = {}
 
 
 def _init(variant: str, miss_rate: float, miss_mode: str, match_px: float, mover: str = "straight") -> None:
-    planner, forecaster, _ = MOVERS[mover]
+    planner, forecaster = MOVERS[mover]
     _JOB["planner"] = make_planner(planner)
     kw = {"miss_rate": miss_rate, "miss_mode": miss_mode}
     _JOB["env"] = (CrowdNavEnv(forecaster=forecaster, **kw) if variant == "online"

@@ -108,7 +108,8 @@ def _has_tracks() -> bool:
     return crowdmac.weights_path("sim").exists() and crowdmac.refiner_path("sim", tracks=True).exists()
 
 
-@pytest.mark.parametrize("fc, tuned", [("social_force", "SOCIAL_FORCE_TUNED"), ("social_force_fit", "SOCIAL_FORCE_FIT_TUNED"),
+@pytest.mark.parametrize("fc, tuned", [("social_force", "SOCIAL_FORCE_TUNED"),
+                                      ("social_force_fit", "SOCIAL_FORCE_FIT_TUNED"),
                                       ("social_force_fit_online", "SOCIAL_FORCE_FIT_ONLINE_TUNED")])
 def test_social_force_planners_are_in_the_default_run_with_their_own_caution(fc, tuned):
     from agents import planners

@@ -5,6 +5,7 @@ by the social force")."""
 import pytest
 
 from agents.compare import compare, episodes_from_records, pooled
+from agents.evaluate import mcnemar_exact
 
 from .test_navigation_records import (DAGGER_ONLINE, DAGGER_ONLINE_SECOND, ONLINE_TRACKER, ONLINE_TRACKER_TRACK,
                                       ONLINE_TUNED, RECORDS, SOCIAL_FORCE_FIT, records, records_of_set)
@@ -12,11 +13,13 @@ from .test_navigation_records import (DAGGER_ONLINE, DAGGER_ONLINE_SECOND, ONLIN
 SHARED = "forecast_mpc_social_force_fit_online"
 TUNED = "forecast_mpc_social_force_fit_online_tuned"
 ONLINE = "forecast_mpc_constant_velocity_online"
-# (this planner, other planner, its records file, miss rate): ((successes this only, other only), (collisions ...), collision p)
+# (this planner, other planner, its records file, miss rate):
+#     ((successes this only, other only), (collisions ...), collision p)
 QUOTED = {
     (TUNED, f"{ONLINE}_tuned", ONLINE_TUNED, "0"): ((22, 7), (4, 19), 0.0026),
     (TUNED, f"{ONLINE}_tuned", ONLINE_TUNED, "0.3"): ((56, 33), (30, 56), 0.0067),
     (TUNED, "forecast_mpc_oracle", RECORDS, "0"): ((12, 5), (5, 4), 1.0),
+    (TUNED, "forecast_mpc_oracle", RECORDS, "0.3"): ((10, 60), (60, 5), 4.9e-13),
     (TUNED, "forecast_mpc_social_force_fit_tuned", SOCIAL_FORCE_FIT, "0"): ((22, 2), (2, 16), 0.0013),
     (TUNED, "forecast_mpc_social_force_fit_tuned", SOCIAL_FORCE_FIT, "0.3"): ((149, 25), (26, 118), 3.4e-15),
     (TUNED, ONLINE, ONLINE_TRACKER, "0.5"): ((79, 69), (71, 76), 0.74),
@@ -46,12 +49,29 @@ def test_the_social_force_on_the_online_tracks_gives_the_quoted_rates_and_paired
         assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == (c_a, c_b), (me, other, rate)
         assert res["collisions"]["p_value"] == pytest.approx(p, rel=0.06), (me, other, rate)
     # at miss 0 it arrives as often as the oracle planner (98.4% against 97.0%), and more often than the online tracker
-    assert _pair(TUNED, path, "forecast_mpc_oracle", RECORDS, "0")["successes"]["p_value"] == pytest.approx(0.14, rel=0.06)
-    assert _pair(TUNED, path, f"{ONLINE}_tuned", ONLINE_TUNED, "0")["successes"]["p_value"] == pytest.approx(0.0081, rel=0.06)
+    for other, other_path, p in (("forecast_mpc_oracle", RECORDS, 0.14), (f"{ONLINE}_tuned", ONLINE_TUNED, 0.0081)):
+        assert _pair(TUNED, path, other, other_path, "0")["successes"]["p_value"] == pytest.approx(p, rel=0.06), other
+    # against the tracking ceiling's rows of the online tracker's tuned planner: at 0.5 and under dropouts
+    # (fewer, not significantly), and its perfect-association row at 0.3 (level)
+    import json
+
+    ceiling = json.loads(path.with_name("tracking_ceiling.json").read_text())
+    for (mode, rate, variant), (a_only, b_only, p) in {("iid", 0.5, "online"): (57, 80, 0.06),
+                                                       ("track", 0.3, "online"): (50, 64, 0.22),
+                                                       ("iid", 0.3, "ids"): (39, 36, 0.82)}.items():
+        run = next(r for r in ceiling if (r["planner"], r["seeds"], r["miss_mode"], r["miss_rate"])
+                   == (f"{ONLINE}_tuned", "1000-1499", mode, rate))
+        theirs = [o == "c" for o in run["variants"][variant]["outcomes"]]
+        recs_here = records(path if mode == "iid" else path.with_name("social_force_online_track.json"))
+        mine = next(r for r in recs_here if r["agent"] == TUNED and r["miss_rate"] == rate)["outcomes"]
+        test = mcnemar_exact([o == "C" for o in mine], theirs)
+        assert (test["a_only"], test["b_only"]) == (a_only, b_only), (mode, rate, variant)
+        assert test["p_value"] == pytest.approx(p, rel=0.1), (mode, rate, variant)
     # at 0.3 its collisions are level with the imitation-then-PPO agents on the online tracker (each seed)
     for seed, (c_a, c_b) in {0: (39, 48), 1: (44, 61), 2: (44, 61)}.items():
         res = _pair(TUNED, path, f"dagger_ppo_plan_constant_velocity_online_s{seed}", DAGGER_ONLINE, "0.3")
-        assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == (c_a, c_b) and res["collisions"]["p_value"] > 0.05
+        assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == (c_a, c_b)
+        assert res["collisions"]["p_value"] > 0.05, seed
 
 
 def test_under_dropouts_and_on_the_second_seed_set():
@@ -78,6 +98,7 @@ def test_the_imitation_then_ppo_agents_collide_less_on_these_forecasts_than_on_t
     """Trained on the online tracker's straight lines, run on this forecast instead (--forecaster)."""
     path, _ = records_of_set("dagger_online_swap")
     assert not any(r["shipped"] for r in records(path))  # an evaluation of the shipped files, not new agents
+    assert all(r["evaluated_as"].endswith("[social_force_fit_online]") for r in records(path))  # run on it
     want = {(0, 0.0): (0.022, 0.938, 0.040), (0, 0.3): (0.114, 0.828, 0.058), (1, 0.0): (0.020, 0.950, 0.030),
             (1, 0.3): (0.086, 0.884, 0.030), (2, 0.0): (0.030, 0.890, 0.080), (2, 0.3): (0.112, 0.820, 0.068)}
     got = {(r["training_seed"], r["miss_rate"]): (r["collision_rate"], r["success_rate"], r["timeout_rate"])
@@ -87,14 +108,20 @@ def test_the_imitation_then_ppo_agents_collide_less_on_these_forecasts_than_on_t
         assert got[key] == pytest.approx(rates), key
     # pooled over the seeds: (collisions this only, other only, p) against the same agents on their own forecasts,
     # and against the planner on this forecast (the collisions level at 0.3)
-    quoted = {("0", "own"): (30, 73, 2.7e-5), ("0.3", "own"): (84, 151, 1.5e-5), ("0.3", "planner"): (109, 133, 0.14)}
+    quoted = {("0", "own"): (30, 73, 2.7e-5), ("0.3", "own"): (84, 151, 1.5e-5), ("0.3", "planner"): (109, 133, 0.14),
+              ("0", "planner"): (34, 13, 0.0031)}
     for (rate, against), (a_only, b_only, p) in quoted.items():
         res = []
         for seed in (0, 1, 2):
             mine = episodes_from_records(path, f"{SWAPPED}_s{seed}:{rate}")
-            other = (episodes_from_records(DAGGER_ONLINE, f"dagger_ppo_plan_constant_velocity_online_s{seed}:{rate}")
-                     if against == "own" else episodes_from_records(path.with_name("social_force_online.json"), f"{TUNED}:{rate}"))
+            if against == "own":
+                other = episodes_from_records(DAGGER_ONLINE, f"dagger_ppo_plan_constant_velocity_online_s{seed}:{rate}")
+            else:
+                other = episodes_from_records(path.with_name("social_force_online.json"), f"{TUNED}:{rate}")
             res.append(compare(mine, other))
-        pl = pooled(res)["collisions"]
-        assert (pl["a_only"], pl["b_only"]) == (a_only, b_only), (rate, against)
-        assert pl["p_value"] == pytest.approx(p, rel=0.1), (rate, against)
+        pl = pooled(res)
+        assert (pl["collisions"]["a_only"], pl["collisions"]["b_only"]) == (a_only, b_only), (rate, against)
+        assert pl["collisions"]["p_value"] == pytest.approx(p, rel=0.1), (rate, against)
+        if (rate, against) == ("0.3", "planner"):  # as often, but it arrives less often than the planner
+            assert (pl["successes"]["a_only"], pl["successes"]["b_only"]) == (131, 167)
+            assert pl["successes"]["p_value"] == pytest.approx(0.042, rel=0.1)

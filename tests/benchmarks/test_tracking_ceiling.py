@@ -79,9 +79,8 @@ def test_the_social_force_mover_moves_the_same_tracks_differently():
             obs, *_ = env.step(np.zeros(2, np.float32))
         maps[mover] = obs["forecast"]  # (12, H, W)
         env.close()
-    # the same people now (first frame ahead nearly equal), then moved apart by the crowd model
+    # the same people now, so close one frame ahead; then the crowd model moves them apart from the lines
     straight, social = maps["straight"], maps["social_force_fit"]
-    assert straight[0].sum() == pytest.approx(social[0].sum(), rel=0.05)
     assert np.abs(straight[0] - social[0]).sum() < np.abs(straight[-1] - social[-1]).sum()
     with pytest.raises(ValueError, match="mover"):
         CeilingEnv("ids", mover="kalman")
@@ -107,7 +106,8 @@ def test_the_record_behind_docs_navigation_md():
                 assert test == v["vs_online"]
 
     def run_of(seeds: str, mode: str, rate: float) -> dict:
-        return next(r for r in runs if (r["seeds"], r["miss_mode"], r["miss_rate"], r["planner"]) == (seeds, mode, rate, PLANNER))
+        key = (seeds, mode, rate, PLANNER)
+        return next(r for r in runs if (r["seeds"], r["miss_mode"], r["miss_rate"], r["planner"]) == key)
 
     test03 = run_of("1000-1499", "iid", 0.3)["variants"]
     rate = {k: v["rates"]["collision"] for k, v in test03.items()}

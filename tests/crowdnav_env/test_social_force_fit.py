@@ -109,6 +109,9 @@ def test_fit_online_moves_the_online_trackers_tracks_by_the_fitted_social_force(
 
 
 def test_fit_online_takes_the_trackers_arguments_and_checks_them():
-    assert SocialForceFitOnlineForecaster(coast_frames=1).coast_frames == 1
+    one = SocialForceFitOnlineForecaster(coast_frames=1, link_px=1.5)
+    assert one.coast_frames == one.fit.coast_frames == 1 and one.fit.link_px == 1.5  # the fit bridges the same gaps
     with pytest.raises(ValueError, match="gate_px"):
         SocialForceFitOnlineForecaster(gate_px=0)
+    with pytest.raises(ValueError, match="link_px"):
+        SocialForceFitOnlineForecaster(link_px=0)
