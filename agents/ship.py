@@ -49,6 +49,9 @@ SHIPPED = {
     # both stages on the online tracker's forecasts (its DAgger stage is trained on the way, not shipped)
     "dagger_plan_constant_velocity_online": ("forecast", "constant_velocity_online"),
     "dagger_ppo_plan_constant_velocity_online": ("forecast", "constant_velocity_online"),
+    # and on the online tracker's tracks moved by the fitted social force (the crowd model known)
+    "dagger_plan_social_force_fit_online": ("forecast", "social_force_fit_online"),
+    "dagger_ppo_plan_social_force_fit_online": ("forecast", "social_force_fit_online"),
     # the same two stages with a teacher that reads the student's own input (forecast_mpc_<forecaster>;
     # for past, forecast_mpc_persistence); trained and evaluated at seed 0, not shipped (docs/navigation.md)
     "dagger_own_plan_past": ("past", "persistence"),

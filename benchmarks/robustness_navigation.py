@@ -34,11 +34,14 @@ DAGGER_PPO_COMPARISON = ("dagger_ppo_plan_crowdmac_tracks", "dagger_ppo_plan_pas
 # current map held still); the oracle agents are the ones above: their teacher already reads their input
 DAGGER_OWN_COMPARISON = ("dagger_own_plan_crowdmac_tracks", "dagger_own_plan_past", "dagger_plan_oracle")
 DAGGER_OWN_PPO_COMPARISON = ("dagger_own_ppo_plan_crowdmac_tracks", "dagger_own_ppo_plan_past", "dagger_ppo_plan_oracle")
-# The plan policy's three recipes on the online tracker's forecasts (no learned forecaster), each against the
-# past-only and oracle agents of its recipe (the DAgger student alone is trained on the way, not shipped)
+# The plan policy's three recipes on the online tracker's forecasts (no learned forecaster), and the DAgger
+# recipes on its tracks moved by the fitted social force, each against the past-only and oracle agents of its
+# recipe (the DAgger student alone is trained on the way, not shipped)
 ONLINE_COMPARISONS = (("ppo_plan_constant_velocity_online", "ppo_plan_past", "ppo_plan_oracle"),
                       ("dagger_plan_constant_velocity_online", "dagger_plan_past", "dagger_plan_oracle"),
-                      ("dagger_ppo_plan_constant_velocity_online", "dagger_ppo_plan_past", "dagger_ppo_plan_oracle"))
+                      ("dagger_ppo_plan_constant_velocity_online", "dagger_ppo_plan_past", "dagger_ppo_plan_oracle"),
+                      ("dagger_plan_social_force_fit_online", "dagger_plan_past", "dagger_plan_oracle"),
+                      ("dagger_ppo_plan_social_force_fit_online", "dagger_ppo_plan_past", "dagger_ppo_plan_oracle"))
 # (policy, baseline, oracle) triples of ppo_comparison, each seed for seed
 PPO_COMPARISONS = (*((name, "ppo_past", "ppo_oracle") for name in FORECAST_POLICIES),
                    (LAYOUT_CONTROL, "ppo_past", "ppo_oracle"),

@@ -54,7 +54,8 @@ a second set of 500 seeds, 1500-1999 (used by no tuning or training), ``runs/s39
 tracker's tracks moved by the fitted social force (``forecast_mpc_social_force_fit_online`` and ``..._tuned``,
 one shared-forecast run per setting) under iid misses on the test seeds, under dropouts, and on the second
 seed set, ``runs/s43/test`` and ``runs/s43/second`` (25 Dec, ``agents.evaluate --workers 2``);
-``--set dagger_online_swap``: the shipped ``dagger_ppo_plan_constant_velocity_online`` s0-s2 evaluated on
+``--set dagger_social_force_online``: the plan policy's imitation-then-PPO recipe trained on those forecasts
+(``dagger_ppo_plan_social_force_fit_online`` s0-s2), ``runs/s43/test``; ``--set dagger_online_swap``: the shipped ``dagger_ppo_plan_constant_velocity_online`` s0-s2 evaluated on
 those forecasts instead of the ones they were trained on (``--forecaster social_force_fit_online``), ``runs/s43/swap``;
 ``--keep-recorded`` keeps the records whose folder was lost with its machine."""
 
@@ -390,6 +391,15 @@ def sources_dagger_online_swap() -> list[Source]:
             for seed in (0, 1, 2)]
 
 
+
+def sources_dagger_social_force_online() -> list[Source]:
+    """``dagger_ppo_plan_social_force_fit_online`` s0-s2: the dagger_ppo_plan_constant_velocity_online recipe
+    on the online tracker's tracks moved by the fitted social force, each shipped file, iid misses at 0 and 0.3
+    (``runs/s43/dagger_sfo.sh``, ``runs/s43/test``, 25 Dec)."""
+    return [("dagger_ppo_plan_social_force_fit_online", seed, True,
+             {r: _pair(f"s43/test/dagger_ppo_plan_sfo_s{seed}_m{r:g}") for r in (0.0, 0.3)}) for seed in (0, 1, 2)]
+
+
 SETS = {
     "fp32": (sources, "docs/records/navigation_500.json",
              "500-episode test records (seeds 1000-1499, crossing, iid misses), 2-core fp32 machine, 16-17 Dec 2026."),
@@ -541,6 +551,12 @@ SETS = {
                            "EPYC, 25 Dec 2026: dagger_ppo_plan_constant_velocity_online s0-s2 (trained on the online "
                            "tracker's forecasts, shipped) evaluated on social_force_fit_online forecasts "
                            "(--forecaster social_force_fit_online; @social_force_fit_online)."),
+    "dagger_social_force_online": (sources_dagger_social_force_online, "docs/records/dagger_social_force_online.json",
+                                   "500-episode test records (seeds 1000-1499, crossing, iid misses at 0 and 0.3), "
+                                   "2-core AMD EPYC, 25 Dec 2026: dagger_ppo_plan_social_force_fit_online, the plan "
+                                   "policy taught by DAgger to pick the oracle planner's plan (8 rounds of 80 "
+                                   "episodes), then trained by PPO (40k steps, pool of 40 crowds), on "
+                                   "social_force_fit_online forecasts; training seeds 0-2, shipped."),
     "social_force_online_track": (sources_social_force_online_track, "docs/records/social_force_online_track.json",
                                   "500-episode test records (seeds 1000-1499, crossing) under persistent dropouts "
                                   "(miss_mode track, rate 0.3, mean 5 frames), 2-core AMD EPYC, 25 Dec 2026: "

@@ -38,6 +38,8 @@ ROWS: list[tuple[str, str, str]] = [
      "plan_dagger_fp32.json"),
     ("the same on CrowdMAC reading the coasting tracker", "dagger_ppo_plan_crowdmac_tracks", "plan_dagger_fp32.json"),
     ("the same on the online tracker's forecast", "dagger_ppo_plan_constant_velocity_online", "dagger_online.json"),
+    ("the same on those tracks moved by the social force", "dagger_ppo_plan_social_force_fit_online",
+     "dagger_social_force_online.json"),
     ("the same on the true future", "dagger_ppo_plan_oracle", "plan_dagger_fp32.json"),
 ]
 RATES = (0.0, 0.3)

@@ -156,8 +156,10 @@ def test_shipped_plan_agents_train_with_the_plan_policy():
                                    "dagger_own_ppo_plan_crowdmac_tracks", "dagger_own_ppo_plan_past",
                                    "dagger_plan_constant_velocity_online",
                                    "dagger_plan_crowdmac_tracks", "dagger_plan_oracle", "dagger_plan_past",
+                                   "dagger_plan_social_force_fit_online",
                                    "dagger_ppo_plan_constant_velocity_online",
                                    "dagger_ppo_plan_crowdmac_tracks", "dagger_ppo_plan_oracle", "dagger_ppo_plan_past",
+                                   "dagger_ppo_plan_social_force_fit_online",
                                    "ppo_plan_constant_velocity_online",
                                    "ppo_plan_crowdmac_tracks", "ppo_plan_oracle", "ppo_plan_past"]
     assert policy_of("ppo_past") == "cnn"

@@ -36,6 +36,7 @@ SOCIAL_FORCE_ONLINE = RECORDS.with_name("social_force_online.json")
 SOCIAL_FORCE_ONLINE_TRACK = RECORDS.with_name("social_force_online_track.json")
 SOCIAL_FORCE_ONLINE_SECOND = RECORDS.with_name("social_force_online_second.json")  # seeds 1500-1999
 DAGGER_ONLINE_SWAP = RECORDS.with_name("dagger_online_swap.json")
+DAGGER_SOCIAL_FORCE_ONLINE = RECORDS.with_name("dagger_social_force_online.json")
 KEYS = {"agent", "miss_mode", "miss_rate", "episodes", "success_rate", "collision_rate", "timeout_rate",
         "nav_time_s", "path_length_m", "min_distance_m", "discomfort_freq"}
 
@@ -86,7 +87,8 @@ def assert_rates(by_key: dict, quoted: dict) -> None:
                                   FORECAST_EVERY_TUNED, SECOND_SEEDS, ONLINE_TRACKER, ONLINE_TRACKER_TRACK,
                                   ONLINE_HEAD, ONLINE_TUNED, PLAN_ONLINE, DAGGER_ONLINE,
                                   DAGGER_ONLINE_TRACK, DAGGER_ONLINE_SECOND, SOCIAL_FORCE_ONLINE,
-                                  SOCIAL_FORCE_ONLINE_TRACK, SOCIAL_FORCE_ONLINE_SECOND, DAGGER_ONLINE_SWAP],
+                                  SOCIAL_FORCE_ONLINE_TRACK, SOCIAL_FORCE_ONLINE_SECOND, DAGGER_ONLINE_SWAP,
+                                  DAGGER_SOCIAL_FORCE_ONLINE],
                          ids=lambda p: p.name)
 def test_every_record_agrees_with_its_own_episodes(path):
     recs = records(path)

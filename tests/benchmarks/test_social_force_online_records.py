@@ -7,8 +7,9 @@ import pytest
 from agents.compare import compare, episodes_from_records, pooled
 from agents.evaluate import mcnemar_exact
 
-from .test_navigation_records import (DAGGER_ONLINE, DAGGER_ONLINE_SECOND, ONLINE_TRACKER, ONLINE_TRACKER_TRACK,
-                                      ONLINE_TUNED, RECORDS, SOCIAL_FORCE_FIT, records, records_of_set)
+from .test_navigation_records import (DAGGER_ONLINE, DAGGER_ONLINE_SECOND, DAGGER_ONLINE_SWAP, ONLINE_TRACKER,
+                                      ONLINE_TRACKER_TRACK, ONLINE_TUNED, PLAN_DAGGER, RECORDS, SOCIAL_FORCE_FIT,
+                                      SOCIAL_FORCE_ONLINE, records, records_of_set)
 
 SHARED = "forecast_mpc_social_force_fit_online"
 TUNED = "forecast_mpc_social_force_fit_online_tuned"
@@ -125,3 +126,39 @@ def test_the_imitation_then_ppo_agents_collide_less_on_these_forecasts_than_on_t
         if (rate, against) == ("0.3", "planner"):  # as often, but it arrives less often than the planner
             assert (pl["successes"]["a_only"], pl["successes"]["b_only"]) == (131, 167)
             assert pl["successes"]["p_value"] == pytest.approx(0.042, rel=0.1)
+
+
+TRAINED = "dagger_ppo_plan_social_force_fit_online"
+# seed: (collision, success, timeout) at miss 0 and 0.3
+QUOTED_TRAINED = {0: ((0.038, 0.958, 0.004), (0.094, 0.898, 0.008)), 1: ((0.042, 0.930, 0.028), (0.110, 0.862, 0.028)),
+                  2: ((0.026, 0.962, 0.012), (0.132, 0.852, 0.016))}
+# (other agent of the same seed or planner, its file, rate): pooled (collisions this only, other only, p)
+QUOTED_TRAINED_POOLED = {
+    ("dagger_ppo_plan_constant_velocity_online_s{s}", DAGGER_ONLINE, "0.3"): (119, 174, 0.0016),
+    ("dagger_ppo_plan_constant_velocity_online_s{s}", DAGGER_ONLINE, "0"): (47, 73, 0.022),
+    ("dagger_ppo_plan_oracle_s{s}", PLAN_DAGGER, "0"): (48, 49, 1.0),
+    ("dagger_ppo_plan_oracle_s{s}", PLAN_DAGGER, "0.3"): (159, 54, 3.4e-13),
+    (f"{SWAPPED}_s{{s}}", DAGGER_ONLINE_SWAP, "0.3"): (119, 107, 0.46),
+    (TUNED, SOCIAL_FORCE_ONLINE, "0.3"): (131, 143, 0.51),
+    (TUNED, SOCIAL_FORCE_ONLINE, "0"): (52, 14, 2.8e-6),
+}
+
+
+def test_imitation_then_ppo_on_this_forecast_arrives_in_90_percent_at_miss_0():
+    import agents
+
+    path, _ = records_of_set("dagger_social_force_online")
+    assert set(agents.seeds_of(TRAINED)) == {f"{TRAINED}_s{seed}" for seed in QUOTED_TRAINED}
+    recs = records(path)
+    assert all(r["shipped"] and r["evaluated_as"] == f"{TRAINED}_s{r['training_seed']}" for r in recs)
+    for seed, by_rate in QUOTED_TRAINED.items():
+        for rate, rates in zip((0.0, 0.3), by_rate):
+            r = next(x for x in recs if x["training_seed"] == seed and x["miss_rate"] == rate)
+            assert (r["collision_rate"], r["success_rate"], r["timeout_rate"]) == pytest.approx(rates), (seed, rate)
+    assert min(QUOTED_TRAINED[s][0][1] for s in QUOTED_TRAINED) > 0.90
+    for (other, other_path, rate), (a_only, b_only, p) in QUOTED_TRAINED_POOLED.items():
+        res = [compare(episodes_from_records(path, f"{TRAINED}_s{seed}:{rate}"),
+                       episodes_from_records(other_path, f"{other.format(s=seed)}:{rate}")) for seed in QUOTED_TRAINED]
+        pl = pooled(res)["collisions"]
+        assert (pl["a_only"], pl["b_only"]) == (a_only, b_only), (other, rate)
+        assert pl["p_value"] == pytest.approx(p, rel=0.1), (other, rate)
