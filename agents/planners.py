@@ -338,8 +338,8 @@ ONLINE_TUNED = MPCParams(w_progress=2.0, w_hard=3.0)  # threshold 0.5, discount 
 # --episodes 200 (seeds 0-199), one process per miss rate (runs/s43/tune_sfo_m*.jsonl), best mean success: 98.0 /
 # 89.0% success, 1.5 / 10.5% collisions at miss 0 / 0.3 (the shared setting 94.0 / 83.0%; ONLINE_TUNED's point
 # 99.0 / 85.0%, 1.5 points of mean success behind). Threshold 0.6 turned arrivals into collisions (6.5-9% at
-# miss 0, 16.5-21% at 0.3). On the test seeds: docs/navigation.md.
-# threshold 0.5, discount 0.8, the candidates: as FORECAST_TUNED
+# miss 0, 16.5-21% at 0.3). Threshold 0.5, discount 0.8, the candidates: as FORECAST_TUNED. On the test seeds:
+# docs/navigation.md.
 SOCIAL_FORCE_FIT_ONLINE_TUNED = MPCParams(w_progress=3.0, w_hard=3.0)
 
 # Planners whose name is not ``forecast_mpc_<forecaster>`` on FORECAST_TUNED: (params, forecaster).

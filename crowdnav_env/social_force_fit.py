@@ -113,7 +113,8 @@ class SocialForceFitOnlineForecaster(OnlineTrackerForecaster):
     The desired velocities are solved from each track's history found again by
     :meth:`SocialForceForecaster.follow_back` (``fit``'s ``link_px``, bridging up to the tracker's
     ``coast_frames`` missing frames in a row), not from the tracker's own assignments, which keep
-    only the last ``velocity_frames`` detections of a track.
+    only the last ``velocity_frames`` detections of a track (solving them from its full assignments
+    instead made no difference on validation seeds: docs/navigation.md).
     """
 
     name = "social_force_fit_online"

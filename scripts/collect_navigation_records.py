@@ -381,15 +381,12 @@ def sources_social_force_online_second() -> list[Source]:
     return _planner_sources(SOCIAL_FORCE_ONLINE, "s43/second/{name}_m{r:g}", rates=(0.3,))
 
 
-
-
 def sources_dagger_online_swap() -> list[Source]:
     """The shipped ``dagger_ppo_plan_constant_velocity_online`` s0-s2, trained on the online tracker's
     forecasts, evaluated on ``social_force_fit_online`` forecasts instead (``agents.evaluate --forecaster
     social_force_fit_online``), iid misses at 0 and 0.3 (``runs/s43/swap``, 25 Dec)."""
     return [(SWAPPED, seed, False, {r: _pair(f"s43/swap/dagger_s{seed}_sfo_m{r:g}") for r in (0.0, 0.3)})
             for seed in (0, 1, 2)]
-
 
 
 def sources_dagger_social_force_online() -> list[Source]:

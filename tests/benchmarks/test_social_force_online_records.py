@@ -10,6 +10,7 @@ from agents.evaluate import mcnemar_exact
 from .test_navigation_records import (DAGGER_ONLINE, DAGGER_ONLINE_SECOND, DAGGER_ONLINE_SWAP, ONLINE_TRACKER,
                                       ONLINE_TRACKER_TRACK, ONLINE_TUNED, PLAN_DAGGER, RECORDS, SOCIAL_FORCE_FIT,
                                       SOCIAL_FORCE_ONLINE, records, records_of_set)
+from .test_online_tracker_records import _check
 
 SHARED = "forecast_mpc_social_force_fit_online"
 TUNED = "forecast_mpc_social_force_fit_online_tuned"
@@ -35,6 +36,11 @@ def _pair(a: str, path_a, b: str, path_b, rate: str) -> dict:
     return compare(episodes_from_records(path_a, f"{a}:{rate}"), episodes_from_records(path_b, f"{b}:{rate}"))
 
 
+def _pooled(path, mine: str, other_path, other: str, rate: str) -> dict:
+    """``mine`` against ``other`` (names with ``{s}`` for the training seed), pooled over seeds 0-2."""
+    return pooled([_pair(mine.format(s=seed), path, other.format(s=seed), other_path, rate) for seed in (0, 1, 2)])
+
+
 def test_the_social_force_on_the_online_tracks_gives_the_quoted_rates_and_paired_tests():
     path, recs = records_of_set("social_force_online")
     want = {(SHARED, 0.0): (0.018, 0.946, 0.036), (SHARED, 0.3): (0.120, 0.822, 0.058),
@@ -44,11 +50,8 @@ def test_the_social_force_on_the_online_tracks_gives_the_quoted_rates_and_paired
     for key, rates in want.items():
         r = recs[key]
         assert (r["collision_rate"], r["success_rate"], r["timeout_rate"]) == pytest.approx(rates), key
-    for (me, other, other_path, rate), ((s_a, s_b), (c_a, c_b), p) in QUOTED.items():
-        res = _pair(me, path, other, other_path or path, rate)
-        assert (res["successes"]["a_only"], res["successes"]["b_only"]) == (s_a, s_b), (me, other, rate)
-        assert (res["collisions"]["a_only"], res["collisions"]["b_only"]) == (c_a, c_b), (me, other, rate)
-        assert res["collisions"]["p_value"] == pytest.approx(p, rel=0.06), (me, other, rate)
+    for (me, other, other_path, rate), want in QUOTED.items():
+        _check(path, rate, other, other_path or path, want, agent=me)
     # at miss 0 it arrives as often as the oracle planner (98.4% against 97.0%), and more often than the online tracker
     for other, other_path, p in (("forecast_mpc_oracle", RECORDS, 0.14), (f"{ONLINE}_tuned", ONLINE_TUNED, 0.0081)):
         assert _pair(TUNED, path, other, other_path, "0")["successes"]["p_value"] == pytest.approx(p, rel=0.06), other
@@ -109,21 +112,15 @@ def test_the_imitation_then_ppo_agents_collide_less_on_these_forecasts_than_on_t
         assert got[key] == pytest.approx(rates), key
     # pooled over the seeds: (collisions this only, other only, p) against the same agents on their own forecasts,
     # and against the planner on this forecast (the collisions level at 0.3)
-    quoted = {("0", "own"): (30, 73, 2.7e-5), ("0.3", "own"): (84, 151, 1.5e-5), ("0.3", "planner"): (109, 133, 0.14),
-              ("0", "planner"): (34, 13, 0.0031)}
-    for (rate, against), (a_only, b_only, p) in quoted.items():
-        res = []
-        for seed in (0, 1, 2):
-            mine = episodes_from_records(path, f"{SWAPPED}_s{seed}:{rate}")
-            if against == "own":
-                other = episodes_from_records(DAGGER_ONLINE, f"dagger_ppo_plan_constant_velocity_online_s{seed}:{rate}")
-            else:
-                other = episodes_from_records(path.with_name("social_force_online.json"), f"{TUNED}:{rate}")
-            res.append(compare(mine, other))
-        pl = pooled(res)
-        assert (pl["collisions"]["a_only"], pl["collisions"]["b_only"]) == (a_only, b_only), (rate, against)
-        assert pl["collisions"]["p_value"] == pytest.approx(p, rel=0.1), (rate, against)
-        if (rate, against) == ("0.3", "planner"):  # as often, but it arrives less often than the planner
+    own = ("dagger_ppo_plan_constant_velocity_online_s{s}", DAGGER_ONLINE)
+    planner = (TUNED, SOCIAL_FORCE_ONLINE)
+    quoted = {("0", own): (30, 73, 2.7e-5), ("0.3", own): (84, 151, 1.5e-5), ("0.3", planner): (109, 133, 0.14),
+              ("0", planner): (34, 13, 0.0031)}
+    for (rate, (other, other_path)), (a_only, b_only, p) in quoted.items():
+        pl = _pooled(path, f"{SWAPPED}_s{{s}}", other_path, other, rate)
+        assert (pl["collisions"]["a_only"], pl["collisions"]["b_only"]) == (a_only, b_only), (rate, other)
+        assert pl["collisions"]["p_value"] == pytest.approx(p, rel=0.1), (rate, other)
+        if (rate, other) == ("0.3", TUNED):  # as often, but it arrives less often than the planner
             assert (pl["successes"]["a_only"], pl["successes"]["b_only"]) == (131, 167)
             assert pl["successes"]["p_value"] == pytest.approx(0.042, rel=0.1)
 
@@ -157,8 +154,6 @@ def test_imitation_then_ppo_on_this_forecast_arrives_in_90_percent_at_miss_0():
             assert (r["collision_rate"], r["success_rate"], r["timeout_rate"]) == pytest.approx(rates), (seed, rate)
     assert min(QUOTED_TRAINED[s][0][1] for s in QUOTED_TRAINED) > 0.90
     for (other, other_path, rate), (a_only, b_only, p) in QUOTED_TRAINED_POOLED.items():
-        res = [compare(episodes_from_records(path, f"{TRAINED}_s{seed}:{rate}"),
-                       episodes_from_records(other_path, f"{other.format(s=seed)}:{rate}")) for seed in QUOTED_TRAINED]
-        pl = pooled(res)["collisions"]
+        pl = _pooled(path, f"{TRAINED}_s{{s}}", other_path, other, rate)["collisions"]
         assert (pl["a_only"], pl["b_only"]) == (a_only, b_only), (other, rate)
         assert pl["p_value"] == pytest.approx(p, rel=0.1), (other, rate)
