@@ -21,7 +21,8 @@ default std of 1 would drown the imitated actions in noise on a [-1, 1] action b
 
 For the plan policy (:mod:`agents.plan_policy`, ``plans``), whose actions are the teacher's own
 candidate plans, the label is the index of the plan the teacher picks and the fit is a
-cross-entropy on the policy's plan logits; nothing to reset afterwards. The teacher's smoothness
+cross-entropy on the policy's plan logits; nothing to reset afterwards (the same for the CNN over
+plans, ``cnn_plans``, which reads the crops instead of the per-plan features). The teacher's smoothness
 term then compares with the action that was executed (the student's, when the student acted), since
 that is the robot velocity the student's features describe; the CNN path keeps comparing with the
 teacher's own last action, as when its shipped agents were trained. Several plans share a first
@@ -70,6 +71,9 @@ class DaggerConfig:
     gamma: float = 0.99  # for the value targets (PPO's discount)
     log_std_after: float = math.log(0.2)
     teacher: str = "forecast_mpc_oracle"
+    # > 0 (plan-index students only): fit softmax(-cost / temperature) over all the teacher's candidate plans
+    # (m of goal progress) instead of its one choice, as policy distillation fits a teacher's scores
+    temperature: float = 0.0
 
 
 def _teacher_obs(env: CrowdNavEnv, obs: dict[str, np.ndarray], teacher: Any) -> dict[str, np.ndarray]:
@@ -111,14 +115,20 @@ def _student_view(obs: dict[str, np.ndarray], cfg: ObsConfig, plans: PlanFeature
 
 def collect(policy_predict: Any, cfg: ObsConfig, env: CrowdNavEnv, teacher: Any, seeds: list[int],
             p_student: float, rng: np.random.Generator, gamma: float, progress: bool = True,
-            plans: PlanFeatures | None = None
+            plans: PlanFeatures | None = None, plan_labels: bool | None = None, temperature: float = 0.0
             ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, dict[str, int]]:
     """Run ``seeds`` mixing student and teacher actions; label every state with the teacher.
 
-    ``policy_predict`` maps a student obs to an env action. Returns (student obs batch, teacher
-    actions (N, 2) -- or with ``plans`` the teacher's plan indices (N,) --, discounted returns (N,),
-    outcome counts).
+    ``policy_predict`` maps a student obs to an env action. ``plans``: the student sees these
+    per-plan features instead of the crops; ``plan_labels`` (default: whether ``plans`` is given):
+    the labels are the teacher's plan indices, or with ``temperature`` > 0 its soft choice over every
+    plan, softmax(-cost / temperature), whose argmax is the plan it picks. Returns (student obs batch,
+    teacher actions (N, 2) -- or plan indices (N,), or plan probabilities (N, K) --, discounted returns
+    (N,), outcome counts).
     """
+    plan_labels = plans is not None if plan_labels is None else plan_labels
+    if temperature < 0 or (temperature > 0 and not plan_labels):
+        raise ValueError(f"temperature {temperature}: needs plan-index labels and a value >= 0")
     obs_rows: dict[str, list[np.ndarray]] = {}
     actions, returns, outcomes = [], [], {"success": 0, "collision": 0, "timeout": 0}
     it = seeds
@@ -132,16 +142,20 @@ def collect(policy_predict: Any, cfg: ObsConfig, env: CrowdNavEnv, teacher: Any,
         rewards = []
         while True:
             s_obs = _student_view(obs, cfg, plans)
-            if plans is None:
+            if not plan_labels:
                 a_teacher = teacher.predict(_teacher_obs(env, obs, teacher))
                 actions.append(a_teacher)
             else:
                 k_teacher, a_teacher = teacher.choose(_teacher_obs(env, obs, teacher))
-                actions.append(k_teacher)
+                if temperature > 0:
+                    z = -(teacher.last_costs - teacher.last_costs.min()) / temperature  # (K,), max 0
+                    actions.append((np.exp(z) / np.exp(z).sum()).astype(np.float32))
+                else:
+                    actions.append(k_teacher)
             for k, v in s_obs.items():
                 obs_rows.setdefault(k, []).append(v)
             a = policy_predict(s_obs) if p_student > 0 and rng.random() < p_student else a_teacher
-            if plans is not None:
+            if plan_labels:
                 teacher.observe(a)  # the velocity the robot now has
             obs, r, terminated, truncated, info = env.step(np.asarray(a, dtype=np.float32))
             rewards.append(r)
@@ -154,14 +168,15 @@ def collect(policy_predict: Any, cfg: ObsConfig, env: CrowdNavEnv, teacher: Any,
         returns.extend(reversed(ret))
         outcomes["success" if info["is_success"] else "collision" if info["collision"] else "timeout"] += 1
     batch = {k: np.stack(v) for k, v in obs_rows.items()}
-    labels = np.asarray(actions, np.int64 if plans is not None else np.float32)
+    labels = np.asarray(actions, np.int64 if plan_labels and not temperature else np.float32)
     return batch, labels, np.asarray(returns, np.float32), outcomes
 
 
 def fit(policy: Any, obs: dict[str, np.ndarray], actions: np.ndarray, returns: np.ndarray,
         dc: DaggerConfig, gen: Any) -> float:
-    """Fit the SB3 policy's action mean (MSE to the teacher) -- or, for integer ``actions``, the plan
-    policy's logits (cross-entropy to the teacher's plan) -- and its value (to ``returns``); last loss."""
+    """Fit the SB3 policy's action mean (MSE to the teacher) -- or, for a policy over plans, its logits
+    (cross-entropy to the teacher's plan index (N,) or plan probabilities (N, K)) -- and its value (to
+    ``returns``); last loss."""
     import torch
     import torch.nn.functional as F
 
@@ -170,7 +185,7 @@ def fit(policy: Any, obs: dict[str, np.ndarray], actions: np.ndarray, returns: n
     n = len(actions)
     obs_t = {k: torch.as_tensor(v) for k, v in obs.items()}
     act_t, ret_t = torch.as_tensor(actions), torch.as_tensor(returns)
-    discrete = not torch.is_floating_point(act_t)
+    discrete = hasattr(policy.action_space, "n")  # a categorical policy over plans
     policy.set_training_mode(True)
     loss_v = float("nan")
     for _ in range(dc.epochs):
@@ -194,11 +209,13 @@ def fit(policy: Any, obs: dict[str, np.ndarray], actions: np.ndarray, returns: n
 def plan_agreement(policy: Any, obs: dict[str, np.ndarray], labels: np.ndarray, batch: int = 1024) -> dict[str, float]:
     """How often the plan policy's most likely plan is the teacher's (``agree_plan``), and how often
     it sends the robot the same first velocity (``agree_velocity``: of the 217 plans only 73 first
-    velocities differ, so a plan can be 'wrong' and move the robot exactly as the teacher's does)."""
+    velocities differ, so a plan can be 'wrong' and move the robot exactly as the teacher's does).
+    ``labels``: the teacher's plan indices (N,), or its plan probabilities (N, K) whose argmax they are."""
     import torch
 
     from .plan_policy import plan_velocities
 
+    labels = labels if labels.ndim == 1 else labels.argmax(axis=1)
     picks = []
     policy.set_training_mode(False)
     with torch.no_grad():
@@ -212,24 +229,29 @@ def plan_agreement(policy: Any, obs: dict[str, np.ndarray], labels: np.ndarray, 
 
 def dagger(model: Any, cfg: ObsConfig, forecaster: Any, env_kwargs: dict[str, Any], first_seed: int,
            dc: DaggerConfig = DaggerConfig(), seed: int = 0, progress: bool = True,
-           plans: bool = False) -> list[dict[str, Any]]:
+           plans: bool = False, plan_features: bool | None = None) -> list[dict[str, Any]]:
     """DAgger-initialise ``model`` (an SB3 PPO on ``cfg`` observations) in place; per-round log.
 
     ``forecaster`` is what the student's forecast observations come from (a name, an object, or
     None for ``past``/``state``); a teacher that is not an oracle reads the same forecast (the
     caller checks that it names the same forecaster, :func:`check_teacher`: ``agents.train`` does);
     ``env_kwargs`` the CrowdNav-v0 settings of the training run;
-    ``plans``: ``model`` is a plan policy (agents/plan_policy.py), taught the teacher's plan index.
+    ``plans``: ``model`` chooses among the plan policy's candidate plans (agents/plan_policy.py) and
+    is taught the teacher's plan index; ``plan_features`` (default ``plans``): it reads the per-plan
+    features (the plan policy) rather than the crops (``cnn_plans``).
     """
     import torch
 
     teacher = make_planner(dc.teacher)
     env = CrowdNavEnv(forecaster=dagger_env_forecaster(cfg.mode, forecaster, teacher), **env_kwargs)
     features = None
+    plan_features = plans if plan_features is None else plan_features
+    if plan_features and not plans:
+        raise ValueError("plan_features without plans: the per-plan features go with plan-index actions")
     if plans:
         from .plan_policy import PlanFeatures, _candidates, plan_velocities
 
-        features = PlanFeatures(cfg)
+        features = PlanFeatures(cfg) if plan_features else None
         ref = _candidates()
         if not hasattr(teacher, "choose") or not all(np.array_equal(getattr(teacher, k), getattr(ref, k))
                                                      for k in ("_ang", "_speed", "_switch_half")):
@@ -241,7 +263,7 @@ def dagger(model: Any, cfg: ObsConfig, forecaster: Any, env_kwargs: dict[str, An
 
     def student(o: dict[str, np.ndarray]) -> np.ndarray:
         a, _ = model.predict(o, deterministic=True)
-        if features is None:
+        if not plans:
             return a
         return plan_velocities(o["robot"][None], np.asarray(a).reshape(1))[0]
 
@@ -250,19 +272,20 @@ def dagger(model: Any, cfg: ObsConfig, forecaster: Any, env_kwargs: dict[str, An
         next_seed += dc.episodes_per_round
         p_student = 0.0 if r == 0 else 1.0 - dc.beta ** r
         obs, act, ret, outcomes = collect(student, cfg, env, teacher, seeds, p_student, rng, dc.gamma, progress,
-                                          plans=features)
+                                          plans=features, plan_labels=plans, temperature=dc.temperature)
         # before the fit: how far the student that (partly) drove this round agrees with the teacher there
-        agreement = plan_agreement(model.policy, obs, act) if features is not None else {}
+        agreement = plan_agreement(model.policy, obs, act) if plans else {}
         data["obs"].append(obs)
         data["act"].append(act)
         data["ret"].append(ret)
         all_obs = {k: np.concatenate([o[k] for o in data["obs"]]) for k in obs}
         loss = fit(model.policy, all_obs, np.concatenate(data["act"]), np.concatenate(data["ret"]), dc, gen)
-        row = {"round": r, "teacher": dc.teacher, "p_student": p_student,
+        row = {"round": r, "teacher": dc.teacher, **({"temperature": dc.temperature} if dc.temperature else {}),
+               "p_student": p_student,
                "samples": int(len(np.concatenate(data["act"]))), "loss": loss, **agreement, **{f"executed_{k}": v for k, v in outcomes.items()}}
         log.append(row)
         print(f"dagger {row}", file=sys.stderr, flush=True)  # a log line per round, progress bar or not
-    if features is None:  # a categorical policy over plans has no std to set
+    if not plans:  # a categorical policy over plans has no std to set
         with torch.no_grad():
             model.policy.log_std.fill_(dc.log_std_after)
     env.close()
@@ -281,9 +304,9 @@ def imitate(args: "Args", model: Any, cfg: Any, fc: Any, out: Path, meta: dict[s
     if args.algo != "ppo":
         raise SystemExit("--dagger-rounds needs --algo ppo (it fits PPO's policy: the action mean or the plan logits)")
     dc = DaggerConfig(rounds=args.dagger_rounds, episodes_per_round=args.dagger_episodes, gamma=args.gamma,
-                      teacher=args.dagger_teacher)
+                      teacher=args.dagger_teacher, temperature=args.dagger_temperature)
     log = dagger(model, cfg, fc, env_kwargs, 2000 + 1000 * args.seed + 500_000, dc, args.seed, args.progress,
-                 plans=args.policy == "plans")
+                 plans=args.policy in ("plans", "cnn_plans"), plan_features=args.policy == "plans")
     with open(out / "dagger.jsonl", "w") as fh:
         fh.writelines(json.dumps(row) + "\n" for row in log)
     save_agent(model, out / "checkpoint.zip", {**meta, "num_timesteps": 0, "dagger": log})

@@ -23,6 +23,13 @@ planner sees), a ``forecast`` one against the forecast crops, and an ``oracle`` 
 true future, with the same network and PPO settings (where the training crowds differ, e.g. a
 crowd pool for a learned forecaster, a past agent on the same pool is the control). This is a strong prior that the CNN policies lack; its results are
 not those of the CNN agents and are reported under their own names (``ppo_plan_*``).
+
+``--policy cnn_plans`` keeps the action space and drops the prior: the CNN of :mod:`agents.policies`
+on the crops, with a categorical head over the same K plans (:class:`PlanIndexVecWrapper`). It
+separates the two differences between the CNN agents and the plan policy: the CNN agents imitate
+the teacher's velocity by MSE, which averages a pass on the left with a pass on the right, where a
+categorical head picks one of them; the plan policy also reads the maps along each plan by fixed
+geometry, where the CNN has to learn where to look.
 """
 
 from __future__ import annotations
@@ -169,18 +176,19 @@ def plan_observation_space(features: PlanFeatures) -> spaces.Dict:
                         "robot": spaces.Box(-np.inf, np.inf, (7,), dtype=np.float32)})
 
 
-class PlanVecWrapper(VecEnvWrapper):
-    """On top of :class:`agents.vec.ForecastVecWrapper`: crops -> per-plan features (terminal obs too),
-    and ``Discrete(K)`` plan indices -> the env's velocity actions, from the latest obs."""
+class PlanIndexVecWrapper(VecEnvWrapper):
+    """On top of :class:`agents.vec.ForecastVecWrapper`: ``Discrete(K)`` plan indices -> the env's
+    velocity actions, from the latest obs; the obs pass through (the CNN over plans, ``cnn_plans``)."""
 
-    def __init__(self, venv: VecEnv, cfg: ObsConfig):
-        self.features = PlanFeatures(cfg)
-        super().__init__(venv, observation_space=plan_observation_space(self.features),
-                         action_space=spaces.Discrete(self.features.n_plans))
+    def __init__(self, venv: VecEnv, observation_space: spaces.Space | None = None):
+        super().__init__(venv, observation_space=observation_space, action_space=spaces.Discrete(n_plans()))
         self._robot: np.ndarray | None = None
 
+    def _obs(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return obs
+
     def reset(self) -> dict[str, np.ndarray]:
-        obs = plan_obs(self.venv.reset(), self.features)
+        obs = self._obs(self.venv.reset())
         self._robot = obs["robot"]
         return obs
 
@@ -191,14 +199,25 @@ class PlanVecWrapper(VecEnvWrapper):
 
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()
-        obs = plan_obs(obs, self.features)
+        obs = self._obs(obs)
         self._robot = obs["robot"]  # after an episode end: the new episode's first obs, as SB3 acts on it
         for info in infos:
             if "terminal_observation" in info:
                 t = info["terminal_observation"]
-                one = plan_obs({k: np.asarray(v)[None] for k, v in t.items()}, self.features)
+                one = self._obs({k: np.asarray(v)[None] for k, v in t.items()})
                 info["terminal_observation"] = {k: v[0] for k, v in one.items()}
         return obs, rewards, dones, infos
+
+
+class PlanVecWrapper(PlanIndexVecWrapper):
+    """:class:`PlanIndexVecWrapper` whose obs are the per-plan features of the crops (terminal obs too)."""
+
+    def __init__(self, venv: VecEnv, cfg: ObsConfig):
+        self.features = PlanFeatures(cfg)
+        super().__init__(venv, observation_space=plan_observation_space(self.features))
+
+    def _obs(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return plan_obs(obs, self.features)
 
 
 class PlanScorer(BaseFeaturesExtractor):

@@ -230,6 +230,7 @@ class SamplingMPC:
         """The index of the best candidate plan and the action taken (``predict``'s); the index is what
         the plan policy imitates (agents/imitation.py)."""
         cost, v1 = self.costs(obs)
+        self.last_costs = cost  # every candidate's cost: the soft labels of DAgger's distillation (agents/imitation.py)
         best = int(np.argmin(cost))
         act = v1[best] / self.v_max
         g = np.asarray(obs["robot"][:2], dtype=np.float64)

@@ -20,6 +20,9 @@ import numpy as np
 from .observation import ObsConfig, adapt_single
 
 ALGOS = ("ppo", "sac")
+# cnn: the CNN on the crops, velocity actions; plans: the plan policy (agents/plan_policy.py);
+# cnn_plans: the CNN on the crops choosing among the plan policy's candidate plans
+POLICIES = ("cnn", "plans", "cnn_plans")
 
 
 def meta_path(zip_path: str | Path) -> Path:
@@ -45,13 +48,16 @@ def save_agent(model: Any, path: str | Path, meta: dict[str, Any]) -> None:
 class PolicyAgent:
     """SB3 model + obs config. ``predict`` takes the env's raw obs and returns a deterministic action."""
 
-    def __init__(self, model: Any, cfg: ObsConfig, forecaster: str | None, name: str = "policy", plans: bool = False,
+    def __init__(self, model: Any, cfg: ObsConfig, forecaster: str | None, name: str = "policy", policy: str = "cnn",
                  forecast_every: int = 1, forecast_between: str | None = None):
+        if policy not in POLICIES:
+            raise ValueError(f"unknown policy {policy!r}; valid: {list(POLICIES)}")
         self.model, self.cfg, self.name = model, cfg, name
         self.forecast_every = int(forecast_every)  # env steps between forecaster runs, as in training
         self.forecast_between = forecast_between  # the cheaper forecaster fused in between, as in training
+        self.plan_actions = policy in ("plans", "cnn_plans")  # its actions index the MPC's candidate plans
         self.plans = None  # the plan policy's feature geometry (agents/plan_policy.py), when it is one
-        if plans:
+        if policy == "plans":
             from .plan_policy import PlanFeatures
 
             self.plans = PlanFeatures(cfg)
@@ -62,12 +68,14 @@ class PolicyAgent:
 
     def predict(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         adapted = adapt_single(obs, self.cfg)
-        if self.plans is None:
+        if not self.plan_actions:
             action, _ = self.model.predict(adapted, deterministic=True)
             return np.asarray(action, dtype=np.float32)
         from .plan_policy import plan_obs, plan_velocities
 
-        batched = plan_obs({k: v[None] for k, v in adapted.items()}, self.plans)
+        batched = {k: v[None] for k, v in adapted.items()}
+        if self.plans is not None:
+            batched = plan_obs(batched, self.plans)
         index, _ = self.model.predict(batched, deterministic=True)
         return plan_velocities(adapted["robot"][None], np.asarray(index).reshape(1))[0]
 
@@ -85,13 +93,13 @@ class PolicyAgent:
         if algo not in ALGOS:
             raise ValueError(f"{mp}: unknown algo {algo!r}; valid: {list(ALGOS)}")
         policy = meta.get("policy", "cnn")
-        if policy not in ("cnn", "plans"):
-            raise ValueError(f"{mp}: unknown policy {policy!r}; valid: ['cnn', 'plans']")
+        if policy not in POLICIES:
+            raise ValueError(f"{mp}: unknown policy {policy!r}; valid: {list(POLICIES)}")
         import torch
         from stable_baselines3 import PPO, SAC
 
         torch.set_num_threads(1)  # batch-1 inference: threads only add overhead
         model = (PPO if algo == "ppo" else SAC).load(str(path), device="cpu")
         return cls(model, ObsConfig.from_dict(meta["obs"]), meta.get("forecaster"), name or path.stem,
-                   plans=policy == "plans", forecast_every=meta.get("forecast_every", 1),
+                   policy=policy, forecast_every=meta.get("forecast_every", 1),
                    forecast_between=meta.get("forecast_between"))

@@ -8,9 +8,10 @@
 Each (agent, seed) trains in ``runs/agents/<agent>_s<seed>`` with :mod:`agents.train` (a rerun
 resumes every unfinished run from its checkpoint and skips finished ones), then its ``best.zip``
 (best validation success) is copied to ``agents/trained/<agent>_s<seed>.zip`` with the ``.json``
-sidecar that records the command. A ``dagger[_own]_ppo_*`` agent first trains (or reuses) its
-``dagger[_own]_*`` run, then PPO continues from that run's checkpoint (``agents.train --init-from``);
-``dagger_own_*`` runs have a teacher on the student's own input (:func:`teacher_of`).
+sidecar that records the command. A ``dagger[_own|_soft]_ppo_*`` agent first trains (or reuses) its
+``dagger[_own|_soft]_*`` run, then PPO continues from that run's checkpoint (``agents.train --init-from``);
+``dagger_own_*`` runs have a teacher on the student's own input (:func:`teacher_of`), ``dagger_soft_*``
+runs fit the teacher's scores of every plan (``SOFT_TEMPERATURE_M``).
 ``agents.load("ppo_past")`` loads the lowest seed;
 ``agents.seeds_of("ppo_past")`` lists them all, for reporting across seeds.
 """
@@ -58,18 +59,38 @@ SHIPPED = {
     "dagger_own_plan_crowdmac_tracks": ("forecast", "crowdmac_tracks"),
     "dagger_own_ppo_plan_past": ("past", "persistence"),
     "dagger_own_ppo_plan_crowdmac_tracks": ("forecast", "crowdmac_tracks"),
+    # the CNN of the ppo_* agents with the plan policy's action space (--policy cnn_plans): a categorical
+    # head over the candidate plans, taught the oracle MPC's plan index by DAgger, then PPO
+    "dagger_cnn_plans_past": ("past", "persistence"),
+    "dagger_cnn_plans_crowdmac_tracks": ("forecast", "crowdmac_tracks"),
+    "dagger_cnn_plans_oracle": ("forecast", "oracle"),
+    "dagger_ppo_cnn_plans_past": ("past", "persistence"),
+    "dagger_ppo_cnn_plans_crowdmac_tracks": ("forecast", "crowdmac_tracks"),
+    "dagger_ppo_cnn_plans_oracle": ("forecast", "oracle"),
+    # the same two stages, DAgger fitting the teacher's scores of every plan (--dagger-temperature SOFT_TEMPERATURE_M)
+    "dagger_soft_cnn_plans_past": ("past", "persistence"),
+    "dagger_soft_cnn_plans_crowdmac_tracks": ("forecast", "crowdmac_tracks"),
+    "dagger_soft_cnn_plans_oracle": ("forecast", "oracle"),
+    "dagger_soft_ppo_cnn_plans_past": ("past", "persistence"),
+    "dagger_soft_ppo_cnn_plans_crowdmac_tracks": ("forecast", "crowdmac_tracks"),
+    "dagger_soft_ppo_cnn_plans_oracle": ("forecast", "oracle"),
 }
+# the temperature of the dagger_soft_* agents' labels, softmax(-cost / T) over the teacher's plans (m of goal
+# progress): on validation seeds 0-49 at miss 0.3 the oracle CNN over plans collided in 36% after DAgger at 0.5
+# against 66% when fitting the teacher's pick alone; at 0.5 about 3-20 plans carry the weight, at 0.25 about 1-8
+SOFT_TEMPERATURE_M = 0.5
 
 
 def policy_of(name: str) -> str:
-    """The --policy of a shipped agent: ``plans`` for the ``*_plan_*`` agents, else ``cnn``."""
-    return "plans" if "plan_" in name else "cnn"
+    """The --policy of a shipped agent: ``cnn_plans`` for the ``*_cnn_plans_*`` agents, ``plans`` for
+    the ``*_plan_*`` agents, else ``cnn``."""
+    return "cnn_plans" if "cnn_plans_" in name else "plans" if "plan_" in name else "cnn"
 
 
 def imitation_stage(name: str) -> str | None:
-    """The DAgger agent a ``dagger[_own]_ppo_*`` agent starts from (``dagger_ppo_plan_x`` ->
+    """The DAgger agent a ``dagger[_own|_soft]_ppo_*`` agent starts from (``dagger_ppo_plan_x`` ->
     ``dagger_plan_x``, ``dagger_own_ppo_plan_x`` -> ``dagger_own_plan_x``); None for the others."""
-    for head in ("dagger_ppo_", "dagger_own_ppo_"):
+    for head in ("dagger_ppo_", "dagger_own_ppo_", "dagger_soft_ppo_"):
         if name.startswith(head):
             return head.removesuffix("ppo_") + name.removeprefix(head)
     return None
@@ -86,7 +107,9 @@ def dagger_args(name: str, rounds: int, episodes: int) -> list[str]:
     only, no PPO); none for the others (a ``dagger_ppo_*`` agent's PPO stage included)."""
     if not name.startswith("dagger_") or imitation_stage(name):
         return []
-    return ["--dagger-rounds", str(rounds), "--dagger-episodes", str(episodes), "--dagger-teacher", teacher_of(name)]
+    soft = ["--dagger-temperature", str(SOFT_TEMPERATURE_M)] if name.startswith("dagger_soft_") else []
+    return ["--dagger-rounds", str(rounds), "--dagger-episodes", str(episodes), "--dagger-teacher", teacher_of(name),
+            *soft]
 
 
 def slim_copy(src: Path, dst: Path) -> None:

@@ -31,7 +31,7 @@ import numpy as np
 from crowdnav_env.cli import parse_dataclass
 
 from .imitation import check_teacher, imitate
-from .policy_agent import meta_path, save_agent
+from .policy_agent import POLICIES, meta_path, save_agent
 
 
 @dataclass
@@ -61,7 +61,7 @@ class Args:
     """ppo | sac"""
     policy: str = "cnn"
     """cnn (a CNN on the crops, velocity actions) | plans (scores the MPC's candidate plans from the same crops; PPO only,
-    agents/plan_policy.py)"""
+    agents/plan_policy.py) | cnn_plans (the CNN on the crops choosing one of those plans; PPO only)"""
     n_steps: int = 256
     """PPO rollout length per env"""
     batch_size: int = 256
@@ -86,6 +86,9 @@ class Args:
     dagger_teacher: str = "forecast_mpc_oracle"
     """the DAgger teacher, a planner: forecast_mpc_oracle (the true future) or one on the student's own input
     (forecast_mpc_<--forecaster>; with --obs past, forecast_mpc_persistence)"""
+    dagger_temperature: float = 0.0
+    """> 0 (--policy plans / cnn_plans): imitate the teacher's scores of every candidate plan, softmax(-cost / T)
+    with T in metres of goal progress, instead of only the plan it picks (distillation; 0: its pick)"""
     init_from: str = ""
     """start from this saved agent (e.g. a DAgger run's checkpoint.zip) when --out has no checkpoint yet; it must have
     the same --policy and observation; its DAgger log is carried into every sidecar of the new run"""
@@ -129,10 +132,10 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
         raise SystemExit(f"--obs {args.obs!r}; valid: state, past, forecast")
     if args.algo not in ("ppo", "sac"):
         raise SystemExit(f"--algo {args.algo!r}; valid: ppo, sac")
-    if args.policy not in ("cnn", "plans"):
-        raise SystemExit(f"--policy {args.policy!r}; valid: cnn, plans")
-    if args.policy == "plans" and (args.algo != "ppo" or args.obs == "state"):
-        raise SystemExit("--policy plans needs --algo ppo and --obs past or forecast")
+    if args.policy not in POLICIES:
+        raise SystemExit(f"--policy {args.policy!r}; valid: {', '.join(POLICIES)}")
+    if args.policy in ("plans", "cnn_plans") and (args.algo != "ppo" or args.obs == "state"):
+        raise SystemExit(f"--policy {args.policy} needs --algo ppo and --obs past or forecast")
     from crowdnav_env.forecasters import FORECASTERS, check_forecast_every
 
     try:
@@ -151,6 +154,9 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
             raise SystemExit(f"--forecast-between {args.forecast_between!r}; valid: {valid}")
     if args.init_from and args.dagger_rounds:
         raise SystemExit("--init-from and --dagger-rounds: choose one start (the --init-from agent's own DAgger log is kept)")
+    if args.dagger_temperature < 0 or (args.dagger_temperature and args.policy not in ("plans", "cnn_plans")):
+        raise SystemExit(f"--dagger-temperature {args.dagger_temperature}: needs a value >= 0 and --policy plans or "
+                         "cnn_plans (a policy over the teacher's candidate plans)")
     if args.dagger_rounds:
         try:
             check_teacher(args.dagger_teacher, args.obs, args.forecaster)
@@ -291,7 +297,7 @@ def make_callbacks(args: Args, cfg: Any, fc: Any, meta: dict[str, Any], out: Pat
 
     def validate(model: Any, timesteps: int, best: tuple[float, float], logger: Any = None) -> tuple[float, float]:
         """Validation episodes -> evaluations.jsonl; keeps best.zip. Returns the new best."""
-        agent = PolicyAgent(model, cfg, fc, name="validation", plans=args.policy == "plans",
+        agent = PolicyAgent(model, cfg, fc, name="validation", policy=args.policy,
                             forecast_every=args.forecast_every, forecast_between=args.forecast_between or None)
         rec = evaluate(agent, args.eval_episodes, args.miss_rate, args.miss_mode, args.scenario,
                        seeds=range(args.eval_episodes), progress=False, threads=args.threads)
@@ -333,7 +339,7 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
 
     from crowdnav_env.forecasters import MemoForecaster
 
-    from .plan_policy import PlanPolicy, PlanVecWrapper
+    from .plan_policy import PlanIndexVecWrapper, PlanPolicy, PlanVecWrapper
     from .policies import CrowdCNN
 
     torch.set_num_threads(args.threads)
@@ -343,6 +349,8 @@ def train(args: Args, forecaster_obj: Any = None) -> Path:
     filled = prefill(args, venv)  # its time counts in env_steps_per_s: it is part of training
     if args.policy == "plans":
         venv = PlanVecWrapper(venv, cfg)
+    elif args.policy == "cnn_plans":
+        venv = PlanIndexVecWrapper(venv)
     cmd = command_line(args)
     meta = {"algo": args.algo, "policy": args.policy, "obs": cfg.to_dict(), "forecaster": args.forecaster if args.obs == "forecast" else None,
             "miss_rate": args.miss_rate, "miss_mode": args.miss_mode, "scenario": args.scenario, "seed": args.seed,

@@ -182,3 +182,48 @@ def test_train_cli_with_an_own_input_teacher(tmp_path):
     meta = json.loads((out / "final.json").read_text())
     assert meta["dagger"][0]["teacher"] == "forecast_mpc_persistence"
     assert "--dagger-teacher forecast_mpc_persistence" in meta["command"]
+
+
+def test_soft_plan_labels_are_the_teachers_scores_with_its_pick_on_top():
+    env = CrowdNavEnv(forecaster="oracle", miss_rate=0.3)
+    teacher = make_planner("forecast_mpc_oracle")
+    rng = np.random.default_rng(0)
+    args = (None, ObsConfig(mode="past"), env, teacher, [2002], 0.0, rng, 0.99)
+    _, hard, _, _ = collect(*args, progress=False, plan_labels=True)
+    teacher.reset()
+    _, soft, _, _ = collect(*args, progress=False, plan_labels=True, temperature=0.5)
+    assert hard.dtype == np.int64 and soft.dtype == np.float32 and soft.shape == (len(hard), 217)
+    np.testing.assert_allclose(soft.sum(axis=1), 1.0, rtol=1e-5)
+    # the same drive: the pick is the most likely plan (or ties with it: equal plans near the goal)
+    np.testing.assert_allclose(soft[np.arange(len(hard)), hard], soft.max(axis=1), rtol=1e-5)
+    assert np.median((soft > 1e-3).sum(axis=1)) > 1  # and others share the mass
+    _, colder, _, _ = collect(*args, progress=False, plan_labels=True, temperature=0.1)
+    assert np.all(colder.max(axis=1) >= soft.max(axis=1) - 1e-6)
+    with pytest.raises(ValueError, match="temperature"):
+        collect(*args, progress=False, temperature=0.5)  # velocity labels have no plans to score
+    with pytest.raises(SystemExit, match="--dagger-temperature"):
+        train_main(["--obs", "past", "--dagger-temperature", "0.5", "--timesteps", "0", "--out", "unused"])
+
+
+def test_cnn_over_plans_fits_soft_labels():
+    from stable_baselines3 import PPO
+
+    from agents.plan_policy import PlanIndexVecWrapper, n_plans
+    from agents.policies import CrowdCNN
+    from agents.vec import make_vec_env
+
+    cfg = ObsConfig(mode="past")
+    venv = PlanIndexVecWrapper(make_vec_env(cfg, 1, 0, subprocess=False))
+    model = PPO("MultiInputPolicy", venv, n_steps=64, policy_kwargs=dict(features_extractor_class=CrowdCNN),
+                device="cpu", seed=0)
+    rng = np.random.default_rng(1)
+    obs = {"robot": rng.normal(size=(64, 7)).astype(np.float32), "maps": np.zeros((64, 4, 32, 32), np.float32)}
+    pick = rng.integers(0, 2, 64) * 100  # plan 0 or 100, as a square in the maps says
+    obs["maps"][pick == 100, :, 10:20, 10:20] = 1.0
+    target = np.zeros((64, n_plans()), np.float32)
+    target[np.arange(64), pick], target[np.arange(64), pick + 1] = 0.7, 0.3
+    gen = torch.Generator().manual_seed(0)
+    before = plan_agreement(model.policy, obs, target)["agree_plan"]
+    fit(model.policy, obs, target, np.zeros(64, np.float32), DaggerConfig(epochs=100), gen)
+    assert before < 0.6 and plan_agreement(model.policy, obs, target)["agree_plan"] > 0.9
+    venv.close()

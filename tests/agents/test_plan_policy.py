@@ -119,6 +119,10 @@ def test_bad_inputs_are_refused():
         plan_velocities(np.zeros((1, 7)), np.array([n_plans()]))
     with pytest.raises(SystemExit, match="policy plans needs"):
         train_main(["--obs", "state", "--policy", "plans", "--out", "unused"])
+    with pytest.raises(SystemExit, match="policy cnn_plans needs"):
+        train_main(["--obs", "past", "--policy", "cnn_plans", "--algo", "sac", "--out", "unused"])
+    with pytest.raises(SystemExit, match="valid: cnn, plans, cnn_plans"):
+        train_main(["--obs", "past", "--policy", "mlp", "--out", "unused"])
 
 
 def test_plan_policy_trains_reloads_and_predicts_identically(tmp_path):
@@ -162,7 +166,7 @@ def test_shipped_plan_agents_train_with_the_plan_policy():
                                    "dagger_ppo_plan_social_force_fit_online",
                                    "ppo_plan_constant_velocity_online",
                                    "ppo_plan_crowdmac_tracks", "ppo_plan_oracle", "ppo_plan_past"]
-    assert policy_of("ppo_past") == "cnn"
+    assert policy_of("ppo_past") == "cnn" and policy_of("dagger_ppo_cnn_plans_past") == "cnn_plans"
     from benchmarks.robustness_navigation import (DAGGER_COMPARISON, DAGGER_OWN_COMPARISON, DAGGER_OWN_PPO_COMPARISON,
                                                   DAGGER_PPO_COMPARISON, ONLINE_COMPARISONS, PLAN_COMPARISON,
                                                   POLICY_SEEDS_COMPARED)
@@ -178,3 +182,48 @@ def test_shipped_plan_agents_train_with_the_plan_policy():
             if stem.startswith("dagger_ppo_"):  # PPO on from a DAgger student: its log and start travel along
                 assert len(meta["dagger"]) == 8 and meta["init_from"].endswith("checkpoint.zip")
                 assert meta["num_timesteps"] > 0 and "--dagger-rounds 0" in meta["command"]
+
+
+def test_cnn_over_plans_imitates_trains_reloads_and_predicts_identically(tmp_path):
+    out = tmp_path / "cnnplans"
+    train_main(["--obs", "past", "--policy", "cnn_plans", "--miss-rate", "0.3", "--timesteps", "128", "--n-envs", "1",
+                "--out", str(out), "--n-steps", "64", "--batch-size", "64", "--n-epochs", "1", "--eval-freq", "64",
+                "--eval-episodes", "1", "--dagger-rounds", "2", "--dagger-episodes", "1", "--no-progress"])
+    meta = json.loads((out / "final.json").read_text())
+    assert meta["policy"] == "cnn_plans" and "--policy cnn_plans" in meta["command"] and meta["num_timesteps"] >= 128
+    log = [json.loads(x) for x in (out / "dagger.jsonl").read_text().splitlines()]
+    assert [r["round"] for r in log] == [0, 1] and log[0]["executed_collision"] == 0
+    assert all(0.0 <= r["agree_plan"] <= r["agree_velocity"] <= 1.0 for r in log)
+    a, b = agents.load(str(out / "final.zip")), agents.load(str(out / "final.zip"))
+    assert a.plans is None and a.plan_actions  # the CNN reads the crops, its actions are plan indices
+    assert a.model.policy.action_space.n == n_plans()
+    env = CrowdNavEnv(miss_rate=0.3)
+    obs, _ = env.reset(seed=5)
+    speeds = set()
+    for _ in range(5):
+        act = a.predict(obs)
+        np.testing.assert_array_equal(act, b.predict(obs))
+        speeds.add(round(float(np.hypot(*act)), 3))
+        obs, *_ = env.step(act)
+    assert speeds <= {0.0, 0.35, 0.7, 1.0}  # the candidates' first velocities (or slowed at the goal)
+
+
+def test_plan_index_wrapper_sends_the_plans_first_velocity():
+    from agents.plan_policy import PlanIndexVecWrapper, PlanVecWrapper
+    from agents.vec import make_vec_env
+
+    cfg = ObsConfig(mode="past")
+    venv = PlanIndexVecWrapper(make_vec_env(cfg, 1, 7, subprocess=False))
+    obs = venv.reset()
+    assert set(obs) == {"maps", "robot"} and venv.action_space.n == n_plans()
+    sent = []
+    inner_step = venv.venv.step_async
+    venv.venv.step_async = lambda a: (sent.append(np.array(a)), inner_step(a))[1]
+    venv.step(np.array([5]))
+    np.testing.assert_array_equal(sent[0], plan_velocities(obs["robot"], np.array([5])))
+    with pytest.raises(ValueError, match="out of range"):
+        venv.step(np.array([n_plans()]))
+    venv.close()
+    features = PlanVecWrapper(make_vec_env(cfg, 1, 7, subprocess=False), cfg)
+    assert features.reset()["plans"].shape == (1, n_plans(), 31)
+    features.close()

@@ -162,6 +162,11 @@ def test_ship_trains_dagger_then_ppo_from_the_dagger_checkpoint(tmp_path, monkey
     assert ship.dagger_args("dagger_own_plan_past", 8, 80)[-2:] == ["--dagger-teacher", "forecast_mpc_persistence"]
     assert ship.teacher_of("dagger_own_plan_crowdmac_tracks") == "forecast_mpc_crowdmac_tracks"
     assert ship.teacher_of("dagger_plan_crowdmac_tracks") == "forecast_mpc_oracle"
+    assert ship.imitation_stage("dagger_soft_ppo_cnn_plans_past") == "dagger_soft_cnn_plans_past"
+    soft = ship.dagger_args("dagger_soft_cnn_plans_past", 8, 80)
+    assert soft[-2:] == ["--dagger-temperature", str(ship.SOFT_TEMPERATURE_M)] and "forecast_mpc_oracle" in soft
+    assert "--dagger-temperature" not in ship.dagger_args("dagger_cnn_plans_past", 8, 80)
+    assert ship.policy_of("dagger_soft_ppo_cnn_plans_oracle") == "cnn_plans"
     runs = tmp_path / "runs"
     ship.main(["--agents", "dagger_ppo_plan_oracle", "--seeds", "0", "--dagger-rounds", "1", "--dagger-episodes", "1",
                "--timesteps", "256", "--eval-freq", "0", "--runs", str(runs)])
