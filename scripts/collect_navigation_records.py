@@ -57,6 +57,10 @@ seed set, ``runs/s43/test`` and ``runs/s43/second`` (25 Dec, ``agents.evaluate -
 ``--set dagger_social_force_online``: the plan policy's imitation-then-PPO recipe trained on those forecasts
 (``dagger_ppo_plan_social_force_fit_online`` s0-s2), ``runs/s43/test``; ``--set dagger_online_swap``: the shipped ``dagger_ppo_plan_constant_velocity_online`` s0-s2 evaluated on
 those forecasts instead of the ones they were trained on (``--forecaster social_force_fit_online``), ``runs/s43/swap``;
+``--set cnn_plans``: the CNN of the ``ppo_*`` agents choosing among the plan policy's candidate plans (``--policy
+cnn_plans``), taught by DAgger to pick the oracle planner's plan (``dagger_ppo_cnn_plans_*``, then PPO) or to fit
+its scores of every plan (``dagger_soft_cnn_plans_*``, and for past and oracle ``dagger_soft_ppo_cnn_plans_*``
+then PPO), seed 0 (and 1 for ``dagger_soft_*``), not shipped, ``runs/s45/test`` (25 Dec, ``runs/s45/eval_cnnp.sh``);
 ``--keep-recorded`` keeps the records whose folder was lost with its machine."""
 
 from __future__ import annotations
@@ -397,6 +401,19 @@ def sources_dagger_social_force_online() -> list[Source]:
              {r: _pair(f"s43/test/dagger_ppo_plan_sfo_s{seed}_m{r:g}") for r in (0.0, 0.3)}) for seed in (0, 1, 2)]
 
 
+# (the PPO stage of the soft CrowdMAC student was not run: PPO made the other two worse on validation)
+CNN_PLANS_AGENTS = {**{f"dagger_soft_cnn_plans_{fc}": (0, 1) for fc in ("past", "crowdmac_tracks", "oracle")},
+                    **{f"dagger_ppo_cnn_plans_{fc}": (0,) for fc in ("past", "crowdmac_tracks", "oracle")},
+                    "dagger_soft_ppo_cnn_plans_past": (0,), "dagger_soft_ppo_cnn_plans_oracle": (0,)}
+
+
+def sources_cnn_plans() -> list[Source]:
+    """The CNN over the candidate plans (``--policy cnn_plans``), three recipes on past maps, CrowdMAC
+    reading the coasting tracker and the true future, not shipped (``runs/s45/test``, 25 Dec)."""
+    return [(name, seed, False, {r: _pair(f"s45/test/{name}_s{seed}_m{r:g}") for r in (0.0, 0.3)})
+            for name, seeds in CNN_PLANS_AGENTS.items() for seed in seeds]
+
+
 SETS = {
     "fp32": (sources, "docs/records/navigation_500.json",
              "500-episode test records (seeds 1000-1499, crossing, iid misses), 2-core fp32 machine, 16-17 Dec 2026."),
@@ -561,6 +578,13 @@ SETS = {
     "social_force_online_second": (sources_social_force_online_second, "docs/records/social_force_online_second.json",
                                    "500-episode records on the second seed set (1500-1999, crossing, iid misses at "
                                    "0.3), 2-core AMD EPYC, 25 Dec 2026: forecast_mpc_social_force_fit_online[_tuned]."),
+    "cnn_plans": (sources_cnn_plans, "docs/records/cnn_plans.json",
+                  "500-episode test records (seeds 1000-1499, crossing, iid misses at 0 and 0.3), 2-core AMD EPYC, "
+                  "25 Dec 2026: the CrowdCNN choosing one of the sampling MPC's 217 candidate plans (--policy "
+                  "cnn_plans) on past maps, crowdmac_tracks forecasts or the true future, training seed 0 (and 1 for "
+                  "dagger_soft_*), not shipped: dagger_ppo_* (DAgger on the oracle planner's pick, 8 rounds of 80 episodes, then PPO 40k "
+                  "steps on a pool of 40 crowds), dagger_soft_* (DAgger on its scores, softmax(-cost / 0.5 m)) and "
+                  "dagger_soft_ppo_* (that, then the same PPO; past and oracle only)."),
 }
 MISS_MODE = {"track_misses_fp32": "track", "dropouts_head_track_fp32": "track", "online_tracker_track": "track",
              "dagger_online_track": "track", "social_force_online_track": "track"}  # the sets not of iid misses

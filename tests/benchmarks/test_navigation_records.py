@@ -37,6 +37,7 @@ SOCIAL_FORCE_ONLINE_TRACK = RECORDS.with_name("social_force_online_track.json")
 SOCIAL_FORCE_ONLINE_SECOND = RECORDS.with_name("social_force_online_second.json")  # seeds 1500-1999
 DAGGER_ONLINE_SWAP = RECORDS.with_name("dagger_online_swap.json")
 DAGGER_SOCIAL_FORCE_ONLINE = RECORDS.with_name("dagger_social_force_online.json")
+CNN_PLANS = RECORDS.with_name("cnn_plans.json")
 KEYS = {"agent", "miss_mode", "miss_rate", "episodes", "success_rate", "collision_rate", "timeout_rate",
         "nav_time_s", "path_length_m", "min_distance_m", "discomfort_freq"}
 
@@ -88,7 +89,7 @@ def assert_rates(by_key: dict, quoted: dict) -> None:
                                   ONLINE_HEAD, ONLINE_TUNED, PLAN_ONLINE, DAGGER_ONLINE,
                                   DAGGER_ONLINE_TRACK, DAGGER_ONLINE_SECOND, SOCIAL_FORCE_ONLINE,
                                   SOCIAL_FORCE_ONLINE_TRACK, SOCIAL_FORCE_ONLINE_SECOND, DAGGER_ONLINE_SWAP,
-                                  DAGGER_SOCIAL_FORCE_ONLINE],
+                                  DAGGER_SOCIAL_FORCE_ONLINE, CNN_PLANS],
                          ids=lambda p: p.name)
 def test_every_record_agrees_with_its_own_episodes(path):
     recs = records(path)
