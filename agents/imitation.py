@@ -51,6 +51,7 @@ from crowdnav_env.forecasters import MemoForecaster
 
 from .observation import ObsConfig, adapt_single
 from .planners import make_planner
+from .policy_agent import PLAN_POLICIES, POLICIES
 
 if TYPE_CHECKING:
     from .train import Args
@@ -148,8 +149,8 @@ def collect(policy_predict: Any, cfg: ObsConfig, env: CrowdNavEnv, teacher: Any,
             else:
                 k_teacher, a_teacher = teacher.choose(_teacher_obs(env, obs, teacher))
                 if temperature > 0:
-                    z = -(teacher.last_costs - teacher.last_costs.min()) / temperature  # (K,), max 0
-                    actions.append((np.exp(z) / np.exp(z).sum()).astype(np.float32))
+                    w = np.exp(-(teacher.last_costs - teacher.last_costs.min()) / temperature)  # (K,), max 1
+                    actions.append((w / w.sum()).astype(np.float32))
                 else:
                     actions.append(k_teacher)
             for k, v in s_obs.items():
@@ -229,29 +230,29 @@ def plan_agreement(policy: Any, obs: dict[str, np.ndarray], labels: np.ndarray, 
 
 def dagger(model: Any, cfg: ObsConfig, forecaster: Any, env_kwargs: dict[str, Any], first_seed: int,
            dc: DaggerConfig = DaggerConfig(), seed: int = 0, progress: bool = True,
-           plans: bool = False, plan_features: bool | None = None) -> list[dict[str, Any]]:
+           policy: str = "cnn") -> list[dict[str, Any]]:
     """DAgger-initialise ``model`` (an SB3 PPO on ``cfg`` observations) in place; per-round log.
 
     ``forecaster`` is what the student's forecast observations come from (a name, an object, or
     None for ``past``/``state``); a teacher that is not an oracle reads the same forecast (the
     caller checks that it names the same forecaster, :func:`check_teacher`: ``agents.train`` does);
     ``env_kwargs`` the CrowdNav-v0 settings of the training run;
-    ``plans``: ``model`` chooses among the plan policy's candidate plans (agents/plan_policy.py) and
-    is taught the teacher's plan index; ``plan_features`` (default ``plans``): it reads the per-plan
-    features (the plan policy) rather than the crops (``cnn_plans``).
+    ``policy`` (one of :data:`agents.policy_agent.POLICIES`): ``cnn`` is taught the teacher's velocity;
+    ``plans`` and ``cnn_plans`` choose among the plan policy's candidate plans (agents/plan_policy.py) and
+    are taught the teacher's plan index, ``plans`` reading the per-plan features, ``cnn_plans`` the crops.
     """
     import torch
 
     teacher = make_planner(dc.teacher)
     env = CrowdNavEnv(forecaster=dagger_env_forecaster(cfg.mode, forecaster, teacher), **env_kwargs)
+    if policy not in POLICIES:
+        raise ValueError(f"unknown policy {policy!r}; valid: {list(POLICIES)}")
+    plans = policy in PLAN_POLICIES
     features = None
-    plan_features = plans if plan_features is None else plan_features
-    if plan_features and not plans:
-        raise ValueError("plan_features without plans: the per-plan features go with plan-index actions")
     if plans:
         from .plan_policy import PlanFeatures, _candidates, plan_velocities
 
-        features = PlanFeatures(cfg) if plan_features else None
+        features = PlanFeatures(cfg) if policy == "plans" else None
         ref = _candidates()
         if not hasattr(teacher, "choose") or not all(np.array_equal(getattr(teacher, k), getattr(ref, k))
                                                      for k in ("_ang", "_speed", "_switch_half")):
@@ -306,7 +307,7 @@ def imitate(args: "Args", model: Any, cfg: Any, fc: Any, out: Path, meta: dict[s
     dc = DaggerConfig(rounds=args.dagger_rounds, episodes_per_round=args.dagger_episodes, gamma=args.gamma,
                       teacher=args.dagger_teacher, temperature=args.dagger_temperature)
     log = dagger(model, cfg, fc, env_kwargs, 2000 + 1000 * args.seed + 500_000, dc, args.seed, args.progress,
-                 plans=args.policy in ("plans", "cnn_plans"), plan_features=args.policy == "plans")
+                 policy=args.policy)
     with open(out / "dagger.jsonl", "w") as fh:
         fh.writelines(json.dumps(row) + "\n" for row in log)
     save_agent(model, out / "checkpoint.zip", {**meta, "num_timesteps": 0, "dagger": log})

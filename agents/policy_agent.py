@@ -23,6 +23,7 @@ ALGOS = ("ppo", "sac")
 # cnn: the CNN on the crops, velocity actions; plans: the plan policy (agents/plan_policy.py);
 # cnn_plans: the CNN on the crops choosing among the plan policy's candidate plans
 POLICIES = ("cnn", "plans", "cnn_plans")
+PLAN_POLICIES = ("plans", "cnn_plans")  # those whose actions index the MPC's candidate plans
 
 
 def meta_path(zip_path: str | Path) -> Path:
@@ -55,7 +56,7 @@ class PolicyAgent:
         self.model, self.cfg, self.name = model, cfg, name
         self.forecast_every = int(forecast_every)  # env steps between forecaster runs, as in training
         self.forecast_between = forecast_between  # the cheaper forecaster fused in between, as in training
-        self.plan_actions = policy in ("plans", "cnn_plans")  # its actions index the MPC's candidate plans
+        self.plan_actions = policy in PLAN_POLICIES
         self.plans = None  # the plan policy's feature geometry (agents/plan_policy.py), when it is one
         if policy == "plans":
             from .plan_policy import PlanFeatures

@@ -59,25 +59,17 @@ SHIPPED = {
     "dagger_own_plan_crowdmac_tracks": ("forecast", "crowdmac_tracks"),
     "dagger_own_ppo_plan_past": ("past", "persistence"),
     "dagger_own_ppo_plan_crowdmac_tracks": ("forecast", "crowdmac_tracks"),
-    # the CNN of the ppo_* agents with the plan policy's action space (--policy cnn_plans): a categorical
-    # head over the candidate plans, taught the oracle MPC's plan index by DAgger, then PPO
-    "dagger_cnn_plans_past": ("past", "persistence"),
-    "dagger_cnn_plans_crowdmac_tracks": ("forecast", "crowdmac_tracks"),
-    "dagger_cnn_plans_oracle": ("forecast", "oracle"),
-    "dagger_ppo_cnn_plans_past": ("past", "persistence"),
-    "dagger_ppo_cnn_plans_crowdmac_tracks": ("forecast", "crowdmac_tracks"),
-    "dagger_ppo_cnn_plans_oracle": ("forecast", "oracle"),
-    # the same two stages, DAgger fitting the teacher's scores of every plan (--dagger-temperature SOFT_TEMPERATURE_M)
-    "dagger_soft_cnn_plans_past": ("past", "persistence"),
-    "dagger_soft_cnn_plans_crowdmac_tracks": ("forecast", "crowdmac_tracks"),
-    "dagger_soft_cnn_plans_oracle": ("forecast", "oracle"),
-    "dagger_soft_ppo_cnn_plans_past": ("past", "persistence"),
-    "dagger_soft_ppo_cnn_plans_crowdmac_tracks": ("forecast", "crowdmac_tracks"),
-    "dagger_soft_ppo_cnn_plans_oracle": ("forecast", "oracle"),
+    # the CNN of the ppo_* agents with the plan policy's action space (--policy cnn_plans): a categorical head over
+    # the candidate plans, taught by DAgger the oracle MPC's plan index (dagger_*) or its scores of every plan
+    # (dagger_soft_*, --dagger-temperature SOFT_TEMPERATURE_M), then PPO (dagger[_soft]_ppo_*)
+    **{f"{recipe}_cnn_plans_{fc}": inputs for recipe in ("dagger", "dagger_ppo", "dagger_soft", "dagger_soft_ppo")
+       for fc, inputs in (("past", ("past", "persistence")), ("crowdmac_tracks", ("forecast", "crowdmac_tracks")),
+                          ("oracle", ("forecast", "oracle")))},
 }
 # the temperature of the dagger_soft_* agents' labels, softmax(-cost / T) over the teacher's plans (m of goal
 # progress): on validation seeds 0-49 at miss 0.3 the oracle CNN over plans collided in 36% after DAgger at 0.5
-# against 66% when fitting the teacher's pick alone; at 0.5 about 3-20 plans carry the weight, at 0.25 about 1-8
+# against 66% when fitting the teacher's pick alone; the labels' effective number of plans, exp(entropy), has a
+# median of 20 at 0.5 and 8 at 0.25 (docs/navigation.md)
 SOFT_TEMPERATURE_M = 0.5
 
 

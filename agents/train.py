@@ -31,7 +31,7 @@ import numpy as np
 from crowdnav_env.cli import parse_dataclass
 
 from .imitation import check_teacher, imitate
-from .policy_agent import POLICIES, meta_path, save_agent
+from .policy_agent import PLAN_POLICIES, POLICIES, meta_path, save_agent
 
 
 @dataclass
@@ -134,7 +134,7 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
         raise SystemExit(f"--algo {args.algo!r}; valid: ppo, sac")
     if args.policy not in POLICIES:
         raise SystemExit(f"--policy {args.policy!r}; valid: {', '.join(POLICIES)}")
-    if args.policy in ("plans", "cnn_plans") and (args.algo != "ppo" or args.obs == "state"):
+    if args.policy in PLAN_POLICIES and (args.algo != "ppo" or args.obs == "state"):
         raise SystemExit(f"--policy {args.policy} needs --algo ppo and --obs past or forecast")
     from crowdnav_env.forecasters import FORECASTERS, check_forecast_every
 
@@ -154,7 +154,7 @@ def parse_args(argv: Sequence[str] | None = None) -> Args:
             raise SystemExit(f"--forecast-between {args.forecast_between!r}; valid: {valid}")
     if args.init_from and args.dagger_rounds:
         raise SystemExit("--init-from and --dagger-rounds: choose one start (the --init-from agent's own DAgger log is kept)")
-    if args.dagger_temperature < 0 or (args.dagger_temperature and args.policy not in ("plans", "cnn_plans")):
+    if args.dagger_temperature < 0 or (args.dagger_temperature and args.policy not in PLAN_POLICIES):
         raise SystemExit(f"--dagger-temperature {args.dagger_temperature}: needs a value >= 0 and --policy plans or "
                          "cnn_plans (a policy over the teacher's candidate plans)")
     if args.dagger_rounds:
